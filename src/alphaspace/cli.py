@@ -1,0 +1,99 @@
+"""The ``alphaspace`` command. It only parses arguments and calls the package; each subcommand is one
+``add_<name>`` function that registers its parser and the function it runs."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from alphaspace.errors import AlphaSpaceError
+
+Runner = Callable[[argparse.Namespace], int]
+
+
+def _parse_mix(text: str) -> dict[str, int]:
+    mix = {}
+    for part in text.split(","):
+        kind, _, count = part.partition("=")
+        if not count.strip().isdigit():
+            raise argparse.ArgumentTypeError(f"mix entries look like place=100000, got {part!r}")
+        mix[kind.strip()] = int(count)
+    return mix
+
+
+def add_generate(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("generate", help="build a dataset of (scene, task, plan) samples")
+    parser.add_argument("--out", type=Path, required=True, help="output folder (must not exist unless --overwrite)")
+    parser.add_argument("--samples", type=int, default=260_000, help="number of samples (default: 260000)")
+    parser.add_argument(
+        "--mix",
+        type=_parse_mix,
+        default="place=100000,stack=120000,move=40000",
+        help="task proportions (default: the paper's place=100000,stack=120000,move=40000)",
+    )
+    parser.add_argument("--unique-fraction", type=float, default=0.2, help="share of uniqueness-variant scenes")
+    parser.add_argument("--encoding", choices=("desk", "compact"), default="desk")
+    parser.add_argument("--profile", choices=("paper", "default"), default="default")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
+    parser.add_argument("--shard-size", type=int, default=10_000, help="samples per shard")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
+    parser.add_argument("--push-to-hub", metavar="REPO", help="also upload to the Hugging Face Hub as REPO")
+
+    def run(args: argparse.Namespace) -> int:
+        from alphaspace.dataset import GenerateConfig, generate, push_to_hub
+
+        config = GenerateConfig(
+            samples=args.samples,
+            mix=args.mix if isinstance(args.mix, dict) else _parse_mix(args.mix),
+            unique_fraction=args.unique_fraction,
+            encoding=args.encoding,
+            profile=args.profile,
+            seed=args.seed,
+            shard_size=args.shard_size,
+        )
+        summary = generate(config, args.out, workers=args.workers or None, overwrite=args.overwrite)
+        print(summary.describe())
+        if args.push_to_hub:
+            push_to_hub(args.out, args.push_to_hub)
+        return 0
+
+    parser.set_defaults(run=run)
+
+
+def add_validate(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("validate", help="check a dataset (ours or the published format) row by row")
+    parser.add_argument("path", type=Path, help="our dataset folder, or a published-format JSON/JSONL/Parquet file")
+    parser.add_argument("--limit", type=int, default=None, help="check at most this many rows")
+    parser.add_argument("--show", type=int, default=5, help="examples to print per violation kind")
+
+    def run(args: argparse.Namespace) -> int:
+        from alphaspace.validate import validate_path
+
+        report = validate_path(args.path, limit=args.limit)
+        print(report.describe(examples=args.show))
+        return 0 if report.ok else 1
+
+    parser.set_defaults(run=run)
+
+
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [add_generate, add_validate]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="alphaspace", description=__doc__.splitlines()[0] if __doc__ else None)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in COMMANDS:
+        add(sub)
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args))
+    except AlphaSpaceError as error:
+        print(f"alphaspace {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,39 @@
+"""One exception type per kind of bad input. Each message names the value and the allowed range."""
+
+from __future__ import annotations
+
+
+class AlphaSpaceError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class SceneError(AlphaSpaceError, ValueError):
+    """A scene or object that breaks the world's rules (unknown colour, coordinate out of range, ...)."""
+
+
+class ConstraintError(AlphaSpaceError, ValueError):
+    """Sampling constraints that cannot be met (too many objects for the table, no free cell, ...)."""
+
+
+class ActionError(AlphaSpaceError, ValueError):
+    """An action or plan value out of its allowed range."""
+
+
+class TaskError(AlphaSpaceError, ValueError):
+    """A task that does not fit its scene (unknown object index, wrong target shape, ...)."""
+
+
+class ParseError(AlphaSpaceError, ValueError):
+    """Text that does not parse. ``line`` is 1-based (0 when the error concerns the whole text)."""
+
+    def __init__(self, message: str, line: int = 0, text: str = "") -> None:
+        where = f"line {line}: " if line else ""
+        shown = f" (got {text!r})" if text else ""
+        super().__init__(f"{where}{message}{shown}")
+        self.reason = message
+        self.line = line
+        self.text = text
+
+
+class DatasetError(AlphaSpaceError, ValueError):
+    """A dataset folder or file that is missing, incomplete or malformed."""

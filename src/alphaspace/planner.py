@@ -1,0 +1,204 @@
+"""The oracle planner: the paper's seven-step pick-and-place plan with physically right heights.
+
+Every height is a rule a model can learn from the prompt's heights alone (all in grid units, Z = the
+gripper tip's height above the table):
+
+* grasp: ``grasp_z = max(h_source - GRASP_DEPTH, min(1, h_source - 1))``: the fingers close around the
+  top ``GRASP_DEPTH`` units of the object, their tips 1 unit above the table for short objects.
+  While held, the object's bottom hangs ``grasp_z`` below the tip.
+* safe height (approach, lift and transport): ``grasp_z + tallest + CLEARANCE``, where ``tallest`` is
+  the tallest object other than the source, target included; the carried object's bottom then clears
+  every object on the table.
+* release: the object's bottom ``RELEASE_GAP`` above where it will rest: the target's top (stack),
+  the container's floor (place) or the table (move).
+"""
+
+from __future__ import annotations
+
+import random
+
+from alphaspace.tasks import Task
+from alphaspace.world import CLOSED, CONTAINER_FLOOR, DEFAULT_ORIENTATION, MAX_Z, OPEN, Action, Plan, Scene, fine_to_cell
+
+GRASP_DEPTH = 5
+CLEARANCE = 3
+RELEASE_GAP = 1
+STEP_NAMES = (
+    "move above the source with the gripper open",
+    "lower to the grasp height",
+    "close the gripper",
+    "lift to the safe height",
+    "move above the target",
+    "lower to the release height",
+    "open the gripper",
+)
+
+
+def grasp_height(height: int) -> int:
+    return max(height - GRASP_DEPTH, min(1, height - 1))
+
+
+def destination(scene: Scene, task: Task) -> tuple[int, int]:
+    """Fine (x, y) where the source object should end up."""
+    if task.kind == "move":
+        assert task.target_cell is not None
+        return task.target_cell
+    assert task.target is not None
+    target = scene.objects[task.target]
+    return target.x, target.y
+
+
+def rest_height(scene: Scene, task: Task) -> int:
+    """Height the source's bottom rests at once placed."""
+    if task.kind == "stack":
+        assert task.target is not None
+        return scene.objects[task.target].height
+    if task.kind == "place":
+        return CONTAINER_FLOOR
+    return 0
+
+
+def _describe(scene: Scene, index: int) -> str:
+    obj = scene.objects[index]
+    cell = obj.cell
+    return (
+        f"the {obj.name} is at [{obj.x}, {obj.y}], coarse <|{cell.coarse_row}-{cell.coarse_col}|> "
+        f"local <|local-{cell.local_row}-{cell.local_col}|>, height {obj.height}"
+    )
+
+
+def plan(scene: Scene, task: Task) -> Plan:
+    """The oracle's plan for ``task`` in ``scene``, with a reasoning that states every value it uses."""
+    task.check(scene)
+    source = scene.objects[task.source]
+    others = [(i, o) for i, o in enumerate(scene.objects) if i != task.source]
+    _, tallest = max(others, key=lambda item: item[1].height)
+    grasp_z = grasp_height(source.height)
+    safe_z = min(MAX_Z, grasp_z + tallest.height + CLEARANCE)
+    rest = rest_height(scene, task)
+    release_z = rest + grasp_z + RELEASE_GAP
+    dest_x, dest_y = destination(scene, task)
+    roll, pitch, yaw = DEFAULT_ORIENTATION
+
+    lines = ["Locate the objects.", f"- Source: {_describe(scene, task.source)}."]
+    if task.kind == "move":
+        cell = fine_to_cell(dest_x, dest_y)
+        lines.append(
+            f"- Target cell: [{dest_x}, {dest_y}], coarse <|{cell.coarse_row}-{cell.coarse_col}|> "
+            f"local <|local-{cell.local_row}-{cell.local_col}|>, free."
+        )
+    else:
+        assert task.target is not None
+        lines.append(f"- Target: {_describe(scene, task.target)}.")
+    lines.append(f"- Tallest other object: the {tallest.name}, height {tallest.height}.")
+    lines.append("Compute the heights.")
+    lines.append(
+        f"- Grasp Z = max({source.height} - {GRASP_DEPTH}, {min(1, source.height - 1)}) = {grasp_z}; "
+        f"held, the {source.shape} hangs {grasp_z} below the fingertips."
+    )
+    lines.append(f"- Safe Z = grasp {grasp_z} + tallest {tallest.height} + clearance {CLEARANCE} = {safe_z}.")
+    where = {"stack": f"the target's top at {rest}", "place": f"the container floor at {rest}", "move": "the table at 0"}
+    lines.append(
+        f"- Release Z = {where[task.kind]} + grasp {grasp_z} + gap {RELEASE_GAP} = {release_z}."
+    )
+    lines.append(
+        f"Plan: open above the source at Z {safe_z}, lower to {grasp_z}, close, lift to {safe_z}, "
+        f"carry to [{dest_x}, {dest_y}], lower to {release_z}, open."
+    )
+    actions = (
+        Action(source.x, source.y, safe_z, roll, pitch, yaw, OPEN),
+        Action(source.x, source.y, grasp_z, roll, pitch, yaw, OPEN),
+        Action(source.x, source.y, grasp_z, roll, pitch, yaw, CLOSED),
+        Action(source.x, source.y, safe_z, roll, pitch, yaw, CLOSED),
+        Action(dest_x, dest_y, safe_z, roll, pitch, yaw, CLOSED),
+        Action(dest_x, dest_y, release_z, roll, pitch, yaw, CLOSED),
+        Action(dest_x, dest_y, release_z, roll, pitch, yaw, OPEN),
+    )
+    return Plan(actions, "\n".join(lines))
+
+
+def published_plan(scene: Scene, task: Task, rng: random.Random) -> Plan:
+    """The published generator's height rules, for comparison: transport Z drawn from
+    [h + 10, max(h + 10, 15)] (approach and lift drawn independently), grasp at Z 0, release at the
+    target's height + 1 (stack) or the container's height (place), 1 (move)."""
+    task.check(scene)
+    source = scene.objects[task.source]
+    dest_x, dest_y = destination(scene, task)
+    low = source.height + 10
+    approach_z, lift_z = rng.randint(low, max(low, 15)), rng.randint(low, max(low, 15))
+    if task.kind == "stack":
+        assert task.target is not None
+        release_z = scene.objects[task.target].height + 1
+    elif task.kind == "place":
+        assert task.target is not None
+        release_z = scene.objects[task.target].height
+    else:
+        release_z = 1
+    roll, pitch, yaw = DEFAULT_ORIENTATION
+    actions = (
+        Action(source.x, source.y, approach_z, roll, pitch, yaw, OPEN),
+        Action(source.x, source.y, 0, roll, pitch, yaw, OPEN),
+        Action(source.x, source.y, 0, roll, pitch, yaw, CLOSED),
+        Action(source.x, source.y, lift_z, roll, pitch, yaw, CLOSED),
+        Action(dest_x, dest_y, lift_z, roll, pitch, yaw, CLOSED),
+        Action(dest_x, dest_y, release_z, roll, pitch, yaw, CLOSED),
+        Action(dest_x, dest_y, release_z, roll, pitch, yaw, OPEN),
+    )
+    return Plan(actions, "")
+
+
+MAX_DROP = 3  # a release more than this above the resting height counts as a drop
+EXPECTED_GRIPPER = (OPEN, OPEN, CLOSED, CLOSED, CLOSED, CLOSED, OPEN)
+
+
+def plan_violations(scene: Scene, task: Task, plan: Plan) -> list[tuple[str, str]]:
+    """The physical rules ``plan`` breaks for ``task`` in ``scene``, as (kind, message) pairs.
+
+    The rules are geometric, not the oracle's exact numbers: any plan that picks the right object at a
+    height the fingers can hold, carries it clear of every object and releases it just above its
+    resting place passes. Kinds: ``steps``, ``gripper-sequence``, ``wrong-object``, ``wrong-destination``,
+    ``approach-height``, ``grasp-height``, ``transport-height``, ``transport-below-release``,
+    ``release-too-low``, ``release-too-high``.
+    """
+    actions = plan.actions
+    if len(actions) != len(EXPECTED_GRIPPER):
+        return [("steps", f"{len(actions)} steps, expected {len(EXPECTED_GRIPPER)}")]
+    problems: list[tuple[str, str]] = []
+    grippers = tuple(a.gripper for a in actions)
+    if grippers != EXPECTED_GRIPPER:
+        problems.append(("gripper-sequence", f"gripper values {list(grippers)}, expected {list(EXPECTED_GRIPPER)}"))
+    source = scene.objects[task.source]
+    if any((a.x, a.y) != (source.x, source.y) for a in actions[:4]):
+        problems.append(("wrong-object", f"steps 1-4 must be at the {source.name} [{source.x}, {source.y}]"))
+    dest = destination(scene, task)
+    if any((a.x, a.y) != dest for a in actions[4:]):
+        problems.append(("wrong-destination", f"steps 5-7 must be at [{dest[0]}, {dest[1]}]"))
+    grasp_z = actions[2].z
+    if actions[0].z <= source.height:
+        problems.append(("approach-height", f"approach Z {actions[0].z} is not above the source's top {source.height}"))
+    lowest_grasp = min(1, source.height - 1)
+    if not lowest_grasp <= grasp_z <= source.height - 1 or actions[1].z != grasp_z:
+        problems.append(
+            ("grasp-height", f"grasp Z {grasp_z} must be in [{lowest_grasp}, {source.height - 1}] for height {source.height}")
+        )
+    tallest = max((o.height for i, o in enumerate(scene.objects) if i != task.source), default=0)
+    carried_bottom = min(actions[3].z, actions[4].z) - grasp_z
+    if carried_bottom <= tallest:
+        problems.append(
+            ("transport-height", f"the carried object's bottom at {carried_bottom} does not clear the tallest object {tallest}")
+        )
+    if min(actions[3].z, actions[4].z) <= actions[5].z:
+        problems.append(
+            ("transport-below-release", f"transport Z {min(actions[3].z, actions[4].z)} is not above release Z {actions[5].z}")
+        )
+    rest = rest_height(scene, task)
+    release_bottom = actions[5].z - grasp_z
+    if actions[6].z != actions[5].z:
+        problems.append(("release-too-high", f"the gripper opens at Z {actions[6].z}, not at the release Z {actions[5].z}"))
+    if release_bottom < rest:
+        problems.append(("release-too-low", f"released with its bottom at {release_bottom}, below its resting height {rest}"))
+    elif release_bottom > rest + MAX_DROP:
+        problems.append(
+            ("release-too-high", f"released with its bottom at {release_bottom}, over {MAX_DROP} above its resting height {rest}")
+        )
+    return problems

@@ -1,0 +1,257 @@
+"""Semantic tokens: the vocabulary, the two prompt encoders, the answer encoder and its strict parser.
+
+* ``desk``: the published format token for token: a description of the grid, the objects' heights
+  as a JSON map, the task, then ``<desk>``, 25 lines of 25 coarse cells, ``</desk>``. A cell is
+  ``<|r-c|><|empty|>`` or ``<|r-c|>`` followed by ``<|local-i-j|><|color|><|shape|>`` per object in it.
+* ``compact``: only the occupied cells, each with its object's height, then the task.
+
+An answer is ``<think>`` reasoning ``</think>``, a blank line, then one line per step:
+``Step k: ["<|r-c|>", "<|local-i-j|>", Z, Roll, Pitch, Yaw, Gripper]``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+
+from alphaspace.errors import ParseError, SceneError
+from alphaspace.world import (
+    COARSE_SIZE,
+    COLORS,
+    LOCAL_SIZE,
+    MAX_ROTATION,
+    MAX_Z,
+    SHAPES,
+    Action,
+    Cell,
+    Plan,
+    Scene,
+    SceneObject,
+)
+
+ENCODINGS = ("desk", "compact")
+STEP_COUNT = 7
+
+COARSE_TOKENS = [f"<|{r}-{c}|>" for r in range(COARSE_SIZE) for c in range(COARSE_SIZE)]
+LOCAL_TOKENS = [f"<|local-{i}-{j}|>" for i in range(LOCAL_SIZE) for j in range(LOCAL_SIZE)]
+COLOR_TOKENS = [f"<|{color}|>" for color in COLORS]
+SHAPE_TOKENS = [f"<|{shape}|>" for shape in SHAPES]
+EMPTY_TOKEN = "<|empty|>"
+MARKUP_TOKENS = ["<desk>", "</desk>", "<scene>", "</scene>", "<think>", "</think>"]
+# The whole semantic vocabulary, in a fixed order (tokenizers add these as normal tokens).
+SEMANTIC_TOKENS = [*COARSE_TOKENS, *LOCAL_TOKENS, *COLOR_TOKENS, *SHAPE_TOKENS, EMPTY_TOKEN, *MARKUP_TOKENS]
+
+DESK_SYSTEM = (
+    "You control a robot arm above a table seen as a 100x100 grid. The grid is written as a 25x25 "
+    "desk of coarse cells <|row-col|>; each coarse cell holds a 4x4 block of local cells "
+    "<|local-row-col|>, so fine x = 4*row + local row and fine y = 4*col + local col. An empty cell "
+    "is <|empty|>; an occupied one names its local cell, colour and shape. Heights are in grid units. "
+    "Answer with your reasoning in <think></think>, then seven steps, each "
+    '["<|row-col|>", "<|local-row-col|>", Z, Roll, Pitch, Yaw, Gripper] with Z the gripper-tip '
+    "height, rotations in 0-120 (3 degrees each) and gripper 1 open, 0 closed."
+)
+COMPACT_SYSTEM = "Objects as cell, local cell, colour, shape, height. Answer with <think></think> and 7 steps."
+
+_CELL_PREFIX = [[f"<|{r}-{c}|>" for c in range(COARSE_SIZE)] for r in range(COARSE_SIZE)]
+_EMPTY_ROWS = ["".join(f"{prefix}{EMPTY_TOKEN}" for prefix in row) for row in _CELL_PREFIX]
+
+
+def _object_tokens(obj: SceneObject) -> str:
+    cell = obj.cell
+    return f"<|local-{cell.local_row}-{cell.local_col}|><|{obj.color}|><|{obj.shape}|>"
+
+
+def encode_desk(scene: Scene, instruction: str) -> str:
+    occupied: dict[tuple[int, int], list[SceneObject]] = {}
+    for obj in scene.objects:
+        occupied.setdefault((obj.x // LOCAL_SIZE, obj.y // LOCAL_SIZE), []).append(obj)
+    rows = list(_EMPTY_ROWS)
+    for r in {row for row, _ in occupied}:
+        rows[r] = "".join(
+            prefix + ("".join(_object_tokens(o) for o in occupied[(r, c)]) if (r, c) in occupied else EMPTY_TOKEN)
+            for c, prefix in enumerate(_CELL_PREFIX[r])
+        )
+    heights = json.dumps({f"<|{o.color}|><|{o.shape}|>": o.height for o in scene.objects})
+    return f"{DESK_SYSTEM}\nObject heights: {heights}\nTask: {instruction}\n<desk>\n" + "\n".join(rows) + "\n</desk>"
+
+
+def encode_compact(scene: Scene, instruction: str) -> str:
+    lines = [
+        f"{_CELL_PREFIX[o.x // LOCAL_SIZE][o.y // LOCAL_SIZE]}{_object_tokens(o)} {o.height}" for o in scene.objects
+    ]
+    return f"{COMPACT_SYSTEM}\n<scene>\n" + "\n".join(lines) + f"\n</scene>\nTask: {instruction}"
+
+
+def encode_prompt(scene: Scene, instruction: str, encoding: str = "compact") -> str:
+    if encoding == "desk":
+        return encode_desk(scene, instruction)
+    if encoding == "compact":
+        return encode_compact(scene, instruction)
+    raise ValueError(f"unknown encoding {encoding!r}; allowed: {', '.join(ENCODINGS)}")
+
+
+_COLOR_ALT = "|".join(COLORS)
+_SHAPE_ALT = "|".join(sorted(SHAPES, key=len, reverse=True))
+_OBJECT_RE = re.compile(rf"<\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|>")
+_COMPACT_LINE_RE = re.compile(rf"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|>\s+(\d+)")
+_DESK_CELL_RE = re.compile(r"<\|(\d+)-(\d+)\|>((?:(?!<\|\d+-\d+\|>).)*)")
+
+
+def _section(text: str, start: str, end: str) -> tuple[str, str]:
+    """(the text between ``start`` and ``end``, the instruction after ``Task:``)."""
+    begin, finish = text.find(start), text.find(end)
+    if begin < 0 or finish < begin:
+        raise ParseError(f"prompt lacks a {start} ... {end} block")
+    task = re.search(r"^Task: (.*)$", text, re.MULTILINE)
+    return text[begin + len(start) : finish], task.group(1) if task else ""
+
+
+def decode_compact(prompt: str, profile: str = "default") -> tuple[Scene, str]:
+    """(scene, instruction) from a compact prompt."""
+    body, instruction = _section(prompt, "<scene>", "</scene>")
+    objects = []
+    for number, line in enumerate(body.strip().splitlines(), 1):
+        match = _COMPACT_LINE_RE.fullmatch(line.strip())
+        if match is None:
+            raise ParseError("malformed scene line", number, line)
+        r, c, i, j = (int(v) for v in match.group(1, 2, 3, 4))
+        x, y = _cell_to_fine(r, c, i, j, number)
+        objects.append(_make_object(match[5], match[6], x, y, int(match[7]), number))
+    return Scene(tuple(objects), profile), instruction
+
+
+def decode_desk(prompt: str, profile: str = "paper") -> tuple[Scene, str]:
+    """(scene, instruction) from a desk prompt; heights come from its JSON map."""
+    body, instruction = _section(prompt, "<desk>", "</desk>")
+    heights_line = re.search(r"^Object heights: (\{.*\})$", prompt, re.MULTILINE)
+    if heights_line is None:
+        raise ParseError("prompt lacks the 'Object heights:' line")
+    try:
+        heights = json.loads(heights_line.group(1))
+    except json.JSONDecodeError as error:
+        raise ParseError(f"object heights are not JSON: {error}") from None
+    objects = []
+    for number, line in enumerate(body.strip().splitlines(), 1):
+        for cell in _DESK_CELL_RE.finditer(line):
+            content = cell.group(3)
+            if content == EMPTY_TOKEN:
+                continue
+            found = list(_OBJECT_RE.finditer(content))
+            if not found or "".join(m.group(0) for m in found) != content:
+                raise ParseError("malformed desk cell", number, cell.group(0))
+            for m in found:
+                x, y = _cell_to_fine(int(cell[1]), int(cell[2]), int(m[1]), int(m[2]), number)
+                key = f"<|{m[3]}|><|{m[4]}|>"
+                if key not in heights:
+                    raise ParseError(f"no height given for {key}", number)
+                objects.append(_make_object(m[3], m[4], x, y, heights[key], number))
+    return Scene(tuple(objects), profile), instruction
+
+
+def _cell_to_fine(r: int, c: int, i: int, j: int, line: int) -> tuple[int, int]:
+    try:
+        return Cell(r, c, i, j).fine
+    except SceneError as error:
+        raise ParseError(str(error), line) from None
+
+
+def _make_object(color: str, shape: str, x: int, y: int, height: object, line: int) -> SceneObject:
+    try:
+        return SceneObject(color, shape, x, y, height)  # type: ignore[arg-type]
+    except SceneError as error:
+        raise ParseError(str(error), line) from None
+
+
+# ---------------------------------------------------------------------------------------------
+# Answers
+
+
+def encode_step(action: Action) -> str:
+    cell = action.cell
+    return (
+        f'["<|{cell.coarse_row}-{cell.coarse_col}|>", "<|local-{cell.local_row}-{cell.local_col}|>", '
+        f"{action.z}, {action.roll}, {action.pitch}, {action.yaw}, {action.gripper}]"
+    )
+
+
+def encode_answer(plan: Plan) -> str:
+    steps = "\n".join(f"Step {k}: {encode_step(a)}" for k, a in enumerate(plan.actions, 1))
+    return f"<think>\n{plan.reasoning}\n</think>\n\n{steps}"
+
+
+_STEP_RE = re.compile(r"step\s*(\d+)\s*:?\s*(.*)", re.IGNORECASE)
+_COARSE_FIELD = re.compile(r"""["']?\s*<\|(\d+)-(\d+)\|>\s*["']?""")
+_LOCAL_FIELD = re.compile(r"""["']?\s*<\|local-(\d+)-(\d+)\|>\s*["']?""")
+_INT_FIELD = re.compile(r"[+-]?\d+")
+_NUMERIC_FIELDS = (("Z", MAX_Z), ("Roll", MAX_ROTATION), ("Pitch", MAX_ROTATION), ("Yaw", MAX_ROTATION), ("Gripper", 1))
+
+
+def _parse_step(body: str, line: int) -> Action:
+    body = body.strip()
+    if not (body.startswith("[") and body.endswith("]")):
+        raise ParseError("a step must be a [...] list", line, body)
+    fields = [f.strip() for f in body[1:-1].split(",")]
+    if len(fields) != 7:
+        raise ParseError(f"a step has 7 fields (cell, local cell, Z, Roll, Pitch, Yaw, Gripper), got {len(fields)}", line, body)
+    coarse = _COARSE_FIELD.fullmatch(fields[0])
+    if coarse is None:
+        raise ParseError("field 1 must be a coarse cell token <|row-col|>", line, fields[0])
+    local = _LOCAL_FIELD.fullmatch(fields[1])
+    if local is None:
+        raise ParseError("field 2 must be a local cell token <|local-row-col|>", line, fields[1])
+    r, c, i, j = int(coarse[1]), int(coarse[2]), int(local[1]), int(local[2])
+    for name, value, size in (("coarse row", r, COARSE_SIZE), ("coarse column", c, COARSE_SIZE)):
+        if value >= size:
+            raise ParseError(f"{name} {value} out of range [0, {size - 1}]", line, fields[0])
+    for name, value in (("local row", i), ("local column", j)):
+        if value >= LOCAL_SIZE:
+            raise ParseError(f"{name} {value} out of range [0, {LOCAL_SIZE - 1}]", line, fields[1])
+    numbers = []
+    for (name, high), text in zip(_NUMERIC_FIELDS, fields[2:], strict=True):
+        if _INT_FIELD.fullmatch(text) is None:
+            raise ParseError(f"{name} must be an integer in [0, {high}]", line, text)
+        value = int(text)
+        if not 0 <= value <= high:
+            raise ParseError(f"{name} {value} out of range [0, {high}]", line, text)
+        numbers.append(value)
+    return Action(LOCAL_SIZE * r + i, LOCAL_SIZE * c + j, *numbers)
+
+
+def parse_answer(text: str, steps: int | None = STEP_COUNT) -> Plan:
+    """Answer text -> ``Plan``, or ``ParseError`` saying what is wrong and on which line.
+
+    Accepts the published format with any spacing; the ``<think>`` block is optional. ``steps`` is
+    the required number of steps (``None``: any number, at least one).
+    """
+    if not isinstance(text, str):
+        raise ParseError(f"an answer must be text, got {type(text).__name__}")
+    lines = text.splitlines()
+    reasoning = ""
+    start = 0
+    opening = next((n for n, line in enumerate(lines) if line.strip()), None)
+    if opening is not None and lines[opening].strip().startswith("<think>"):
+        closing = next((n for n in range(opening, len(lines)) if "</think>" in lines[n]), None)
+        if closing is None:
+            raise ParseError("<think> is never closed by </think>", opening + 1)
+        inner = "\n".join(lines[opening : closing + 1])
+        inner = inner[inner.index("<think>") + len("<think>") : inner.rindex("</think>")]
+        reasoning = inner.strip("\n")
+        tail = lines[closing][lines[closing].rindex("</think>") + len("</think>") :]
+        lines = [*([""] * closing), tail, *lines[closing + 1 :]]
+        start = closing
+    actions = []
+    for number in range(start, len(lines)):
+        line = lines[number].strip()
+        if not line:
+            continue
+        match = _STEP_RE.fullmatch(line)
+        if match is None:
+            raise ParseError("expected a line 'Step k: [...]'", number + 1, line)
+        if int(match[1]) != len(actions) + 1:
+            raise ParseError(f"expected step {len(actions) + 1}, got step {match[1]}", number + 1, line)
+        actions.append(_parse_step(match[2], number + 1))
+    if not actions:
+        raise ParseError("the answer has no steps")
+    if steps is not None and len(actions) != steps:
+        raise ParseError(f"the answer has {len(actions)} steps, expected {steps}")
+    return Plan(tuple(actions), reasoning)

@@ -1,0 +1,435 @@
+"""The tabletop world: grid geometry, colours and shapes, scenes, actions and scene sampling profiles.
+
+Table frame (seen from the robot, which stands at the ``x = 0`` edge facing the table):
+
+* ``x`` (0-99) runs away from the robot: small ``x`` is the *front* of the table, large ``x`` the *rear*.
+* ``y`` (0-99) runs from the robot's *right* (small ``y``) to its *left* (large ``y``), so that
+  (x, y, z-up) is right-handed.
+* The fine grid is 100 x 100 units of ``UNIT_METRES`` (5 mm), i.e. a 0.5 m x 0.5 m table.
+  The coarse grid splits it into 25 x 25 cells of 4 x 4 fine units:
+  ``coarse_row = x // 4``, ``coarse_col = y // 4``, ``local_row = x % 4``, ``local_col = y % 4``.
+* Heights and ``Z`` are in the same units, measured up from the table top.
+
+This module knows nothing of text or physics.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+from dataclasses import dataclass, field
+from typing import Any
+
+from alphaspace.errors import ActionError, ConstraintError, SceneError
+
+GRID_SIZE = 100
+COARSE_SIZE = 25
+LOCAL_SIZE = 4
+UNIT_METRES = 0.005
+MIN_HEIGHT, MAX_HEIGHT = 1, 30
+MAX_Z = 100
+MAX_ROTATION = 120  # rotation bins, 3 degrees each: degrees = bin * 3 - 180
+DEFAULT_ORIENTATION = (0, 60, 90)  # roll, pitch, yaw bins: a top-down grasp in EB-Manipulation's convention
+OPEN, CLOSED = 1, 0
+
+# The paper's 19 colours, with the RGB the renderers use.
+COLORS: dict[str, tuple[int, int, int]] = {
+    "red": (230, 25, 25),
+    "maroon": (128, 0, 0),
+    "lime": (0, 255, 0),
+    "green": (0, 128, 0),
+    "blue": (0, 0, 255),
+    "navy": (0, 0, 128),
+    "yellow": (255, 225, 25),
+    "cyan": (0, 255, 255),
+    "magenta": (255, 0, 255),
+    "silver": (192, 192, 192),
+    "gray": (128, 128, 128),
+    "olive": (128, 128, 0),
+    "purple": (128, 0, 128),
+    "teal": (0, 128, 128),
+    "azure": (0, 127, 255),
+    "violet": (143, 0, 255),
+    "rose": (255, 0, 127),
+    "black": (20, 20, 20),
+    "white": (245, 245, 245),
+}
+CONTAINER = "container"
+GRASPABLE_SHAPES = ("cube", "cylinder", "triangular prism", "star", "moon")
+SHAPES = (*GRASPABLE_SHAPES, CONTAINER)
+
+
+@dataclass(frozen=True)
+class ShapeGeometry:
+    """Physical size of a shape in fine units. ``width`` is the widest extent across the gripper's
+    closing axis; ``radius`` bounds the footprint (the circle used for spacing rules)."""
+
+    width: float
+    radius: float
+
+
+# Footprints shared with the simulator (1 unit = 5 mm). Every graspable object is at most 4 cm wide,
+# half the Panda's 8 cm opening; a container is an 8 cm open box with 5 mm walls and floor.
+SHAPE_GEOMETRY: dict[str, ShapeGeometry] = {
+    "cube": ShapeGeometry(width=6.0, radius=4.25),  # 3 cm side
+    "cylinder": ShapeGeometry(width=6.0, radius=3.0),  # 3 cm diameter
+    "triangular prism": ShapeGeometry(width=7.0, radius=4.05),  # 3.5 cm equilateral side
+    "star": ShapeGeometry(width=8.0, radius=4.0),  # 5-point star, 2 cm outer radius
+    "moon": ShapeGeometry(width=8.0, radius=4.0),  # crescent, 2 cm outer radius
+    CONTAINER: ShapeGeometry(width=16.0, radius=11.32),  # 8 cm square box
+}
+CONTAINER_WALL = 1.0  # 5 mm walls
+CONTAINER_FLOOR = 1  # the floor's top, in units above the table
+GRIPPER_OPENING = 16.0  # open Panda fingers: 8 cm between the pads
+FINGER_REACH = 11.0  # open fingers' outer faces reach 5.5 cm either side of the grasp centre
+
+
+# ---------------------------------------------------------------------------------------------
+# Grid geometry
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A fine cell in (coarse, local) form."""
+
+    coarse_row: int
+    coarse_col: int
+    local_row: int
+    local_col: int
+
+    def __post_init__(self) -> None:
+        for name, value, size in (
+            ("coarse_row", self.coarse_row, COARSE_SIZE),
+            ("coarse_col", self.coarse_col, COARSE_SIZE),
+            ("local_row", self.local_row, LOCAL_SIZE),
+            ("local_col", self.local_col, LOCAL_SIZE),
+        ):
+            _check_int(name, value, 0, size - 1, SceneError)
+
+    @property
+    def fine(self) -> tuple[int, int]:
+        return (
+            self.coarse_row * LOCAL_SIZE + self.local_row,
+            self.coarse_col * LOCAL_SIZE + self.local_col,
+        )
+
+
+def fine_to_cell(x: int, y: int) -> Cell:
+    """Fine (x, y) -> (coarse, local) cell; lossless, inverse of ``Cell.fine``."""
+    _check_int("x", x, 0, GRID_SIZE - 1, SceneError)
+    _check_int("y", y, 0, GRID_SIZE - 1, SceneError)
+    return Cell(x // LOCAL_SIZE, y // LOCAL_SIZE, x % LOCAL_SIZE, y % LOCAL_SIZE)
+
+
+def _check_int(name: str, value: object, low: int, high: int, error: type[Exception]) -> None:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise error(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+    if not low <= value <= high:
+        raise error(f"{name} must be in [{low}, {high}], got {value}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Scenes
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    color: str
+    shape: str
+    x: int
+    y: int
+    height: int
+
+    def __post_init__(self) -> None:
+        if self.color not in COLORS:
+            raise SceneError(f"unknown colour {self.color!r}; allowed: {', '.join(COLORS)}")
+        if self.shape not in SHAPES:
+            raise SceneError(f"unknown shape {self.shape!r}; allowed: {', '.join(SHAPES)}")
+        _check_int("x", self.x, 0, GRID_SIZE - 1, SceneError)
+        _check_int("y", self.y, 0, GRID_SIZE - 1, SceneError)
+        _check_int(f"height of the {self.name}", self.height, MIN_HEIGHT, MAX_HEIGHT, SceneError)
+
+    @property
+    def name(self) -> str:
+        return f"{self.color} {self.shape}"
+
+    @property
+    def key(self) -> str:
+        """The published dataset's object key, e.g. ``red-cube``."""
+        return f"{self.color}-{self.shape}"
+
+    @property
+    def cell(self) -> Cell:
+        return fine_to_cell(self.x, self.y)
+
+    @property
+    def is_container(self) -> bool:
+        return self.shape == CONTAINER
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"color": self.color, "shape": self.shape, "x": self.x, "y": self.y, "height": self.height}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The objects on the table and the name of the profile that sampled them."""
+
+    objects: tuple[SceneObject, ...]
+    profile: str = "default"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "objects", tuple(self.objects))
+        if not self.objects:
+            raise SceneError("a scene needs at least one object")
+        seen: set[tuple[str, str]] = set()
+        for obj in self.objects:
+            if not isinstance(obj, SceneObject):
+                raise SceneError(f"scene objects must be SceneObject, got {type(obj).__name__}")
+            if (obj.color, obj.shape) in seen:
+                raise SceneError(f"two objects are both the {obj.name}; colour + shape must be unique")
+            seen.add((obj.color, obj.shape))
+
+    def find(self, color: str, shape: str) -> int:
+        for index, obj in enumerate(self.objects):
+            if obj.color == color and obj.shape == shape:
+                return index
+        raise SceneError(f"the scene has no {color} {shape}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"profile": self.profile, "objects": [obj.to_dict() for obj in self.objects]}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), separators=(",", ":"))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Scene:
+        if not isinstance(data, dict) or not isinstance(data.get("objects"), list):
+            raise SceneError("a scene must be a mapping with an 'objects' list")
+        objects = []
+        for index, item in enumerate(data["objects"]):
+            if not isinstance(item, dict):
+                raise SceneError(f"object {index} must be a mapping, got {item!r}")
+            missing = {"color", "shape", "x", "y", "height"} - item.keys()
+            if missing:
+                raise SceneError(f"object {index} lacks {', '.join(sorted(missing))}")
+            objects.append(SceneObject(item["color"], item["shape"], item["x"], item["y"], item["height"]))
+        return cls(tuple(objects), str(data.get("profile", "default")))
+
+    @classmethod
+    def from_json(cls, text: str) -> Scene:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise SceneError(f"scene JSON does not parse: {error}") from None
+        return cls.from_dict(data)
+
+
+# ---------------------------------------------------------------------------------------------
+# Actions and plans
+
+
+@dataclass(frozen=True)
+class Action:
+    """One 7-D discrete action in fine-grid form.
+
+    ``z`` is the gripper-tip height above the table (0-100 units); ``roll``, ``pitch``, ``yaw`` are
+    bins of 3 degrees (0-120, degrees = bin * 3 - 180); ``gripper`` is 0 (closed) or 1 (open).
+    """
+
+    x: int
+    y: int
+    z: int
+    roll: int
+    pitch: int
+    yaw: int
+    gripper: int
+
+    def __post_init__(self) -> None:
+        _check_int("x", self.x, 0, GRID_SIZE - 1, ActionError)
+        _check_int("y", self.y, 0, GRID_SIZE - 1, ActionError)
+        _check_int("Z", self.z, 0, MAX_Z, ActionError)
+        for name in ("roll", "pitch", "yaw"):
+            _check_int(name, getattr(self, name), 0, MAX_ROTATION, ActionError)
+        _check_int("gripper", self.gripper, 0, 1, ActionError)
+
+    @property
+    def cell(self) -> Cell:
+        return fine_to_cell(self.x, self.y)
+
+    @classmethod
+    def from_cell(cls, cell: Cell, z: int, roll: int, pitch: int, yaw: int, gripper: int) -> Action:
+        x, y = cell.fine
+        return cls(x, y, z, roll, pitch, yaw, gripper)
+
+    def to_list(self) -> list[int]:
+        return [self.x, self.y, self.z, self.roll, self.pitch, self.yaw, self.gripper]
+
+    @classmethod
+    def from_list(cls, values: list[int] | tuple[int, ...]) -> Action:
+        if len(values) != 7:
+            raise ActionError(f"an action has 7 values (x, y, z, roll, pitch, yaw, gripper), got {len(values)}")
+        return cls(*values)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A sequence of actions, with the reasoning that produced it (empty when there is none)."""
+
+    actions: tuple[Action, ...]
+    reasoning: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "actions", tuple(self.actions))
+
+    def to_lists(self) -> list[list[int]]:
+        return [action.to_list() for action in self.actions]
+
+
+# ---------------------------------------------------------------------------------------------
+# Sampling profiles
+
+
+@dataclass(frozen=True)
+class SceneProfile:
+    """The constraints a scene is sampled under.
+
+    ``paper`` is the paper's: centres at least 4 units apart, heights uniform in 1-30.
+    ``default`` adds what a real parallel gripper needs: the open fingers fit between neighbours,
+    footprints stay on the table, and heights suit a Panda's 5 cm fingers (see ``README``).
+    """
+
+    name: str
+    min_objects: int = 4
+    max_objects: int = 7
+    object_heights: tuple[int, int] = (MIN_HEIGHT, MAX_HEIGHT)
+    container_heights: tuple[int, int] = (MIN_HEIGHT, MAX_HEIGHT)
+    min_center_distance: float = 4.0
+    gripper_clearance: bool = False
+    margin: float = 1.0
+    _distances: dict[tuple[str, str], float] = field(default_factory=dict, compare=False, repr=False)
+
+    def height_range(self, shape: str) -> tuple[int, int]:
+        return self.container_heights if shape == CONTAINER else self.object_heights
+
+    def required_distance(self, shape_a: str, shape_b: str) -> float:
+        """Least centre-to-centre distance between two objects of these shapes."""
+        key = (shape_a, shape_b)
+        cached = self._distances.get(key)
+        if cached is not None:
+            return cached
+        distance = self.min_center_distance
+        if self.gripper_clearance:
+            # Either object may be grasped: its open fingers need room clear of the other footprint.
+            a, b = SHAPE_GEOMETRY[shape_a], SHAPE_GEOMETRY[shape_b]
+            reach_a = a.radius if shape_a == CONTAINER else FINGER_REACH
+            reach_b = b.radius if shape_b == CONTAINER else FINGER_REACH
+            distance = max(distance, max(reach_a + b.radius, reach_b + a.radius) + self.margin)
+        self._distances[key] = distance
+        return distance
+
+    def position_range(self, shape: str) -> tuple[int, int]:
+        """Allowed fine x (and y) for an object's centre: the whole grid, or the footprint on the table."""
+        if not self.gripper_clearance:
+            return 0, GRID_SIZE - 1
+        edge = math.ceil(SHAPE_GEOMETRY[shape].radius)
+        return edge, GRID_SIZE - 1 - edge
+
+    def violations(self, scene: Scene) -> list[str]:
+        """Every way ``scene`` breaks this profile, as short messages (empty when it complies)."""
+        problems = []
+        count = len(scene.objects)
+        if not self.min_objects <= count <= self.max_objects:
+            problems.append(f"object-count: {count} objects, allowed [{self.min_objects}, {self.max_objects}]")
+        for obj in scene.objects:
+            low, high = self.height_range(obj.shape)
+            if not low <= obj.height <= high:
+                problems.append(f"height: the {obj.name} is {obj.height} tall, allowed [{low}, {high}]")
+            low, high = self.position_range(obj.shape)
+            if not (low <= obj.x <= high and low <= obj.y <= high):
+                problems.append(f"edge: the {obj.name} at [{obj.x}, {obj.y}] must lie in [{low}, {high}]")
+        for i, a in enumerate(scene.objects):
+            for b in scene.objects[i + 1 :]:
+                need = self.required_distance(a.shape, b.shape)
+                gap = math.hypot(a.x - b.x, a.y - b.y)
+                if gap < need:
+                    problems.append(f"spacing: the {a.name} and the {b.name} are {gap:.1f} apart, need {need:.1f}")
+        return problems
+
+    def is_free(self, scene: Scene, x: int, y: int, shape: str, ignore: int | None = None) -> bool:
+        """Whether an object of ``shape`` could stand at (x, y) beside every object but ``ignore``."""
+        low, high = self.position_range(shape)
+        if not (low <= x <= high and low <= y <= high):
+            return False
+        for index, obj in enumerate(scene.objects):
+            if index == ignore:
+                continue
+            need = self.required_distance(shape, obj.shape)
+            if (obj.x - x) ** 2 + (obj.y - y) ** 2 < need * need:
+                return False
+        return True
+
+
+PROFILES: dict[str, SceneProfile] = {
+    "paper": SceneProfile("paper"),
+    "default": SceneProfile(
+        "default",
+        object_heights=(3, MAX_HEIGHT),  # the fingers need 1 cm of object to hold
+        container_heights=(4, 10),  # 2-5 cm deep: the hand must reach the floor
+        gripper_clearance=True,
+    ),
+}
+
+
+def get_profile(name: str) -> SceneProfile:
+    try:
+        return PROFILES[name]
+    except KeyError:
+        raise SceneError(f"unknown profile {name!r}; allowed: {', '.join(PROFILES)}") from None
+
+
+def place_objects(
+    rng: random.Random,
+    identities: list[tuple[str, str, int]],
+    profile: SceneProfile,
+    attempts: int = 60,
+    tries_per_object: int = 300,
+) -> Scene:
+    """Scatter objects given as (colour, shape, height) uniformly over the table under ``profile``.
+
+    The objects keep their order in the returned scene. Raises ``ConstraintError`` when they do not fit.
+    """
+    area = GRID_SIZE * GRID_SIZE
+    needed = sum(math.pi * (profile.required_distance(s, s) / 2) ** 2 for _, s, _ in identities)
+    if needed > 0.9 * area:
+        raise ConstraintError(
+            f"{len(identities)} objects need about {needed:.0f} square units at profile {profile.name!r}'s "
+            f"spacing; the table has {area}"
+        )
+    # Big footprints first: they are the hardest to fit.
+    order = sorted(range(len(identities)), key=lambda i: -profile.required_distance(identities[i][1], CONTAINER))
+    for _ in range(attempts):
+        placed: list[tuple[int, int, str]] = []
+        positions: dict[int, tuple[int, int]] = {}
+        for index in order:
+            shape = identities[index][1]
+            low, high = profile.position_range(shape)
+            for _ in range(tries_per_object):
+                x, y = rng.randint(low, high), rng.randint(low, high)
+                if all(
+                    (x - px) ** 2 + (y - py) ** 2 >= profile.required_distance(shape, ps) ** 2 for px, py, ps in placed
+                ):
+                    placed.append((x, y, shape))
+                    positions[index] = (x, y)
+                    break
+            else:
+                break
+        if len(positions) == len(identities):
+            objects = tuple(
+                SceneObject(color, shape, positions[i][0], positions[i][1], height)
+                for i, (color, shape, height) in enumerate(identities)
+            )
+            return Scene(objects, profile.name)
+    raise ConstraintError(
+        f"could not place {len(identities)} objects under profile {profile.name!r} after {attempts} attempts"
+    )
