@@ -18,6 +18,7 @@ from alphaspace.errors import ParseError, SceneError
 from alphaspace.world import (
     COARSE_SIZE,
     COLORS,
+    GRID_SIZE,
     LOCAL_SIZE,
     MAX_ROTATION,
     MAX_Z,
@@ -52,33 +53,33 @@ DESK_SYSTEM = (
 )
 COMPACT_SYSTEM = "Objects as cell, local cell, colour, shape, height. Answer with <think></think> and 7 steps."
 
+# Lookup tables by fine coordinate: encoding a desk is the generator's hot loop.
 _CELL_PREFIX = [[f"<|{r}-{c}|>" for c in range(COARSE_SIZE)] for r in range(COARSE_SIZE)]
-_EMPTY_ROWS = ["".join(f"{prefix}{EMPTY_TOKEN}" for prefix in row) for row in _CELL_PREFIX]
+_EMPTY_CELLS = [[f"{prefix}{EMPTY_TOKEN}" for prefix in row] for row in _CELL_PREFIX]
+_EMPTY_ROWS = ["".join(row) for row in _EMPTY_CELLS]
+_COARSE_OF = [[_CELL_PREFIX[x // LOCAL_SIZE][y // LOCAL_SIZE] for y in range(GRID_SIZE)] for x in range(GRID_SIZE)]
+_LOCAL_OF = [[f"<|local-{x % LOCAL_SIZE}-{y % LOCAL_SIZE}|>" for y in range(GRID_SIZE)] for x in range(GRID_SIZE)]
 
 
 def _object_tokens(obj: SceneObject) -> str:
-    cell = obj.cell
-    return f"<|local-{cell.local_row}-{cell.local_col}|><|{obj.color}|><|{obj.shape}|>"
+    return f"{_LOCAL_OF[obj.x][obj.y]}<|{obj.color}|><|{obj.shape}|>"
 
 
 def encode_desk(scene: Scene, instruction: str) -> str:
-    occupied: dict[tuple[int, int], list[SceneObject]] = {}
+    occupied: dict[int, list[str]] = {}
     for obj in scene.objects:
-        occupied.setdefault((obj.x // LOCAL_SIZE, obj.y // LOCAL_SIZE), []).append(obj)
+        r, c = obj.x // LOCAL_SIZE, obj.y // LOCAL_SIZE
+        cells = occupied.setdefault(r, list(_EMPTY_CELLS[r]))
+        cells[c] = (cells[c] if cells[c] != _EMPTY_CELLS[r][c] else _CELL_PREFIX[r][c]) + _object_tokens(obj)
     rows = list(_EMPTY_ROWS)
-    for r in {row for row, _ in occupied}:
-        rows[r] = "".join(
-            prefix + ("".join(_object_tokens(o) for o in occupied[(r, c)]) if (r, c) in occupied else EMPTY_TOKEN)
-            for c, prefix in enumerate(_CELL_PREFIX[r])
-        )
+    for r, cells in occupied.items():
+        rows[r] = "".join(cells)
     heights = json.dumps({f"<|{o.color}|><|{o.shape}|>": o.height for o in scene.objects})
     return f"{DESK_SYSTEM}\nObject heights: {heights}\nTask: {instruction}\n<desk>\n" + "\n".join(rows) + "\n</desk>"
 
 
 def encode_compact(scene: Scene, instruction: str) -> str:
-    lines = [
-        f"{_CELL_PREFIX[o.x // LOCAL_SIZE][o.y // LOCAL_SIZE]}{_object_tokens(o)} {o.height}" for o in scene.objects
-    ]
+    lines = [f"{_COARSE_OF[o.x][o.y]}{_object_tokens(o)} {o.height}" for o in scene.objects]
     return f"{COMPACT_SYSTEM}\n<scene>\n" + "\n".join(lines) + f"\n</scene>\nTask: {instruction}"
 
 
@@ -167,9 +168,9 @@ def _make_object(color: str, shape: str, x: int, y: int, height: object, line: i
 
 
 def encode_step(action: Action) -> str:
-    cell = action.cell
+    x, y = action.x, action.y
     return (
-        f'["<|{cell.coarse_row}-{cell.coarse_col}|>", "<|local-{cell.local_row}-{cell.local_col}|>", '
+        f'["{_COARSE_OF[x][y]}", "{_LOCAL_OF[x][y]}", '
         f"{action.z}, {action.roll}, {action.pitch}, {action.yaw}, {action.gripper}]"
     )
 

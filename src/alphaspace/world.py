@@ -123,6 +123,8 @@ def fine_to_cell(x: int, y: int) -> Cell:
 
 
 def _check_int(name: str, value: object, low: int, high: int, error: type[Exception]) -> None:
+    if type(value) is int and low <= value <= high:
+        return
     if isinstance(value, bool) or not isinstance(value, int):
         raise error(f"{name} must be an integer in [{low}, {high}], got {value!r}")
     if not low <= value <= high:
@@ -229,6 +231,17 @@ class Scene:
 # Actions and plans
 
 
+_ACTION_RANGES = (
+    ("x", GRID_SIZE - 1),
+    ("y", GRID_SIZE - 1),
+    ("z", MAX_Z),
+    ("roll", MAX_ROTATION),
+    ("pitch", MAX_ROTATION),
+    ("yaw", MAX_ROTATION),
+    ("gripper", 1),
+)
+
+
 @dataclass(frozen=True)
 class Action:
     """One 7-D discrete action in fine-grid form.
@@ -246,12 +259,8 @@ class Action:
     gripper: int
 
     def __post_init__(self) -> None:
-        _check_int("x", self.x, 0, GRID_SIZE - 1, ActionError)
-        _check_int("y", self.y, 0, GRID_SIZE - 1, ActionError)
-        _check_int("Z", self.z, 0, MAX_Z, ActionError)
-        for name in ("roll", "pitch", "yaw"):
-            _check_int(name, getattr(self, name), 0, MAX_ROTATION, ActionError)
-        _check_int("gripper", self.gripper, 0, 1, ActionError)
+        for name, high in _ACTION_RANGES:
+            _check_int(name, getattr(self, name), 0, high, ActionError)
 
     @property
     def cell(self) -> Cell:
