@@ -1,0 +1,1 @@
+"""Training: tokenizers (offline and extended), model presets, SFT on TRL, checkpoints."""

@@ -1,0 +1,84 @@
+"""Tokenizers: an offline one built from the corpus for CPU work, and any Hugging Face tokenizer
+extended with the semantic vocabulary.
+
+The semantic tokens are *normal* added tokens (never special ones), so decoding with
+``skip_special_tokens=True`` keeps them. Both kinds get a chat template whose assistant span is
+wrapped in ``{% generation %}`` so that assistant-only loss works, the end token included.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from tokenizers import Regex, Tokenizer, decoders, models, pre_tokenizers, trainers
+from transformers import PreTrainedTokenizerFast
+
+from alphaspace.errors import AlphaSpaceError
+from alphaspace.tokens import SEMANTIC_TOKENS
+
+USER_TOKEN = "<|user|>"
+ASSISTANT_TOKEN = "<|assistant|>"
+END_TOKEN = "<|end|>"
+PAD_TOKEN = "<|pad|>"
+UNKNOWN_TOKEN = "<|unk|>"
+OFFLINE_SPECIAL_TOKENS = [PAD_TOKEN, END_TOKEN, USER_TOKEN, ASSISTANT_TOKEN, UNKNOWN_TOKEN]
+# Whole numbers are single tokens: coordinates, heights and the sums in the reasoning then cost one
+# token each, and a small model adds numbers instead of digit strings.
+NUMBER_TOKENS = [str(n) for n in range(121)]
+
+# The offline tokenizer's template: one user turn, one assistant turn ended by END_TOKEN.
+OFFLINE_CHAT_TEMPLATE = (
+    "{%- for message in messages -%}"
+    "{%- if message['role'] == 'assistant' -%}"
+    "<|assistant|>{% generation %}{{ message['content'] }}<|end|>{% endgeneration %}"
+    "{%- else -%}"
+    "<|user|>{{ message['content'] }}"
+    "{%- endif -%}"
+    "{%- endfor -%}"
+    "{%- if add_generation_prompt -%}<|assistant|>{%- endif -%}"
+)
+
+
+class TokenizerError(AlphaSpaceError, ValueError):
+    """A tokenizer or checkpoint that cannot serve the semantic vocabulary."""
+
+
+def build_offline_tokenizer(texts: Iterable[str], vocab_size: int = 1024) -> PreTrainedTokenizerFast:
+    """A byte-level BPE tokenizer trained on ``texts``, with the semantic vocabulary, whole numbers
+    0-120 as added tokens and a chat template that marks the assistant span.
+
+    Text is not split at spaces, so the corpus' fixed phrases ("Tallest other object: the") become a
+    few tokens each; digits runs are cut out so that numbers never merge with words.
+    ``vocab_size`` counts the BPE part (the byte alphabet and merges); the added tokens come on top.
+    """
+    minimum = 256 + len(OFFLINE_SPECIAL_TOKENS)
+    if vocab_size < minimum:
+        raise TokenizerError(f"vocab_size must be at least {minimum} (the byte alphabet), got {vocab_size}")
+    tokenizer = Tokenizer(models.BPE(unk_token=None))
+    tokenizer.pre_tokenizer = pre_tokenizers.Sequence(
+        [
+            pre_tokenizers.Split(Regex(r"\d+"), behavior="isolated"),
+            pre_tokenizers.ByteLevel(add_prefix_space=False, use_regex=False),
+        ]
+    )
+    tokenizer.decoder = decoders.ByteLevel()
+    # The semantic and number tokens are added before training so the BPE never spends merges on them.
+    tokenizer.add_special_tokens(OFFLINE_SPECIAL_TOKENS)
+    tokenizer.add_tokens([*SEMANTIC_TOKENS, *NUMBER_TOKENS])
+    trainer = trainers.BpeTrainer(
+        vocab_size=vocab_size,
+        min_frequency=2,
+        show_progress=False,
+        initial_alphabet=pre_tokenizers.ByteLevel.alphabet(),
+        special_tokens=OFFLINE_SPECIAL_TOKENS,
+    )
+    tokenizer.train_from_iterator(texts, trainer=trainer)
+    wrapped = PreTrainedTokenizerFast(
+        tokenizer_object=tokenizer,
+        pad_token=PAD_TOKEN,
+        eos_token=END_TOKEN,
+        unk_token=None,
+        model_max_length=4096,
+    )
+    wrapped.chat_template = OFFLINE_CHAT_TEMPLATE
+    return wrapped
