@@ -68,11 +68,12 @@ def add_validate(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("path", type=Path, help="our dataset folder, or a published-format JSON/JSONL/Parquet file")
     parser.add_argument("--limit", type=int, default=None, help="check at most this many rows")
     parser.add_argument("--show", type=int, default=5, help="examples to print per violation kind")
+    parser.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
 
     def run(args: argparse.Namespace) -> int:
         from alphaspace.validate import validate_path
 
-        report = validate_path(args.path, limit=args.limit)
+        report = validate_path(args.path, limit=args.limit, workers=args.workers or None)
         print(report.describe(examples=args.show))
         return 0 if report.ok else 1
 

@@ -408,12 +408,16 @@ def place_objects(
 
     The objects keep their order in the returned scene. Raises ``ConstraintError`` when they do not fit.
     """
-    area = GRID_SIZE * GRID_SIZE
+    # Discs of diameter ``required_distance`` around the centres cannot cover more than the densest
+    # packing (0.907) of the square the centres may use, widened by one diameter.
+    low, high = profile.position_range(CONTAINER if any(s == CONTAINER for _, s, _ in identities) else "cube")
+    widest = max(profile.required_distance(s, s) for _, s, _ in identities)
+    area = round(0.907 * (high - low + widest) ** 2)
     needed = sum(math.pi * (profile.required_distance(s, s) / 2) ** 2 for _, s, _ in identities)
-    if needed > 0.9 * area:
+    if needed > area:
         raise ConstraintError(
             f"{len(identities)} objects need about {needed:.0f} square units at profile {profile.name!r}'s "
-            f"spacing; the table has {area}"
+            f"spacing; the table has about {area}"
         )
     # Big footprints first: they are the hardest to fit.
     order = sorted(range(len(identities)), key=lambda i: -profile.required_distance(identities[i][1], CONTAINER))

@@ -1,0 +1,32 @@
+from alphaspace.cli import main
+
+
+def test_generate_then_validate(tmp_path, capsys):
+    out = tmp_path / "ds"
+    code = main(
+        [
+            "generate",
+            "--out",
+            str(out),
+            "--samples",
+            "60",
+            "--mix",
+            "place=1,stack=1,move=1",
+            "--encoding",
+            "compact",
+            "--workers",
+            "1",
+        ]
+    )
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "wrote 60 samples" in printed and "place 20" in printed
+    assert main(["validate", str(out)]) == 0
+    assert "no violations" in capsys.readouterr().out
+
+
+def test_errors_are_reported_not_raised(tmp_path, capsys):
+    assert main(["validate", str(tmp_path / "nothing")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["generate", "--out", str(tmp_path / "x"), "--samples", "0"]) == 2
+    assert "--samples must be at least 1" in capsys.readouterr().err

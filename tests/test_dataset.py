@@ -1,0 +1,123 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from alphaspace import dataset
+from alphaspace.dataset import GenerateConfig, generate, load, make_sample, read_info, task_counts
+from alphaspace.errors import DatasetError
+
+
+def _rows(path: Path) -> list[dict]:
+    rows = []
+    for file in sorted((path / "data").glob("*.parquet")):
+        rows.extend(pq.read_table(file).to_pylist())
+    return rows
+
+
+def test_same_seed_same_rows_for_any_worker_count(tmp_path):
+    config = GenerateConfig(samples=240, shard_size=50, encoding="compact", seed=11)
+    one = generate(config, tmp_path / "one", workers=1, progress=False)
+    two = generate(config, tmp_path / "two", workers=2, progress=False)
+    files_one = sorted(p.name for p in (tmp_path / "one" / "data").iterdir())
+    assert files_one == sorted(p.name for p in (tmp_path / "two" / "data").iterdir())
+    assert _rows(tmp_path / "one") == _rows(tmp_path / "two")
+    assert one.stats.to_dict() == two.stats.to_dict()
+    other = generate(
+        GenerateConfig(samples=240, shard_size=50, encoding="compact", seed=12), tmp_path / "three", progress=False
+    )
+    assert _rows(tmp_path / "three") != _rows(tmp_path / "one")
+    assert other.stats.samples == 240
+
+
+def test_mix_counts_are_exact():
+    assert task_counts(260_000, dataset.PAPER_MIX) == dataset.PAPER_MIX
+    assert task_counts(13, dataset.PAPER_MIX) == {"place": 5, "stack": 6, "move": 2}
+    assert sum(task_counts(1001, {"place": 1, "stack": 1, "move": 1}).values()) == 1001
+
+
+def test_columns_card_and_splits(tmp_path):
+    config = GenerateConfig(samples=300, shard_size=100, seed=3, validation_fraction=0.1, test_fraction=0.1)
+    summary = generate(config, tmp_path / "ds", progress=False)
+    assert "300 samples" in summary.describe()
+    rows = _rows(tmp_path / "ds")
+    assert len(rows) == 300
+    row = rows[0]
+    for column in ("Source_Obj", "Target_Obj", "Thinking", "Object", "instruction", "solution", "Conversation"):
+        assert column in row
+    assert [m["role"] for m in row["Conversation"]] == ["user", "assistant"]
+    assert "<desk>" in row["Conversation"][0]["content"]
+    assert len(row["solution"]) == 7 and all(len(step) == 7 for step in row["solution"])
+    assert {r["task_kind"] for r in rows} == {"place", "stack", "move"}
+    info = read_info(tmp_path / "ds")
+    assert info["config"]["encoding"] == "desk" and info["stats"]["samples"] == 300
+    assert sum(info["stats"]["splits"].values()) == 300 and info["stats"]["splits"]["validation"] > 10
+    card = (tmp_path / "ds" / "README.md").read_text()
+    assert "path: data/train-*.parquet" in card and "## Task mix" in card and "## Heights" in card
+    splits = load(tmp_path / "ds")
+    assert set(splits) == {"train", "validation", "test"}
+    assert sum(len(s) for s in splits.values()) == 300
+    scenes = {split: {r["scene"] for r in splits[split]} for split in splits}
+    assert not scenes["train"] & scenes["test"] and not scenes["train"] & scenes["validation"]
+    move = next(r for r in rows if r["task_kind"] == "move")
+    assert json.loads(move["Target_Obj"]) == json.loads(move["task"])["target_cell"]
+
+
+def test_sample_depends_only_on_seed_and_index():
+    config = GenerateConfig(seed=5)
+    assert make_sample(config, 17, "place") == make_sample(config, 17, "place")
+    assert make_sample(config, 17, "place")["seed"] != make_sample(config, 18, "place")["seed"]
+
+
+def test_refuses_to_overwrite_and_bad_config(tmp_path):
+    config = GenerateConfig(samples=10, shard_size=10)
+    generate(config, tmp_path / "ds", progress=False)
+    with pytest.raises(DatasetError, match="already exists; pass --overwrite"):
+        generate(config, tmp_path / "ds", progress=False)
+    generate(GenerateConfig(samples=12, shard_size=10), tmp_path / "ds", overwrite=True, progress=False)
+    assert read_info(tmp_path / "ds")["stats"]["samples"] == 12
+    for bad, message in [
+        (GenerateConfig(mix={"throw": 1}), "--mix needs"),
+        (GenerateConfig(unique_fraction=2), r"--unique-fraction must be in \[0, 1\], got 2"),
+        (GenerateConfig(encoding="json"), "--encoding must be one of desk, compact"),
+        (GenerateConfig(samples=0), "--samples must be at least 1"),
+    ]:
+        with pytest.raises(DatasetError, match=message):
+            bad.check()
+    with pytest.raises(DatasetError, match="not a complete alphaspace dataset"):
+        read_info(tmp_path)
+
+
+def test_interrupted_run_leaves_no_dataset(tmp_path):
+    out = tmp_path / "big"
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "alphaspace.cli",
+            "generate",
+            "--out",
+            str(out),
+            "--samples",
+            "200000",
+            "--workers",
+            "1",
+        ],
+        stderr=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 60
+    while not any(tmp_path.glob(".big.partial-*/data/*.parquet")) and time.time() < deadline:
+        time.sleep(0.2)
+    process.send_signal(signal.SIGINT)
+    process.wait(timeout=60)
+    assert process.returncode != 0
+    assert not out.exists()
+    assert not list(tmp_path.glob(".big.partial-*"))  # cleaned up on the way out
+    os.kill(os.getpid(), 0)

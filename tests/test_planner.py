@@ -1,0 +1,89 @@
+import random
+
+from alphaspace.planner import (
+    CLEARANCE,
+    grasp_height,
+    plan,
+    plan_violations,
+    published_plan,
+)
+from alphaspace.tasks import Task
+from alphaspace.world import Action, Plan, Scene, SceneObject
+
+
+def test_oracle_plans_break_no_rule(episodes):
+    for scene, task in episodes:
+        result = plan(scene, task)
+        assert len(result.actions) == 7
+        assert plan_violations(scene, task, result) == []
+        assert [a.gripper for a in result.actions] == [1, 1, 0, 0, 0, 0, 1]
+        assert all((a.roll, a.pitch, a.yaw) == (0, 60, 90) for a in result.actions)
+
+
+def _scene():
+    return Scene(
+        (
+            SceneObject("red", "cube", 20, 20, 8),
+            SceneObject("blue", "cylinder", 60, 60, 12),
+            SceneObject("green", "star", 80, 20, 25),
+            SceneObject("navy", "container", 30, 75, 6),
+        )
+    )
+
+
+def test_heights_are_computed_from_the_scene():
+    scene = _scene()
+    result = plan(scene, Task("stack", 0, 1))
+    grasp = grasp_height(8)
+    assert grasp == 3
+    safe = grasp + 25 + CLEARANCE  # the green star is the tallest other object
+    assert [a.z for a in result.actions] == [safe, grasp, grasp, safe, safe, 12 + grasp + 1, 12 + grasp + 1]
+    assert result.actions[4].x == 60 and result.actions[4].y == 60
+    # the reasoning states the values it used, in both coordinate forms
+    for text in ("[20, 20]", "<|5-5|>", "<|local-0-0|>", "height 8", "green star, height 25", f"= {safe}"):
+        assert text in result.reasoning
+    place = plan(scene, Task("place", 0, 3))
+    assert place.actions[5].z == 1 + grasp + 1  # container floor + grasp + gap
+    move = plan(scene, Task("move", 0, target_cell=(50, 30)))
+    assert (move.actions[6].x, move.actions[6].y, move.actions[6].z) == (50, 30, grasp + 1)
+
+
+def test_grasp_height_reaches_short_objects():
+    assert [grasp_height(h) for h in (1, 2, 3, 6, 7, 30)] == [0, 1, 1, 1, 2, 25]
+
+
+def test_violations_catch_bad_plans():
+    scene = _scene()
+    task = Task("stack", 0, 1)
+    good = plan(scene, task).actions
+
+    def with_step(index, **changes):
+        values = good[index].to_list()
+        for name, value in changes.items():
+            values[["x", "y", "z", "roll", "pitch", "yaw", "gripper"].index(name)] = value
+        steps = list(good)
+        steps[index] = Action.from_list(values)
+        return Plan(tuple(steps))
+
+    def kinds(p):
+        return {kind for kind, _ in plan_violations(scene, task, p)}
+
+    assert kinds(with_step(2, gripper=1)) == {"gripper-sequence"}
+    assert "transport-height" in kinds(with_step(4, z=20))
+    assert "wrong-destination" in kinds(with_step(5, x=61))
+    low_release = (Action(60, 60, 13, 0, 60, 90, 0), Action(60, 60, 13, 0, 60, 90, 1))  # bottom 10 < top 12
+    assert kinds(Plan(good[:5] + low_release)) == {"release-too-low"}
+    assert kinds(Plan(good[:6])) == {"steps"}
+
+
+def test_published_rules_reproduce_their_known_defect():
+    scene = _scene()
+    rng = random.Random(0)
+    found = set()
+    for _ in range(50):
+        found |= {
+            kind
+            for kind, _ in plan_violations(scene, Task("stack", 0, 2), published_plan(scene, Task("stack", 0, 2), rng))
+        }
+    # grasping at the table and carrying the cube below the 25-tall star's top
+    assert {"grasp-height", "transport-height", "transport-below-release"} <= found

@@ -1,0 +1,160 @@
+import random
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from alphaspace import tokens
+from alphaspace.errors import ParseError
+from alphaspace.planner import plan
+from alphaspace.tasks import sample_episode
+from alphaspace.world import COLORS, SHAPES, Action, Plan, Scene, SceneObject, get_profile
+
+actions = st.builds(
+    Action,
+    st.integers(0, 99),
+    st.integers(0, 99),
+    st.integers(0, 100),
+    st.integers(0, 120),
+    st.integers(0, 120),
+    st.integers(0, 120),
+    st.integers(0, 1),
+)
+reasoning = st.text(
+    st.characters(blacklist_categories=("Cs",), blacklist_characters="<>\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"),
+    max_size=80,
+)
+
+
+@given(st.lists(actions, min_size=7, max_size=7), reasoning)
+def test_plan_text_plan(steps, thought):
+    original = Plan(tuple(steps), thought.strip("\n"))
+    assert tokens.parse_answer(tokens.encode_answer(original)) == original
+
+
+@st.composite
+def scenes(draw):
+    count = draw(st.integers(1, 10))
+    keys = draw(
+        st.lists(
+            st.tuples(st.sampled_from(list(COLORS)), st.sampled_from(SHAPES)),
+            min_size=count,
+            max_size=count,
+            unique=True,
+        )
+    )
+    objects = tuple(
+        SceneObject(color, shape, draw(st.integers(0, 99)), draw(st.integers(0, 99)), draw(st.integers(1, 30)))
+        for color, shape in keys
+    )
+    return Scene(objects, draw(st.sampled_from(["paper", "default"])))
+
+
+@given(scenes(), st.sampled_from(["Stack the red cube on top of the blue star", "Move the moon to [3, 4]"]))
+def test_scene_compact_prompt_scene(scene, instruction):
+    decoded, text = tokens.decode_compact(tokens.encode_compact(scene, instruction), scene.profile)
+    assert decoded == scene and text == instruction
+
+
+@settings(max_examples=30)
+@given(scenes())
+def test_scene_desk_prompt_scene(scene):
+    decoded, _ = tokens.decode_desk(tokens.encode_desk(scene, "x"), scene.profile)
+    assert sorted(decoded.objects, key=repr) == sorted(scene.objects, key=repr)
+
+
+def test_desk_is_the_published_layout():
+    scene = Scene((SceneObject("silver", "cube", 49, 13, 3), SceneObject("red", "triangular prism", 0, 99, 7)))
+    prompt = tokens.encode_desk(scene, "Stack the silver cube on top of the red triangular prism")
+    assert 'Object heights: {"<|silver|><|cube|>": 3, "<|red|><|triangular prism|>": 7}' in prompt
+    desk = prompt[prompt.index("<desk>\n") + 7 : prompt.index("\n</desk>")].split("\n")
+    assert len(desk) == 25
+    assert all(line.count("<|") - line.count("<|local") - line.count("<|empty") >= 25 for line in desk)
+    assert desk[0].endswith("<|0-24|><|local-0-3|><|red|><|triangular prism|>")
+    assert "<|12-3|><|local-1-1|><|silver|><|cube|><|12-4|><|empty|>" in desk[12]
+    assert desk[1] == "".join(f"<|1-{c}|><|empty|>" for c in range(25))
+
+
+def test_compact_is_short(episodes):
+    for scene, task in episodes:
+        desk = tokens.encode_desk(scene, task.instruction)
+        compact = tokens.encode_compact(scene, task.instruction)
+        assert tokens.decode_compact(compact, scene.profile)[0] == scene
+        # one token per semantic token, word or mark: compact stays under 15% of the desk
+        from alphaspace.dataset import rough_token_count
+
+        assert rough_token_count(compact) <= 0.15 * rough_token_count(desk)
+
+
+def test_answer_format():
+    rng = random.Random(0)
+    scene, task = sample_episode(rng, "place", get_profile("default"))
+    text = tokens.encode_answer(plan(scene, task))
+    assert text.startswith("<think>\n") and '\n</think>\n\nStep 1: ["<|' in text
+    assert text.count("\nStep ") == 7
+
+
+PUBLISHED = """<think>
+Locate the cube.
+</think>
+
+Step 1: ["<|12-3|>", "<|local-1-1|>", 25, 0, 60, 90, 1]
+Step 2:["<|12-3|>","<|local-1-1|>",0,0,60,90,1]
+  Step 3 : [ '<|12-3|>' , '<|local-1-1|>' , 0 , 0 , 60 , 90 , 0 ]
+Step 4: ["<|12-3|>", "<|local-1-1|>", 25, 0, 60, 90, 0]
+Step 5: ["<|2-20|>", "<|local-3-0|>", 25, 0, 60, 90, 0]
+Step 6: ["<|2-20|>", "<|local-3-0|>", 8, 0, 60, 90, 0]
+Step 7: ["<|2-20|>", "<|local-3-0|>", 8, 0, 60, 90, 1]
+"""
+
+
+def test_parser_accepts_published_spacing():
+    parsed = tokens.parse_answer(PUBLISHED)
+    assert parsed.reasoning == "Locate the cube."
+    assert parsed.actions[0].to_list() == [49, 13, 25, 0, 60, 90, 1]
+    assert parsed.actions[4].to_list() == [11, 80, 25, 0, 60, 90, 0]
+    assert tokens.parse_answer(PUBLISHED.split("</think>")[1]).actions == parsed.actions
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (PUBLISHED.replace("<|12-3|>", "<|25-3|>", 1), r"line 5: coarse row 25 out of range \[0, 24\]"),
+        (PUBLISHED.replace("<|local-1-1|>", "<|local-1-4|>", 1), r"line 5: local column 4 out of range \[0, 3\]"),
+        (PUBLISHED.replace("25, 0, 60, 90, 1]", "101, 0, 60, 90, 1]", 1), r"Z 101 out of range \[0, 100\]"),
+        (PUBLISHED.replace("25, 0, 60, 90, 1]", "25, 0, 60, 121, 1]", 1), r"Yaw 121 out of range \[0, 120\]"),
+        (PUBLISHED.replace("90, 1]", "90, 2]", 1), r"Gripper 2 out of range \[0, 1\]"),
+        (PUBLISHED.replace("25, 0, 60", "2.5, 0, 60", 1), "Z must be an integer"),
+        (PUBLISHED.replace("Step 2:", "Step 3:"), "line 6: expected step 2, got step 3"),
+        (PUBLISHED.replace(", 60, 90, 1]\nStep 2", ", 60, 1]\nStep 2", 1), "a step has 7 fields"),
+        (PUBLISHED.replace("Step 7", "Stop 7"), "line 11: expected a line 'Step k: \\[...\\]'"),
+        (PUBLISHED.replace("</think>", ""), "<think> is never closed"),
+        ("\n".join(PUBLISHED.splitlines()[:-1]), "the answer has 6 steps, expected 7"),
+        ("<think>\nhmm\n</think>", "the answer has no steps"),
+        (PUBLISHED.replace('"<|12-3|>"', '"red cube"', 1), "field 1 must be a coarse cell token"),
+    ],
+)
+def test_parser_errors_say_what_and_where(text, message):
+    with pytest.raises(ParseError, match=message):
+        tokens.parse_answer(text)
+
+
+def test_parser_step_count_can_be_relaxed():
+    text = "\n".join(PUBLISHED.splitlines()[:-2])
+    assert len(tokens.parse_answer(text, steps=None).actions) == 5
+
+
+def test_vocabulary():
+    assert len(tokens.SEMANTIC_TOKENS) == len(set(tokens.SEMANTIC_TOKENS)) == 625 + 16 + 19 + 6 + 1 + 6
+    assert "<|triangular prism|>" in tokens.SEMANTIC_TOKENS and "<|24-24|>" in tokens.SEMANTIC_TOKENS
+
+
+def test_bad_prompts():
+    with pytest.raises(ParseError, match="lacks a <scene>"):
+        tokens.decode_compact("Task: hi")
+    with pytest.raises(ParseError, match="line 1: malformed scene line"):
+        tokens.decode_compact("<scene>\n<|1-1|><|local-0-0|><|pink|><|cube|> 3\n</scene>")
+    with pytest.raises(ParseError, match="height"):
+        tokens.decode_compact("<scene>\n<|1-1|><|local-0-0|><|red|><|cube|> 31\n</scene>")
+    with pytest.raises(ValueError, match="unknown encoding"):
+        tokens.encode_prompt(Scene((SceneObject("red", "cube", 1, 1, 1),)), "x", "json")

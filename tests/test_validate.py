@@ -1,0 +1,82 @@
+import json
+
+import pyarrow.parquet as pq
+import pytest
+
+from alphaspace.dataset import GenerateConfig, generate, kind_schedule, make_sample
+from alphaspace.errors import DatasetError
+from alphaspace.validate import check_row, validate_path, write_published
+
+
+def test_our_datasets_validate_clean(tmp_path):
+    for encoding in ("desk", "compact"):
+        generate(GenerateConfig(samples=150, shard_size=50, encoding=encoding), tmp_path / encoding, progress=False)
+        report = validate_path(tmp_path / encoding, workers=2)
+        assert report.ok and report.rows == 150, report.describe()
+
+
+def test_validate_finds_corruption(tmp_path):
+    generate(GenerateConfig(samples=60, shard_size=60, encoding="compact"), tmp_path / "ds", progress=False)
+    file = next((tmp_path / "ds" / "data").glob("train-*.parquet"))
+    table = pq.read_table(file)
+    rows = table.to_pylist()
+    rows[0]["solution"][4][2] = 2  # carry the object through everything
+    rows[1]["Conversation"][1]["content"] = "Step 1: nonsense"
+    scene = json.loads(rows[2]["scene"])
+    scene["objects"][1]["x"] = scene["objects"][0]["x"]
+    scene["objects"][1]["y"] = scene["objects"][0]["y"]
+    rows[2]["scene"] = json.dumps(scene)
+    rows[3]["scene"] = "{broken"
+    pq.write_table(table.from_pylist(rows, schema=table.schema), file)
+    report = validate_path(tmp_path / "ds", workers=1)
+    assert not report.ok
+    assert report.violations["solution-mismatch"] == 1
+    assert report.violations["parse"] == 1
+    assert report.violations["spacing"] >= 1 and report.violations["prompt-mismatch"] >= 1
+    assert report.violations["malformed-row"] == 1
+    assert report.rows == 60
+    text = report.describe()
+    assert "parse: 1 rows" in text and "line 1: a step must be a [...] list" in text
+
+
+def test_published_rules_break_physics(tmp_path):
+    config = GenerateConfig(samples=400, profile="paper", heights="published", seed=2)
+    rows = [make_sample(config, i, kind) for i, kind in enumerate(kind_schedule(config))]
+    write_published(rows, tmp_path / "published.jsonl")
+    report = validate_path(tmp_path / "published.jsonl")
+    assert report.rows == 400
+    share = report.violations["transport-below-release"] / report.rows
+    assert 0.1 < share < 0.35  # the published data carries about a fifth of its objects too low
+    assert report.violations["grasp-height"] > 300  # grasping at Z 0 presses the fingers on the table
+    assert "solution-mismatch" not in report.violations
+    ours = GenerateConfig(samples=100, profile="paper", seed=2)
+    oracle_rows = [make_sample(ours, i, kind) for i, kind in enumerate(kind_schedule(ours))]
+    write_published(oracle_rows, tmp_path / "oracle.json.jsonl")
+    assert validate_path(tmp_path / "oracle.json.jsonl").rows_breaking_physics == 0
+
+
+def test_published_formats_and_bad_rows(tmp_path):
+    config = GenerateConfig(samples=5, profile="paper")
+    rows = [make_sample(config, i, kind) for i, kind in enumerate(kind_schedule(config))]
+    columns = ("Source_Obj", "Target_Obj", "Thinking", "Object", "instruction", "solution")
+    published = [{c: row[c] for c in columns} for row in rows]
+    bad = dict(published[0], Object=json.dumps([{"pink-cube": [1, 2, 3]}]))
+    out_of_range = dict(published[1], solution=[[0, 0, 200, 0, 60, 90, 1]] * 7)
+    (tmp_path / "rows.json").write_text(json.dumps([*published, bad, out_of_range]))
+    report = validate_path(tmp_path / "rows.json")
+    assert report.rows == 7
+    assert report.violations["malformed-row"] == 1 and "unknown colour 'pink'" in report.examples["malformed-row"][0]
+    assert report.violations["out-of-range"] == 1
+    (tmp_path / "rows.jsonl").write_text(json.dumps(published[0]) + "\n{not json\n")
+    report = validate_path(tmp_path / "rows.jsonl")
+    assert report.rows == 2 and report.violations["malformed-row"] == 1
+    with pytest.raises(DatasetError, match="does not exist"):
+        validate_path(tmp_path / "missing")
+    with pytest.raises(DatasetError, match="expected a dataset folder"):
+        (tmp_path / "x.csv").write_text("")
+        validate_path(tmp_path / "x.csv")
+
+
+def test_check_row_on_a_good_row():
+    row = make_sample(GenerateConfig(), 0, "stack")
+    assert check_row(row) == []
