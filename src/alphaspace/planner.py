@@ -18,7 +18,17 @@ from __future__ import annotations
 import random
 
 from alphaspace.tasks import Task
-from alphaspace.world import CLOSED, CONTAINER_FLOOR, DEFAULT_ORIENTATION, MAX_Z, OPEN, Action, Plan, Scene, fine_to_cell
+from alphaspace.world import (
+    CLOSED,
+    CONTAINER_FLOOR,
+    DEFAULT_ORIENTATION,
+    MAX_Z,
+    OPEN,
+    Action,
+    Plan,
+    Scene,
+    fine_to_cell,
+)
 
 GRASP_DEPTH = 5
 CLEARANCE = 3
@@ -97,10 +107,12 @@ def plan(scene: Scene, task: Task) -> Plan:
         f"held, the {source.shape} hangs {grasp_z} below the fingertips."
     )
     lines.append(f"- Safe Z = grasp {grasp_z} + tallest {tallest.height} + clearance {CLEARANCE} = {safe_z}.")
-    where = {"stack": f"the target's top at {rest}", "place": f"the container floor at {rest}", "move": "the table at 0"}
-    lines.append(
-        f"- Release Z = {where[task.kind]} + grasp {grasp_z} + gap {RELEASE_GAP} = {release_z}."
-    )
+    where = {
+        "stack": f"the target's top at {rest}",
+        "place": f"the container floor at {rest}",
+        "move": "the table at 0",
+    }
+    lines.append(f"- Release Z = {where[task.kind]} + grasp {grasp_z} + gap {RELEASE_GAP} = {release_z}.")
     lines.append(
         f"Plan: open above the source at Z {safe_z}, lower to {grasp_z}, close, lift to {safe_z}, "
         f"carry to [{dest_x}, {dest_y}], lower to {release_z}, open."
@@ -179,26 +191,42 @@ def plan_violations(scene: Scene, task: Task, plan: Plan) -> list[tuple[str, str
     lowest_grasp = min(1, source.height - 1)
     if not lowest_grasp <= grasp_z <= source.height - 1 or actions[1].z != grasp_z:
         problems.append(
-            ("grasp-height", f"grasp Z {grasp_z} must be in [{lowest_grasp}, {source.height - 1}] for height {source.height}")
+            (
+                "grasp-height",
+                f"grasp Z {grasp_z} must be in [{lowest_grasp}, {source.height - 1}] for height {source.height}",
+            )
         )
     tallest = max((o.height for i, o in enumerate(scene.objects) if i != task.source), default=0)
     carried_bottom = min(actions[3].z, actions[4].z) - grasp_z
     if carried_bottom <= tallest:
         problems.append(
-            ("transport-height", f"the carried object's bottom at {carried_bottom} does not clear the tallest object {tallest}")
+            (
+                "transport-height",
+                f"the carried object's bottom at {carried_bottom} does not clear the tallest object {tallest}",
+            )
         )
     if min(actions[3].z, actions[4].z) <= actions[5].z:
         problems.append(
-            ("transport-below-release", f"transport Z {min(actions[3].z, actions[4].z)} is not above release Z {actions[5].z}")
+            (
+                "transport-below-release",
+                f"transport Z {min(actions[3].z, actions[4].z)} is not above release Z {actions[5].z}",
+            )
         )
     rest = rest_height(scene, task)
     release_bottom = actions[5].z - grasp_z
     if actions[6].z != actions[5].z:
-        problems.append(("release-too-high", f"the gripper opens at Z {actions[6].z}, not at the release Z {actions[5].z}"))
+        problems.append(
+            ("release-too-high", f"the gripper opens at Z {actions[6].z}, not at the release Z {actions[5].z}")
+        )
     if release_bottom < rest:
-        problems.append(("release-too-low", f"released with its bottom at {release_bottom}, below its resting height {rest}"))
+        problems.append(
+            ("release-too-low", f"released with its bottom at {release_bottom}, below its resting height {rest}")
+        )
     elif release_bottom > rest + MAX_DROP:
         problems.append(
-            ("release-too-high", f"released with its bottom at {release_bottom}, over {MAX_DROP} above its resting height {rest}")
+            (
+                "release-too-high",
+                f"released with its bottom at {release_bottom}, over {MAX_DROP} above its resting height {rest}",
+            )
         )
     return problems

@@ -101,7 +101,9 @@ class Task:
         if not isinstance(data, dict) or "kind" not in data or "source" not in data:
             raise TaskError("a task must be a mapping with at least 'kind' and 'source'")
         cell = data.get("target_cell")
-        return cls(data["kind"], data["source"], data.get("target"), tuple(cell) if cell else None, data.get("instruction", ""))
+        return cls(
+            data["kind"], data["source"], data.get("target"), tuple(cell) if cell else None, data.get("instruction", "")
+        )
 
 
 def object_name(scene: Scene, index: int, shape_only: bool = False) -> str:
@@ -228,6 +230,8 @@ def _free_cell(rng: random.Random, scene: Scene, source: int, profile: SceneProf
     low, high = profile.position_range(obj.shape)
     for _ in range(400):
         x, y = rng.randint(low, high), rng.randint(low, high)
-        if (x - obj.x) ** 2 + (y - obj.y) ** 2 >= MIN_MOVE_DISTANCE**2 and profile.is_free(scene, x, y, obj.shape, source):
+        if (x - obj.x) ** 2 + (y - obj.y) ** 2 >= MIN_MOVE_DISTANCE**2 and profile.is_free(
+            scene, x, y, obj.shape, source
+        ):
             return x, y
     return None

@@ -94,7 +94,9 @@ def encode_prompt(scene: Scene, instruction: str, encoding: str = "compact") -> 
 _COLOR_ALT = "|".join(COLORS)
 _SHAPE_ALT = "|".join(sorted(SHAPES, key=len, reverse=True))
 _OBJECT_RE = re.compile(rf"<\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|>")
-_COMPACT_LINE_RE = re.compile(rf"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|>\s+(\d+)")
+_COMPACT_LINE_RE = re.compile(
+    rf"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|>\s+(\d+)"
+)
 _DESK_CELL_RE = re.compile(r"<\|(\d+)-(\d+)\|>((?:(?!<\|\d+-\d+\|>).)*)")
 
 
@@ -193,7 +195,9 @@ def _parse_step(body: str, line: int) -> Action:
         raise ParseError("a step must be a [...] list", line, body)
     fields = [f.strip() for f in body[1:-1].split(",")]
     if len(fields) != 7:
-        raise ParseError(f"a step has 7 fields (cell, local cell, Z, Roll, Pitch, Yaw, Gripper), got {len(fields)}", line, body)
+        raise ParseError(
+            f"a step has 7 fields (cell, local cell, Z, Roll, Pitch, Yaw, Gripper), got {len(fields)}", line, body
+        )
     coarse = _COARSE_FIELD.fullmatch(fields[0])
     if coarse is None:
         raise ParseError("field 1 must be a coarse cell token <|row-col|>", line, fields[0])
