@@ -80,7 +80,23 @@ def add_validate(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
-COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [add_generate, add_validate]
+def add_demo(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("demo", help="the main job on this CPU: generate, validate and draw a small dataset")
+    parser.add_argument("--out", type=Path, default=Path("demo-output"), help="run folder (default: demo-output)")
+    parser.add_argument("--samples", type=int, default=5_000)
+    parser.add_argument("--encoding", choices=("desk", "compact"), default="compact")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
+
+    def run(args: argparse.Namespace) -> int:
+        from alphaspace.demo import run_demo
+
+        return run_demo(args.out, args.samples, args.encoding, args.seed, args.workers or None)
+
+    parser.set_defaults(run=run)
+
+
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [add_generate, add_validate, add_demo]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,130 @@
+"""Top-down pictures of scenes (matplotlib, no physics): footprints to scale, labelled with colour,
+shape and height, the robot at the front edge, and the task's source and target marked."""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+from matplotlib import patches
+
+from alphaspace.tasks import Task
+from alphaspace.world import COLORS, CONTAINER_WALL, GRID_SIZE, LOCAL_SIZE, SHAPE_GEOMETRY, Scene, SceneObject
+
+
+def _star(cx: float, cy: float, outer: float) -> list[tuple[float, float]]:
+    points = []
+    for k in range(10):
+        radius = outer if k % 2 == 0 else outer * 0.45
+        angle = math.pi / 2 + k * math.pi / 5
+        points.append((cx + radius * math.cos(angle), cy + radius * math.sin(angle)))
+    return points
+
+
+def _crescent(cx: float, cy: float, outer: float, offset: float = 0.5) -> list[tuple[float, float]]:
+    """The outer disc minus the same disc shifted by ``offset * outer`` to the right."""
+    d = offset * outer
+    a0 = math.atan2(math.sqrt(outer**2 - d**2 / 4), d / 2)
+    b0 = math.pi - a0
+    steps = 24
+    arc = [a0 + (2 * math.pi - 2 * a0) * k / steps for k in range(steps + 1)]
+    inner = [2 * math.pi - b0 - (2 * math.pi - 2 * b0) * k / steps for k in range(steps + 1)]
+    return [(cx + outer * math.cos(a), cy + outer * math.sin(a)) for a in arc] + [
+        (cx + d + outer * math.cos(b), cy + outer * math.sin(b)) for b in inner
+    ]
+
+
+def _patches(obj: SceneObject, u: float, v: float) -> list[patches.Patch]:
+    """Patches for ``obj`` centred at plot coordinates (u, v) = (y, x)."""
+    rgb = tuple(c / 255 for c in COLORS[obj.color])
+    edge = "black" if obj.color != "black" else "gray"
+    geometry = SHAPE_GEOMETRY[obj.shape]
+    half = geometry.width / 2
+    style = {"facecolor": rgb, "edgecolor": edge, "linewidth": 1.0}
+    if obj.shape == "cube":
+        return [patches.Rectangle((u - half, v - half), 2 * half, 2 * half, **style)]
+    if obj.shape == "cylinder":
+        return [patches.Circle((u, v), half, **style)]
+    if obj.shape == "triangular prism":
+        r = geometry.radius
+        corners = [(u + r * math.cos(a), v + r * math.sin(a)) for a in (math.pi / 2, 7 * math.pi / 6, 11 * math.pi / 6)]
+        return [patches.Polygon(corners, closed=True, **style)]
+    if obj.shape == "star":
+        return [patches.Polygon(_star(u, v, geometry.radius), closed=True, **style)]
+    if obj.shape == "moon":
+        return [patches.Polygon(_crescent(u, v, geometry.radius), closed=True, **style)]
+    outer = patches.Rectangle((u - half, v - half), 2 * half, 2 * half, **style)
+    inner_half = half - CONTAINER_WALL
+    inner = patches.Rectangle(
+        (u - inner_half, v - inner_half),
+        2 * inner_half,
+        2 * inner_half,
+        facecolor="white",
+        edgecolor=edge,
+        linewidth=0.5,
+    )
+    return [outer, inner]
+
+
+def draw_scene(ax: plt.Axes, scene: Scene, task: Task | None = None, title: str = "") -> None:
+    """Draw ``scene`` from above with the robot at the bottom: up is +x (rear), left is +y (robot's left)."""
+    ax.set_xlim(GRID_SIZE, -1)  # y grows to the robot's left, i.e. leftwards in the picture
+    ax.set_ylim(-8, GRID_SIZE)
+    ax.set_aspect("equal")
+    ax.add_patch(patches.Rectangle((-0.5, -0.5), GRID_SIZE, GRID_SIZE, facecolor="#f3ead9", edgecolor="#8a7356"))
+    for k in range(0, GRID_SIZE + 1, LOCAL_SIZE * 5):
+        ax.axhline(k - 0.5, color="#d8ccb5", linewidth=0.4, zorder=0.5)
+        ax.axvline(k - 0.5, color="#d8ccb5", linewidth=0.4, zorder=0.5)
+    ax.add_patch(patches.Rectangle((GRID_SIZE / 2 - 6, -8), 12, 5, facecolor="#555555"))
+    ax.text(GRID_SIZE / 2, -9.5, "robot", ha="center", va="top", fontsize=7)
+    for index, obj in enumerate(scene.objects):
+        for patch in _patches(obj, obj.y, obj.x):
+            ax.add_patch(patch)
+        role = ""
+        if task is not None and index == task.source:
+            role = " (source)"
+        elif task is not None and index == task.target:
+            role = " (target)"
+        below = SHAPE_GEOMETRY[obj.shape].width / 2 + 1
+        ax.text(
+            obj.y,
+            obj.x - below,
+            f"{obj.name}{role}\nh={obj.height} [{obj.x},{obj.y}]",
+            ha="center",
+            va="top",
+            fontsize=5.5,
+        )
+    if task is not None and task.target_cell is not None:
+        tx, ty = task.target_cell
+        ax.plot([ty], [tx], marker="x", color="red", markersize=9, markeredgewidth=2)
+        ax.text(ty, tx + 3, f"target [{tx},{ty}]", ha="center", fontsize=6, color="red")
+    ax.set_xticks(range(0, GRID_SIZE + 1, 20))
+    ax.set_yticks(range(0, GRID_SIZE + 1, 20))
+    ax.set_xlabel("y (robot's right → left)", fontsize=7)
+    ax.set_ylabel("x (front → rear)", fontsize=7)
+    ax.tick_params(labelsize=6)
+    ax.set_title(title, fontsize=7, wrap=True)
+
+
+def save_scenes(episodes: Sequence[tuple[Scene, Task | None]], path: Path, columns: int = 3) -> Path:
+    """Write a PNG grid of top-down scene pictures, titled with each task's instruction (atomically)."""
+    rows = math.ceil(len(episodes) / columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 4.4 * rows), squeeze=False)
+    for ax in axes.flat[len(episodes) :]:
+        ax.axis("off")
+    for ax, (scene, task) in zip(axes.flat, episodes, strict=False):
+        draw_scene(ax, scene, task, task.instruction if task else "")
+    figure.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.name}.partial.png")
+    figure.savefig(temporary, dpi=130)
+    plt.close(figure)
+    os.replace(temporary, path)
+    return path
