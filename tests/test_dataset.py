@@ -121,3 +121,20 @@ def test_interrupted_run_leaves_no_dataset(tmp_path):
     assert not out.exists()
     assert not list(tmp_path.glob(".big.partial-*"))  # cleaned up on the way out
     os.kill(os.getpid(), 0)
+
+
+def test_push_to_hub_uploads_the_folder(tmp_path, monkeypatch):
+    import huggingface_hub
+
+    calls = []
+
+    class FakeApi:
+        def upload_folder(self, **kwargs):
+            calls.append(kwargs)
+
+    monkeypatch.setattr(huggingface_hub, "HfApi", FakeApi)
+    generate(GenerateConfig(samples=5, shard_size=5), tmp_path / "ds", progress=False)
+    dataset.push_to_hub(tmp_path / "ds", "someone/alphaspace")
+    assert calls == [{"repo_id": "someone/alphaspace", "folder_path": str(tmp_path / "ds"), "repo_type": "dataset"}]
+    with pytest.raises(DatasetError):
+        dataset.push_to_hub(tmp_path, "someone/alphaspace")

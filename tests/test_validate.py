@@ -80,3 +80,14 @@ def test_published_formats_and_bad_rows(tmp_path):
 def test_check_row_on_a_good_row():
     row = make_sample(GenerateConfig(), 0, "stack")
     assert check_row(row) == []
+
+
+def test_published_parquet(tmp_path):
+    import pyarrow as pa
+
+    config = GenerateConfig(samples=20, profile="paper", heights="published")
+    rows = [make_sample(config, i, kind) for i, kind in enumerate(kind_schedule(config))]
+    columns = ("Source_Obj", "Target_Obj", "Thinking", "Object", "instruction", "solution")
+    pq.write_table(pa.Table.from_pylist([{c: r[c] for c in columns} for r in rows]), tmp_path / "published.parquet")
+    report = validate_path(tmp_path / "published.parquet", limit=15)
+    assert report.rows == 15 and report.rows_breaking_physics == 15

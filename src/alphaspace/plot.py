@@ -7,6 +7,7 @@ import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -46,7 +47,7 @@ def _patches(obj: SceneObject, u: float, v: float) -> list[patches.Patch]:
     edge = "black" if obj.color != "black" else "gray"
     geometry = SHAPE_GEOMETRY[obj.shape]
     half = geometry.width / 2
-    style = {"facecolor": rgb, "edgecolor": edge, "linewidth": 1.0}
+    style: dict[str, Any] = {"facecolor": rgb, "edgecolor": edge, "linewidth": 1.0}
     if obj.shape == "cube":
         return [patches.Rectangle((u - half, v - half), 2 * half, 2 * half, **style)]
     if obj.shape == "cylinder":

@@ -244,7 +244,7 @@ def parse_answer(text: str, steps: int | None = STEP_COUNT) -> Plan:
         tail = lines[closing][lines[closing].rindex("</think>") + len("</think>") :]
         lines = [*([""] * closing), tail, *lines[closing + 1 :]]
         start = closing
-    actions = []
+    actions: list[Action] = []
     for number in range(start, len(lines)):
         line = lines[number].strip()
         if not line:
