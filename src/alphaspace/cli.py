@@ -35,7 +35,7 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--unique-fraction", type=float, default=0.2, help="share of uniqueness-variant scenes")
     parser.add_argument("--encoding", choices=("desk", "compact"), default="desk")
-    parser.add_argument("--profile", choices=("paper", "default"), default="default")
+    parser.add_argument("--profile", choices=("paper", "default", "hard"), default="default")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
     parser.add_argument("--shard-size", type=int, default=10_000, help="samples per shard")

@@ -217,7 +217,7 @@ def sample_episode(
         if kind != "move":
             task = Task(kind, source, order.index(1))
         else:
-            cell = _free_cell(rng, scene, source, profile)
+            cell = free_cell(rng, scene, source, profile)
             if cell is None:
                 continue
             task = Task(kind, source, target_cell=cell)
@@ -225,10 +225,13 @@ def sample_episode(
     raise ConstraintError(f"no free target cell found for a move under profile {profile.name!r}")
 
 
-def _free_cell(rng: random.Random, scene: Scene, source: int, profile: SceneProfile) -> tuple[int, int] | None:
+def free_cell(
+    rng: random.Random, scene: Scene, source: int, profile: SceneProfile, tries: int = 400
+) -> tuple[int, int] | None:
+    """A random cell where the source could stand, away from where it is; ``None`` if none is found."""
     obj = scene.objects[source]
     low, high = profile.position_range(obj.shape)
-    for _ in range(400):
+    for _ in range(tries):
         x, y = rng.randint(low, high), rng.randint(low, high)
         if (x - obj.x) ** 2 + (y - obj.y) ** 2 >= MIN_MOVE_DISTANCE**2 and profile.is_free(
             scene, x, y, obj.shape, source

@@ -18,7 +18,7 @@ from __future__ import annotations
 import json
 import math
 import random
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from alphaspace.errors import ActionError, ConstraintError, SceneError
@@ -259,8 +259,14 @@ class Action:
     gripper: int
 
     def __post_init__(self) -> None:
-        for name, high in _ACTION_RANGES:
-            _check_int(name, getattr(self, name), 0, high, ActionError)
+        values = (self.x, self.y, self.z, self.roll, self.pitch, self.yaw, self.gripper)
+        # Fast path first: actions are built in the generator's hot loop.
+        in_range = 0 <= self.x < GRID_SIZE and 0 <= self.y < GRID_SIZE and 0 <= self.z <= MAX_Z
+        rotations = 0 <= self.roll <= MAX_ROTATION and 0 <= self.pitch <= MAX_ROTATION and 0 <= self.yaw <= MAX_ROTATION
+        if all(type(v) is int for v in values) and in_range and rotations and 0 <= self.gripper <= 1:
+            return
+        for (name, high), value in zip(_ACTION_RANGES, values, strict=True):
+            _check_int(name, value, 0, high, ActionError)
 
     @property
     def cell(self) -> Cell:
@@ -388,6 +394,8 @@ PROFILES: dict[str, SceneProfile] = {
         gripper_clearance=True,
     ),
 }
+# Crowded scenes for evaluation: the default profile's physical rules with 8-10 objects.
+PROFILES["hard"] = replace(PROFILES["default"], name="hard", min_objects=8, max_objects=10)
 
 
 def get_profile(name: str) -> SceneProfile:
@@ -421,17 +429,21 @@ def place_objects(
         )
     # Big footprints first: they are the hardest to fit.
     order = sorted(range(len(identities)), key=lambda i: -profile.required_distance(identities[i][1], CONTAINER))
+    shapes = {shape for _, shape, _ in identities}
+    squared = {(a, b): profile.required_distance(a, b) ** 2 for a in shapes for b in shapes}
+    ranges = {shape: profile.position_range(shape) for shape in shapes}
+    draw = rng.random
     for _ in range(attempts):
         placed: list[tuple[int, int, str]] = []
         positions: dict[int, tuple[int, int]] = {}
         for index in order:
             shape = identities[index][1]
-            low, high = profile.position_range(shape)
+            low, high = ranges[shape]
+            span = high - low + 1
             for _ in range(tries_per_object):
-                x, y = rng.randint(low, high), rng.randint(low, high)
-                if all(
-                    (x - px) ** 2 + (y - py) ** 2 >= profile.required_distance(shape, ps) ** 2 for px, py, ps in placed
-                ):
+                # uniform integers from random() directly: several times faster than randint
+                x, y = low + int(draw() * span), low + int(draw() * span)
+                if all((x - px) ** 2 + (y - py) ** 2 >= squared[shape, ps] for px, py, ps in placed):
                     placed.append((x, y, shape))
                     positions[index] = (x, y)
                     break

@@ -1,0 +1,1 @@
+"""Evaluation: fixed suites, the runner, reports and plots."""

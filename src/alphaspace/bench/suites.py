@@ -1,0 +1,221 @@
+"""Fixed evaluation suites: small, versioned JSONL files of (scene, task) episodes kept in the repo.
+
+Every line is ``{"suite", "version", "episode", "seed", "scene", "task"}``. Suite seeds have the top
+bit of a 64-bit integer set; dataset sample seeds are 63-bit (``dataset.sample_seed``), so no suite
+episode ever shares a seed with a training sample.
+
+* ``eb-subset-24``: 12 place and 12 stack episodes, the size and mix of the paper's evaluation
+  (our own suite, not EB-Manipulation).
+* ``standard-900``: 300 each of place, stack and move on the ``default`` profile.
+* ``hard``: 8-10 objects drawn from few colours and shapes, tall objects, objects at the table's edge,
+  containers as close to their neighbours as the gripper allows.
+* ``unique``: the uniqueness variant (no two objects share a shape, containers aside).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from alphaspace.dataset import _splitmix64
+from alphaspace.errors import AlphaSpaceError, ConstraintError, DatasetError
+from alphaspace.tasks import Task, free_cell, phrase, sample_episode
+from alphaspace.world import (
+    COLORS,
+    CONTAINER,
+    GRASPABLE_SHAPES,
+    MAX_HEIGHT,
+    Scene,
+    SceneObject,
+    SceneProfile,
+    get_profile,
+)
+
+VERSION = 1
+SUITE_BIT = 1 << 63
+SUITES: dict[str, dict[str, int]] = {
+    "eb-subset-24": {"place": 12, "stack": 12},
+    "standard-900": {"place": 300, "stack": 300, "move": 300},
+    "hard": {"place": 50, "stack": 50, "move": 50},
+    "unique": {"place": 50, "stack": 50, "move": 50},
+}
+HARD_PROFILE = get_profile("hard")
+
+
+@dataclass(frozen=True)
+class Episode:
+    suite: str
+    episode: int
+    seed: int
+    scene: Scene
+    task: Task
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "suite": self.suite,
+            "version": VERSION,
+            "episode": self.episode,
+            "seed": self.seed,
+            "scene": self.scene.to_dict(),
+            "task": self.task.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Episode:
+        scene = Scene.from_dict(data["scene"])
+        task = Task.from_dict(data["task"])
+        task.check(scene)
+        return cls(str(data["suite"]), int(data["episode"]), int(data["seed"]), scene, task)
+
+
+def suite_seed(name: str, index: int) -> int:
+    digest = int.from_bytes(name.encode()[:8].ljust(8, b"\0"), "big") ^ len(name)
+    return SUITE_BIT | (_splitmix64(_splitmix64(digest) ^ index) >> 1)
+
+
+def _hard_scene(rng: random.Random, kind: str) -> tuple[Scene, Task]:
+    """A crowded scene: few colours and shapes, tall objects, one object at the edge, a container hemmed in."""
+    profile = HARD_PROFILE
+    for _ in range(200):
+        colors = rng.sample(list(COLORS), 3)
+        shapes = rng.sample(list(GRASPABLE_SHAPES), 2)
+        count = rng.randint(profile.min_objects, profile.max_objects)
+        pairs = [(c, s) for c in colors for s in [*shapes, CONTAINER]]
+        rng.shuffle(pairs)
+        source_pair = next(p for p in pairs if p[1] != CONTAINER)
+        if kind == "place":
+            target_pair = next(p for p in pairs if p[1] == CONTAINER)
+        elif kind == "stack":
+            target_pair = next(p for p in pairs if p[1] != CONTAINER and p != source_pair)
+        else:
+            target_pair = None
+        chosen = [source_pair] + ([target_pair] if target_pair else [])
+        chosen += [p for p in pairs if p not in chosen][: count - len(chosen)]
+        if len(chosen) < count or sum(s == CONTAINER for _, s in chosen) > 3:
+            continue
+        heights = []
+        for index, (_, shape) in enumerate(chosen):
+            low, high = profile.height_range(shape)
+            tall = index >= len(chosen) - 3 and shape != CONTAINER
+            heights.append(rng.randint(max(low, MAX_HEIGHT - 5), high) if tall else rng.randint(low, high))
+        placed = _place_tightly(rng, [(c, s, h) for (c, s), h in zip(chosen, heights, strict=True)], profile)
+        if placed is None:
+            continue
+        scene = Scene(tuple(placed), profile.name)
+        if kind == "move":
+            cell = free_cell(rng, scene, 0, profile, tries=2000)
+            if cell is None:
+                continue
+            task = Task("move", 0, target_cell=cell)
+        else:
+            task = Task(kind, 0, 1)
+        order = list(range(len(placed)))
+        rng.shuffle(order)
+        shuffled = Scene(tuple(placed[i] for i in order), profile.name)
+        task = Task(task.kind, order.index(0), order.index(1) if kind != "move" else None, task.target_cell)
+        return shuffled, Task(task.kind, task.source, task.target, task.target_cell, phrase(shuffled, task, rng))
+    raise ConstraintError("could not build a hard scene in 200 attempts")
+
+
+def _place_tightly(
+    rng: random.Random, identities: list[tuple[str, str, int]], profile: SceneProfile
+) -> list[SceneObject] | None:
+    """One object on the table's edge, each container's nearest neighbour at the least allowed distance."""
+    placed: list[SceneObject] = []
+
+    def fits(x: int, y: int, shape: str) -> bool:
+        low, high = profile.position_range(shape)
+        return (
+            low <= x <= high
+            and low <= y <= high
+            and all(math.hypot(o.x - x, o.y - y) >= profile.required_distance(shape, o.shape) for o in placed)
+        )
+
+    order = sorted(range(len(identities)), key=lambda i: identities[i][1] != CONTAINER)
+    positions: dict[int, SceneObject] = {}
+    for rank, index in enumerate(order):
+        color, shape, height = identities[index]
+        low, high = profile.position_range(shape)
+        for _ in range(400):
+            anchor = next((o for o in placed if o.shape == CONTAINER), None) if rank % 2 else None
+            if rank == len(order) - 1:
+                x, y = rng.choice([low, high]), rng.randint(low, high)
+                if rng.random() < 0.5:
+                    x, y = y, x
+            elif anchor is not None:
+                angle = rng.uniform(0, 2 * math.pi)
+                reach = math.ceil(profile.required_distance(shape, anchor.shape))
+                x, y = round(anchor.x + reach * math.cos(angle)), round(anchor.y + reach * math.sin(angle))
+            else:
+                x, y = rng.randint(low, high), rng.randint(low, high)
+            if fits(x, y, shape):
+                obj = SceneObject(color, shape, x, y, height)
+                placed.append(obj)
+                positions[index] = obj
+                break
+        else:
+            return None
+    return [positions[i] for i in range(len(identities))]
+
+
+def build_suite(name: str) -> list[Episode]:
+    """The suite's episodes, rebuilt from their seeds (what the committed file holds)."""
+    if name not in SUITES:
+        raise DatasetError(f"unknown suite {name!r}; known: {', '.join(SUITES)}")
+    episodes = []
+    index = 0
+    for kind, count in SUITES[name].items():
+        for _ in range(count):
+            seed = suite_seed(name, index)
+            rng = random.Random(seed)
+            if name == "hard":
+                scene, task = _hard_scene(rng, kind)
+            else:
+                scene, task = sample_episode(rng, kind, get_profile("default"), unique=name == "unique")
+            episodes.append(Episode(name, index, seed, scene, task))
+            index += 1
+    return episodes
+
+
+def suite_path(name: str) -> Path:
+    return Path(str(resources.files("alphaspace.bench") / "data" / f"{name}.v{VERSION}.jsonl"))
+
+
+def write_suite(name: str, path: Path | None = None) -> Path:
+    path = path or suite_path(name)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(path.name + ".partial")
+    temporary.write_text("".join(json.dumps(e.to_dict(), separators=(",", ":")) + "\n" for e in build_suite(name)))
+    temporary.replace(path)
+    return path
+
+
+@dataclass
+class LoadedSuite:
+    name: str
+    episodes: list[Episode]
+    errors: list[str]  # one message per malformed line; those episodes are lost, the rest run
+
+
+def load_suite(name_or_path: str | Path) -> LoadedSuite:
+    """A suite by name (the packaged file) or from a JSONL path; malformed lines are reported, not fatal."""
+    text_name = str(name_or_path)
+    path = suite_path(text_name) if text_name in SUITES else Path(name_or_path)
+    if not path.is_file():
+        raise DatasetError(f"no suite {text_name!r}: known suites are {', '.join(SUITES)}, or give a JSONL path")
+    episodes, errors = [], []
+    with path.open() as handle:
+        for number, line in enumerate(handle, 1):
+            if not line.strip():
+                continue
+            try:
+                episodes.append(Episode.from_dict(json.loads(line)))
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError, AlphaSpaceError) as error:
+                errors.append(f"{path.name} line {number}: {type(error).__name__}: {error}")
+    name = episodes[0].suite if episodes else path.stem
+    return LoadedSuite(name, episodes, errors)

@@ -1,0 +1,59 @@
+import json
+
+import pytest
+
+from alphaspace.bench.suites import SUITE_BIT, SUITES, build_suite, load_suite, suite_path, write_suite
+from alphaspace.dataset import GenerateConfig, make_sample
+from alphaspace.errors import DatasetError
+from alphaspace.planner import plan, plan_violations
+from alphaspace.world import get_profile
+
+
+@pytest.mark.parametrize("name", list(SUITES))
+def test_committed_suite_matches_its_seeds(name):
+    loaded = load_suite(name)
+    assert not loaded.errors
+    rebuilt = build_suite(name)
+    assert [e.to_dict() for e in loaded.episodes] == [e.to_dict() for e in rebuilt]
+    counts = {}
+    for episode in loaded.episodes:
+        counts[episode.task.kind] = counts.get(episode.task.kind, 0) + 1
+        assert episode.seed & SUITE_BIT  # disjoint from the 63-bit dataset seeds
+        assert get_profile(episode.scene.profile).violations(episode.scene) == []
+        assert plan_violations(episode.scene, episode.task, plan(episode.scene, episode.task)) == []
+    assert counts == SUITES[name]
+
+
+def test_suite_seeds_never_meet_training_seeds():
+    row = make_sample(GenerateConfig(seed=0), 0, "place")
+    assert row["seed"] < SUITE_BIT
+
+
+def test_hard_suite_is_hard():
+    episodes = load_suite("hard").episodes
+    assert all(8 <= len(e.scene.objects) <= 10 for e in episodes)
+    shared_shape = sum(len({o.shape for o in e.scene.objects}) < len(e.scene.objects) - 2 for e in episodes)
+    assert shared_shape == len(episodes)
+    assert all(max(o.height for o in e.scene.objects) >= 25 for e in episodes)
+    edge = sum(any(min(o.x, o.y) <= 5 or max(o.x, o.y) >= 94 for o in e.scene.objects) for e in episodes)
+    assert edge == len(episodes)
+
+
+def test_unique_suite():
+    for episode in load_suite("unique").episodes:
+        shapes = [o.shape for o in episode.scene.objects if not o.is_container]
+        assert len(shapes) == len(set(shapes))
+
+
+def test_malformed_lines_are_reported_and_skipped(tmp_path):
+    lines = suite_path("eb-subset-24").read_text().splitlines()
+    broken = json.loads(lines[1])
+    broken["scene"]["objects"][0]["color"] = "pink"
+    text = "\n".join([lines[0], json.dumps(broken), "{not json", lines[2]]) + "\n"
+    (tmp_path / "custom.jsonl").write_text(text)
+    loaded = load_suite(tmp_path / "custom.jsonl")
+    assert len(loaded.episodes) == 2 and len(loaded.errors) == 2
+    assert "line 2" in loaded.errors[0] and "unknown colour 'pink'" in loaded.errors[0]
+    with pytest.raises(DatasetError, match="no suite 'nope'"):
+        load_suite("nope")
+    assert write_suite("eb-subset-24", tmp_path / "copy.jsonl").read_text() == suite_path("eb-subset-24").read_text()
