@@ -96,7 +96,72 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
-COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [add_generate, add_validate, add_demo]
+def add_train(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("train", help="supervised fine-tuning (TRL SFTTrainer) from a YAML config")
+    parser.add_argument("--config", type=Path, required=True, help="a YAML file, e.g. configs/cpu-tiny.yaml")
+    parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="config overrides, e.g. learning_rate=3e-4")
+    parser.add_argument("--resume", action="store_true", help="continue from the output folder's last checkpoint")
+    parser.add_argument("--max-minutes", type=float, help="time budget; the learning rate follows it")
+    parser.add_argument("--train-on-prompt", action="store_true", help="loss on the prompt too (the published setup)")
+    parser.add_argument("--output-dir", help="run folder (default: the config's output_dir)")
+    parser.add_argument("--dataset", help="dataset folder (default: the config's dataset)")
+
+    def run(args: argparse.Namespace) -> int:
+        from alphaspace.train.config import load_config
+        from alphaspace.train.sft import train
+
+        overrides = list(args.overrides)
+        flags = {"max_minutes": args.max_minutes, "output_dir": args.output_dir, "dataset": args.dataset}
+        for key, value in flags.items():
+            if value is not None:
+                overrides.append(f"{key}={value}")
+        if args.train_on_prompt:
+            overrides.append("train_on_prompt=true")
+        print(train(load_config(args.config, overrides), resume=args.resume).describe())
+        return 0
+
+    parser.set_defaults(run=run)
+
+
+def add_plan(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("plan", help="plan one task with a trained checkpoint; prints the reasoning and the plan")
+    parser.add_argument("--checkpoint", type=Path, required=True, help="a run folder written by alphaspace train")
+    parser.add_argument("--scene", type=Path, required=True, help="a scene JSON file (Scene.to_json)")
+    parser.add_argument("--instruction", required=True, help='e.g. "Stack the red cube on top of the blue cylinder"')
+    parser.add_argument("--unconstrained", action="store_true", help="decode without the answer grammar")
+    parser.add_argument("--raw", action="store_true", help="also print the model's raw answer text")
+
+    def run(args: argparse.Namespace) -> int:
+        from alphaspace.errors import SceneError
+        from alphaspace.policies import ModelPolicy
+        from alphaspace.tasks import parse_instruction
+        from alphaspace.tokens import parse_answer
+        from alphaspace.world import Scene
+
+        if not args.scene.is_file():
+            raise SceneError(f"scene file {args.scene} does not exist")
+        scene = Scene.from_json(args.scene.read_text())
+        task = parse_instruction(scene, args.instruction)
+        policy = ModelPolicy(args.checkpoint, constrained=not args.unconstrained)
+        answer = policy.answer_batch([(scene, task)])[0]
+        if args.raw:
+            print(answer, end="\n\n")
+        plan = parse_answer(answer)
+        print("Reasoning:\n" + plan.reasoning + "\n\nPlan (fine x, y, z, roll, pitch, yaw, gripper):")
+        for number, action in enumerate(plan.actions, 1):
+            print(f"  {number}. {action.to_list()}")
+        return 0
+
+    parser.set_defaults(run=run)
+
+
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    add_generate,
+    add_validate,
+    add_demo,
+    add_train,
+    add_plan,
+]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,471 @@
+"""Decoding answers from a model: the answer grammar for constrained decoding, a logits processor for
+Hugging Face ``generate``, and a fast greedy decoder for Qwen2 models on the CPU.
+
+The grammar is the one ``tokens.encode_answer`` writes: ``<think>`` free reasoning ``</think>``, a
+blank line, then seven lines ``Step k: ["<|r-c|>", "<|local-i-j|>", Z, Roll, Pitch, Yaw, Gripper]``
+with Z in 0-100, rotations in 0-120 and the gripper 0 or 1. It works on *symbols*: a semantic token
+(an added token of the tokenizer) is one symbol, any other token is its characters, so it fits any
+tokenizer that holds the semantic vocabulary. Masks are computed lazily per grammar state and cached.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from alphaspace.tokens import COARSE_TOKENS, LOCAL_TOKENS, SEMANTIC_TOKENS, STEP_COUNT
+from alphaspace.world import MAX_ROTATION, MAX_Z
+
+THINK_OPEN, THINK_CLOSE = "<think>", "</think>"
+_SEMANTIC = set(SEMANTIC_TOKENS)
+_SEMANTIC_SPLIT = re.compile("(" + "|".join(re.escape(t) for t in sorted(SEMANTIC_TOKENS, key=len, reverse=True)) + ")")
+
+
+def symbols(text: str) -> tuple[str, ...]:
+    """``text`` as grammar symbols: each semantic token whole, every other character alone."""
+    out: list[str] = []
+    for part in _SEMANTIC_SPLIT.split(text):
+        if part in _SEMANTIC:
+            out.append(part)
+        else:
+            out.extend(part)
+    return tuple(out)
+
+
+# Pieces of the grammar: a literal run of symbols, a choice of one symbol, a bounded number, the
+# free reasoning, the end.
+@dataclass(frozen=True)
+class Literal:
+    symbols: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Choice:
+    options: frozenset[str]
+
+
+@dataclass(frozen=True)
+class Number:
+    high: int
+
+
+@dataclass(frozen=True)
+class Reasoning:
+    pass
+
+
+@dataclass(frozen=True)
+class End:
+    pass
+
+
+def answer_pieces(steps: int = STEP_COUNT) -> list[Any]:
+    coarse, local = Choice(frozenset(COARSE_TOKENS)), Choice(frozenset(LOCAL_TOKENS))
+    pieces: list[Any] = [Literal((THINK_OPEN,)), Reasoning(), Literal(symbols("\n\n"))]  # Reasoning ends at </think>
+    for k in range(1, steps + 1):
+        pieces += [Literal(symbols(f'Step {k}: ["')), coarse, Literal(symbols('", "')), local, Literal(symbols('", '))]
+        for high in (MAX_Z, MAX_ROTATION, MAX_ROTATION, MAX_ROTATION):
+            pieces += [Number(high), Literal(symbols(", "))]
+        pieces += [Number(1), Literal(symbols("]\n" if k < steps else "]"))]
+    pieces.append(End())
+    return pieces
+
+
+# A state is (piece index, progress): symbols matched of a Literal, digits so far of a Number,
+# tokens spent in the Reasoning, 0 otherwise.
+State = tuple[int, Any]
+
+
+class AnswerGrammar:
+    """The answer grammar over one tokenizer's vocabulary.
+
+    ``prefill`` is text the prompt already ends with (a chat template that opens ``<think>`` itself);
+    ``reasoning_budget`` caps the reasoning's tokens, after which only ``</think>`` is allowed, so the
+    steps always fit in the generation budget.
+    """
+
+    def __init__(self, tokenizer: Any, prefill: str = "", reasoning_budget: int = 384, steps: int = STEP_COUNT) -> None:
+        self.pieces = answer_pieces(steps)
+        self.reasoning_budget = reasoning_budget
+        self.eos_ids = _eos_ids(tokenizer)
+        special = set(tokenizer.all_special_ids)
+        size = len(tokenizer)
+        self.token_symbols: list[tuple[str, ...] | None] = []
+        for token_id in range(size):
+            if token_id in special:
+                self.token_symbols.append(None)
+                continue
+            text = tokenizer.decode([token_id], skip_special_tokens=False, clean_up_tokenization_spaces=False)
+            self.token_symbols.append(symbols(text) if text else None)
+        self.vocab_size = size
+        self.by_first: dict[str, list[int]] = {}
+        reasoning_ids = []
+        self.close_ids = []
+        for token_id, syms in enumerate(self.token_symbols):
+            if not syms:
+                continue
+            self.by_first.setdefault(syms[0], []).append(token_id)
+            # The reasoning is free text with semantic tokens; a '<' outside one could spell a tag.
+            if syms == (THINK_CLOSE,):
+                self.close_ids.append(token_id)
+            elif not any(s in (THINK_OPEN, THINK_CLOSE, "<") for s in syms):
+                reasoning_ids.append(token_id)
+        self.reasoning_ids = sorted(reasoning_ids + self.close_ids)
+        self._allowed: dict[State, list[int]] = {}
+        self._next: dict[tuple[State, int], State] = {}
+        self._index: dict[int, Any] = {}
+        start: State | None = (0, 0)
+        for symbol in symbols(prefill):
+            start = self._advance_symbol(start, symbol) if start is not None else None
+        if start is None:
+            raise ValueError(f"the generation prompt's prefill {prefill!r} does not start an answer")
+        self.start = start
+
+    # -- symbol level
+    def _advance_symbol(self, state: State, symbol: str) -> State | None:
+        index, progress = state
+        piece = self.pieces[index]
+        if isinstance(piece, Literal):
+            if piece.symbols[progress] != symbol:
+                return None
+            return (index + 1, 0) if progress + 1 == len(piece.symbols) else (index, progress + 1)
+        if isinstance(piece, Choice):
+            return (index + 1, 0) if symbol in piece.options else None
+        if isinstance(piece, Number):
+            digits = progress or ""
+            if symbol.isdigit() and len(symbol) == 1:
+                grown = digits + symbol
+                if digits == "0" or int(grown) > piece.high:
+                    return None
+                return (index, grown)
+            if not digits:
+                return None
+            return self._advance_symbol((index + 1, 0), symbol)
+        if isinstance(piece, Reasoning):
+            return (index + 1, 0) if symbol == THINK_CLOSE else state
+        return None  # End takes no symbol
+
+    def _first_symbols(self, state: State) -> list[str] | None:
+        """The symbols a token may start with in ``state`` (None: look at every token)."""
+        index, progress = state
+        piece = self.pieces[index]
+        if isinstance(piece, Literal):
+            return [piece.symbols[progress]]
+        if isinstance(piece, Choice):
+            return sorted(piece.options)
+        if isinstance(piece, Number):
+            digits = [str(d) for d in range(10)]
+            return digits + self._first_symbols((index + 1, 0)) if progress else digits  # type: ignore[operator]
+        return []
+
+    # -- token level
+    def advance(self, state: State, token_id: int) -> State:
+        """The state after ``token_id`` (which must be allowed in ``state``)."""
+        piece = self.pieces[state[0]]
+        if isinstance(piece, Reasoning):
+            return (state[0] + 1, 0) if token_id in self.close_ids else (state[0], state[1] + 1)
+        key = (state, token_id)
+        cached = self._next.get(key)
+        if cached is not None:
+            return cached
+        if token_id in self.eos_ids and self.is_final(state):
+            return state
+        result = self._advance_token(state, token_id)
+        if result is None:
+            raise ValueError(f"token {token_id} is not allowed in grammar state {state}")
+        self._next[key] = result
+        return result
+
+    def _advance_token(self, state: State, token_id: int) -> State | None:
+        syms = self.token_symbols[token_id] if token_id < self.vocab_size else None
+        if not syms:
+            return None
+        current: State | None = state
+        for symbol in syms:
+            if current is None or isinstance(self.pieces[current[0]], End):
+                return None
+            current = self._advance_symbol(current, symbol)
+        return current
+
+    def allowed_index(self, state: State) -> Any:
+        """``allowed(state)`` as a cached tensor of token ids (for indexing logits)."""
+        import torch
+
+        allowed = self.allowed(state)
+        key = id(allowed)
+        index = self._index.get(key)
+        if index is None or len(index) != len(allowed):
+            index = self._index[key] = torch.tensor(allowed, dtype=torch.long)
+        return index
+
+    def is_final(self, state: State) -> bool:
+        return isinstance(self.pieces[state[0]], End)
+
+    def allowed(self, state: State) -> list[int]:
+        """Token ids allowed in ``state``, in increasing order."""
+        piece = self.pieces[state[0]]
+        if isinstance(piece, Reasoning):
+            return self.close_ids if state[1] >= self.reasoning_budget else self.reasoning_ids
+        cached = self._allowed.get(state)
+        if cached is not None:
+            return cached
+        if isinstance(piece, End):
+            allowed = sorted(self.eos_ids)
+        else:
+            candidates = {t for s in self._first_symbols(state) or [] for t in self.by_first.get(s, [])}
+            allowed = []
+            for token_id in sorted(candidates):
+                result = self._advance_token(state, token_id)
+                if result is not None:
+                    allowed.append(token_id)
+                    self._next[(state, token_id)] = result
+        self._allowed[state] = allowed
+        return allowed
+
+
+def _eos_ids(tokenizer: Any) -> set[int]:
+    ids = set()
+    if tokenizer.eos_token_id is not None:
+        ids.add(int(tokenizer.eos_token_id))
+    return ids
+
+
+class GrammarLogitsProcessor:
+    """A ``transformers`` logits processor that masks every token the answer grammar forbids.
+
+    It follows each row from ``prompt_length`` on, so it works with ``generate`` for any model and
+    any search (greedy, sampling, beams in lock-step).
+    """
+
+    def __init__(self, grammar: AnswerGrammar, prompt_length: int) -> None:
+        self.grammar = grammar
+        self.prompt_length = prompt_length
+        self.states: list[State] = []
+        self.seen: list[int] = []
+
+    def __call__(self, input_ids: Any, scores: Any) -> Any:
+        import torch
+
+        rows = input_ids.shape[0]
+        if not self.states:
+            self.states = [self.grammar.start] * rows
+            self.seen = [self.prompt_length] * rows
+        mask = torch.full_like(scores, float("-inf"))
+        for row in range(rows):
+            state = self.states[row]
+            for token_id in input_ids[row, self.seen[row] :].tolist():
+                state = self.grammar.advance(state, token_id) if not self.grammar.is_final(state) else state
+            self.states[row], self.seen[row] = state, input_ids.shape[1]
+            mask[row, self.grammar.allowed_index(state)] = 0.0
+        return scores + mask
+
+
+# ---------------------------------------------------------------------------------------------
+# Fast greedy decoding for Qwen2 models on the CPU
+
+
+class Qwen2Decoder:
+    """Greedy decoding for a Hugging Face Qwen2 model with a preallocated key/value cache.
+
+    Same weights and same arithmetic as ``Qwen2ForCausalLM`` (tests check the logits), without the
+    per-step overhead of ``generate``; with a grammar, runs of forced tokens go through the model in
+    one forward pass at batch size 1.
+    """
+
+    SUPPORTED = ("qwen2",)
+
+    def __init__(self, model: Any) -> None:
+        import torch
+
+        config = model.config
+        if config.model_type not in self.SUPPORTED:
+            raise ValueError(f"Qwen2Decoder needs a Qwen2 model, got {config.model_type!r}")
+        self.heads = config.num_attention_heads
+        self.kv_heads = config.num_key_value_heads
+        self.head_dim = getattr(config, "head_dim", None) or config.hidden_size // self.heads
+        self.eps = config.rms_norm_eps
+        inner = model.model
+        self.embed = inner.embed_tokens.weight.detach()
+        self.layers = []
+        for layer in inner.layers:
+            attention = layer.self_attn
+            projections = (attention.q_proj, attention.k_proj, attention.v_proj)
+            weight = torch.cat([p.weight for p in projections]).detach()
+            bias = torch.cat([p.bias if p.bias is not None else torch.zeros(p.out_features) for p in projections])
+            mlp = layer.mlp
+            self.layers.append(
+                (
+                    layer.input_layernorm.weight.detach(),
+                    weight,
+                    bias.detach(),
+                    attention.o_proj.weight.detach(),
+                    layer.post_attention_layernorm.weight.detach(),
+                    torch.cat([mlp.gate_proj.weight, mlp.up_proj.weight]).detach(),
+                    mlp.down_proj.weight.detach(),
+                )
+            )
+        self.norm = inner.norm.weight.detach()
+        self.head = model.lm_head.weight.detach()
+        parameters = getattr(config, "rope_parameters", None) or {}
+        theta = parameters.get("rope_theta", getattr(config, "rope_theta", 10000.0))
+        if parameters.get("rope_type", "default") != "default":
+            raise ValueError(f"Qwen2Decoder supports the default rotary embedding, got {parameters.get('rope_type')!r}")
+        self.inverse_frequency = 1.0 / (
+            theta ** (torch.arange(0, self.head_dim, 2, dtype=torch.float32) / self.head_dim)
+        )
+        self.max_positions = 0
+        self.cos = self.sin = torch.empty(0)
+
+    def _rotary(self, length: int) -> None:
+        import torch
+
+        if length <= self.max_positions:
+            return
+        positions = torch.arange(length, dtype=torch.float32)
+        frequencies = torch.outer(positions, self.inverse_frequency)
+        angles = torch.cat([frequencies, frequencies], dim=-1)
+        self.cos, self.sin = angles.cos().to(self.embed.dtype), angles.sin().to(self.embed.dtype)
+        self.max_positions = length
+
+    def _forward(self, ids: Any, positions: Any, column: int, key_valid: Any, caches: list[Any]) -> Any:
+        """Logits of the last column for ``ids`` (B, T) written at cache columns ``column``..``column+T``."""
+        import torch
+        import torch.nn.functional as F
+
+        batch, width = ids.shape
+        x = F.embedding(ids, self.embed)
+        cos = self.cos[positions].unsqueeze(1)
+        sin = self.sin[positions].unsqueeze(1)
+        q_size, kv_size = self.heads * self.head_dim, self.kv_heads * self.head_dim
+        end = column + width
+        if width == 1 and key_valid is None:
+            mask = None
+        else:
+            causal = torch.ones(width, end, dtype=torch.bool).tril(column)
+            mask = causal.unsqueeze(0).unsqueeze(0)
+            if key_valid is not None:
+                # A padding column attends to itself, so that no row is fully masked (NaN).
+                itself = torch.zeros(width, end, dtype=torch.bool)
+                itself[:, column:end] = torch.eye(width, dtype=torch.bool)
+                mask = (mask & key_valid[:, None, None, :end]) | itself
+        for (norm_in, qkv_weight, qkv_bias, out_weight, norm_post, gate_up, down), (keys, values) in zip(
+            self.layers, caches, strict=True
+        ):
+            hidden = _rms(x, norm_in, self.eps)
+            q, k, v = F.linear(hidden, qkv_weight, qkv_bias).split([q_size, kv_size, kv_size], dim=-1)
+            q = _rope(q.view(batch, width, self.heads, self.head_dim).transpose(1, 2), cos, sin)
+            k = _rope(k.view(batch, width, self.kv_heads, self.head_dim).transpose(1, 2), cos, sin)
+            keys[:, :, column:end] = k
+            values[:, :, column:end] = v.view(batch, width, self.kv_heads, self.head_dim).transpose(1, 2)
+            attended = F.scaled_dot_product_attention(
+                q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
+            )
+            x = x + F.linear(attended.transpose(1, 2).reshape(batch, width, q_size), out_weight)
+            hidden = _rms(x, norm_post, self.eps)
+            gate, up = F.linear(hidden, gate_up).chunk(2, dim=-1)
+            x = x + F.linear(F.silu(gate) * up, down)
+        return F.linear(_rms(x[:, -1], self.norm, self.eps), self.head)
+
+    def generate(
+        self,
+        prompts: Sequence[Sequence[int]],
+        max_new_tokens: int,
+        eos_ids: set[int],
+        pad_id: int,
+        grammar: AnswerGrammar | None = None,
+    ) -> list[list[int]]:
+        """Greedy continuations of ``prompts`` (token ids, left-padded together), at most
+        ``max_new_tokens`` each, ending at an end token (not included)."""
+        import torch
+
+        batch = len(prompts)
+        longest = max(len(p) for p in prompts)
+        total = longest + max_new_tokens + 1
+        self._rotary(total)
+        pads = [longest - len(p) for p in prompts]
+        ids = torch.tensor([[pad_id] * pad + list(p) for pad, p in zip(pads, prompts, strict=True)], dtype=torch.long)
+        key_valid = None
+        if any(pads):
+            key_valid = torch.ones(batch, total, dtype=torch.bool)
+            for row, pad in enumerate(pads):
+                key_valid[row, :pad] = False
+        offsets = torch.tensor(pads, dtype=torch.long).unsqueeze(1)
+        caches = [
+            (
+                torch.zeros(batch, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
+                torch.zeros(batch, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
+            )
+            for _ in self.layers
+        ]
+        outputs: list[list[int]] = [[] for _ in range(batch)]
+        done = [False] * batch
+        states = [grammar.start] * batch if grammar is not None else []
+        with torch.inference_mode():
+            positions = (torch.arange(longest).unsqueeze(0) - offsets).clamp(min=0)
+            logits = self._forward(ids, positions, 0, key_valid, caches)
+            column = longest
+            while not all(done):
+                chosen: list[list[int]] = []
+                for row in range(batch):
+                    if done[row]:
+                        chosen.append([pad_id])
+                        continue
+                    run = self._choose(logits[row], states, row, grammar, batch == 1)
+                    budget = max_new_tokens - len(outputs[row])
+                    run = run[:budget]
+                    for position, token in enumerate(run):
+                        if token in eos_ids:
+                            run = run[:position]
+                            done[row] = True
+                            break
+                    outputs[row].extend(run)
+                    if len(outputs[row]) >= max_new_tokens:
+                        done[row] = True
+                    chosen.append(run or [pad_id])
+                if all(done):
+                    break
+                step = torch.tensor(chosen, dtype=torch.long)
+                width = step.shape[1]
+                positions = (torch.arange(column, column + width).unsqueeze(0) - offsets).clamp(min=0)
+                logits = self._forward(step, positions, column, key_valid, caches)
+                column += width
+        return outputs
+
+    @staticmethod
+    def _choose(
+        logits: Any, states: list[State], row: int, grammar: AnswerGrammar | None, fast_forward: bool
+    ) -> list[int]:
+        """The next token of ``row`` (greedy, within the grammar) and, at batch 1, the forced run after it."""
+        if grammar is None:
+            return [int(logits.argmax())]
+        allowed = grammar.allowed(states[row])
+        choices = grammar.allowed_index(states[row])
+        token = allowed[0] if len(allowed) == 1 else allowed[int(logits[choices].argmax())]
+        run = [token]
+        state = grammar.advance(states[row], token) if not grammar.is_final(states[row]) else states[row]
+        if fast_forward:
+            while not grammar.is_final(state):
+                forced = grammar.allowed(state)
+                if len(forced) != 1:
+                    break
+                run.append(forced[0])
+                state = grammar.advance(state, forced[0])
+            if grammar.is_final(state):
+                run.extend(sorted(grammar.eos_ids)[:1])
+        states[row] = state
+        return run
+
+
+def _rms(x: Any, weight: Any, eps: float) -> Any:
+    import torch
+
+    return weight * (x * torch.rsqrt(x.pow(2).mean(-1, keepdim=True) + eps))
+
+
+def _rope(x: Any, cos: Any, sin: Any) -> Any:
+    import torch
+
+    first, second = x.chunk(2, dim=-1)
+    return x * cos + torch.cat([-second, first], dim=-1) * sin

@@ -1,0 +1,178 @@
+"""Policies: whatever turns a (scene, task) into a plan.
+
+* ``OraclePolicy``: the planner's exact plan.
+* ``ModelPolicy``: a trained checkpoint. The prompt comes from the same encoder as in training (the
+  checkpoint records its encoding), the model answers greedily, ``tokens.parse_answer`` reads the
+  plan. With ``constrained=True`` (the default) decoding follows the answer grammar, so every answer
+  parses; ``constrained=False`` measures the raw rate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+from alphaspace import planner, tokens
+from alphaspace.tasks import Task
+from alphaspace.world import Plan, Scene
+
+Episode = tuple[Scene, Task]
+
+
+@runtime_checkable
+class Policy(Protocol):
+    name: str
+
+    def plan(self, scene: Scene, task: Task) -> Plan: ...
+
+    def plan_batch(self, episodes: Sequence[Episode]) -> list[Plan]: ...
+
+
+class OraclePolicy:
+    name = "oracle"
+
+    def plan(self, scene: Scene, task: Task) -> Plan:
+        return planner.plan(scene, task)
+
+    def plan_batch(self, episodes: Sequence[Episode]) -> list[Plan]:
+        return [planner.plan(scene, task) for scene, task in episodes]
+
+
+class ModelPolicy:
+    """A checkpoint folder written by ``alphaspace train`` (or any causal LM with the semantic
+    vocabulary, given its ``encoding``).
+
+    ``backend``: ``fast`` (our greedy Qwen2 decoder; float32 Qwen2 models), ``generate`` (Hugging Face
+    ``generate`` with the grammar as a logits processor; any model), or ``auto``.
+    """
+
+    def __init__(
+        self,
+        checkpoint: Path | str,
+        constrained: bool = True,
+        encoding: str | None = None,
+        max_new_tokens: int = 640,
+        batch_size: int = 32,
+        backend: str = "auto",
+        threads: int | None = None,
+        device: str = "cpu",
+    ) -> None:
+        import torch
+        from transformers import AutoModelForCausalLM, AutoTokenizer
+
+        from alphaspace.decoding import AnswerGrammar, Qwen2Decoder
+        from alphaspace.train.model import CheckpointError, check_semantic_tokens, read_metadata
+
+        path = Path(checkpoint)
+        if not (path / "config.json").is_file():
+            raise CheckpointError(f"{path} is not a model checkpoint (no config.json)")
+        if backend not in ("auto", "fast", "generate"):
+            raise ValueError(f"backend must be auto, fast or generate, got {backend!r}")
+        if threads:
+            torch.set_num_threads(threads)
+        self.name = f"model:{path.name}"
+        self.tokenizer = AutoTokenizer.from_pretrained(path)
+        check_semantic_tokens(self.tokenizer, f"checkpoint {path}")
+        metadata = read_metadata(path)
+        self.encoding = encoding or metadata.get("encoding") or ""
+        if self.encoding not in tokens.ENCODINGS:
+            raise CheckpointError(
+                f"{path} records no prompt encoding; pass encoding= one of {', '.join(tokens.ENCODINGS)}"
+            )
+        if metadata.get("encoding") and encoding and encoding != metadata["encoding"]:
+            raise CheckpointError(f"{path} was trained on the {metadata['encoding']!r} encoding, not {encoding!r}")
+        self.model = AutoModelForCausalLM.from_pretrained(path).to(device).eval()
+        rows = self.model.get_input_embeddings().weight.shape[0]
+        if rows < len(self.tokenizer):
+            raise CheckpointError(f"{path}: the model has {rows} embedding rows for {len(self.tokenizer)} tokens")
+        self.device = device
+        self.constrained = constrained
+        self.max_new_tokens = max_new_tokens
+        self.batch_size = batch_size
+        self.pad_id = (
+            self.tokenizer.pad_token_id if self.tokenizer.pad_token_id is not None else self.tokenizer.eos_token_id
+        )
+        self.eos_ids = {int(self.tokenizer.eos_token_id)}
+        self.prefill = self._prefill()
+        steps_tokens = len(self.tokenizer(_LONGEST_STEPS, add_special_tokens=False)["input_ids"]) + 8
+        self.grammar = AnswerGrammar(
+            self.tokenizer, self.prefill, reasoning_budget=max(1, max_new_tokens - steps_tokens)
+        )
+        fast_ok = self.model.config.model_type in Qwen2Decoder.SUPPORTED and self.model.dtype == torch.float32
+        fast_ok = fast_ok and device == "cpu"
+        if backend == "fast" and not fast_ok:
+            raise ValueError("backend 'fast' needs a float32 Qwen2 model on the CPU")
+        self.decoder = Qwen2Decoder(self.model) if backend == "fast" or (backend == "auto" and fast_ok) else None
+
+    def _prefill(self) -> str:
+        """What the chat template's generation prompt already writes of the answer (e.g. ``<think>\\n``)."""
+        marker = "\x00prompt\x00"
+        text = self._render(marker)
+        tail = text[text.rindex(marker) + len(marker) :]
+        return tail[tail.index("<think>") :] if "<think>" in tail else ""
+
+    def _render(self, prompt: str) -> str:
+        return self.tokenizer.apply_chat_template(
+            [{"role": "user", "content": prompt}], tokenize=False, add_generation_prompt=True
+        )
+
+    def prompt_ids(self, scene: Scene, task: Task) -> list[int]:
+        text = self._render(tokens.encode_prompt(scene, task.instruction, self.encoding))
+        return list(self.tokenizer(text, add_special_tokens=False)["input_ids"])
+
+    def answer_batch(self, episodes: Sequence[Episode]) -> list[str]:
+        """The raw answer texts (prefill included), in batches of ``batch_size``."""
+        answers: list[str] = []
+        for start in range(0, len(episodes), self.batch_size):
+            prompts = [self.prompt_ids(scene, task) for scene, task in episodes[start : start + self.batch_size]]
+            for ids in self._generate(prompts):
+                text = self.tokenizer.decode(ids, skip_special_tokens=True, clean_up_tokenization_spaces=False)
+                answers.append(self.prefill + text)
+        return answers
+
+    def _generate(self, prompts: list[list[int]]) -> list[list[int]]:
+        grammar = self.grammar if self.constrained else None
+        if self.decoder is not None:
+            return self.decoder.generate(prompts, self.max_new_tokens, self.eos_ids, self.pad_id, grammar)
+        return self._hf_generate(prompts, grammar)
+
+    def _hf_generate(self, prompts: list[list[int]], grammar: Any) -> list[list[int]]:
+        import torch
+        from transformers import LogitsProcessorList
+
+        from alphaspace.decoding import GrammarLogitsProcessor
+
+        longest = max(len(p) for p in prompts)
+        ids = torch.tensor([[self.pad_id] * (longest - len(p)) + p for p in prompts], device=self.device)
+        mask = torch.tensor([[0] * (longest - len(p)) + [1] * len(p) for p in prompts], device=self.device)
+        processors = LogitsProcessorList([GrammarLogitsProcessor(grammar, longest)] if grammar is not None else [])
+        with torch.inference_mode():
+            output = self.model.generate(
+                input_ids=ids,
+                attention_mask=mask,
+                max_new_tokens=self.max_new_tokens,
+                do_sample=False,
+                logits_processor=processors,
+                eos_token_id=sorted(self.eos_ids),
+                pad_token_id=self.pad_id,
+            )
+        results = []
+        for row in output[:, longest:].tolist():
+            cut = next((i for i, t in enumerate(row) if t in self.eos_ids), len(row))
+            results.append(row[:cut])
+        return results
+
+    def plan(self, scene: Scene, task: Task) -> Plan:
+        return self.plan_batch([(scene, task)])[0]
+
+    def plan_batch(self, episodes: Sequence[Episode]) -> list[Plan]:
+        """Plans for every episode; ``ParseError`` on an answer that does not parse (only possible
+        with ``constrained=False``)."""
+        return [tokens.parse_answer(text) for text in self.answer_batch(episodes)]
+
+
+# The longest seven steps the grammar allows, to reserve their tokens in the generation budget.
+_LONGEST_STEPS = "\n\n" + "\n".join(
+    f'Step {k}: ["<|24-24|>", "<|local-3-3|>", 100, 120, 120, 120, 1]' for k in range(1, tokens.STEP_COUNT + 1)
+)

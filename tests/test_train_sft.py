@@ -1,0 +1,121 @@
+"""A seconds-long SFT run on a handful of samples, resume, and the checks that run before training."""
+
+import json
+
+import pytest
+
+from alphaspace.train.config import ConfigError, load_config
+from alphaspace.train.model import CheckpointError
+from train_helpers import TINY_ARCHITECTURE, tiny_checkpoint, tiny_dataset
+
+pytest.importorskip("trl")
+
+
+def _config(dataset, out, *extra):
+    overrides = [
+        "model=tiny",
+        f"dataset={dataset}",
+        f"output_dir={out}",
+        f"model_overrides={json.dumps(TINY_ARCHITECTURE)}",
+        "tokenizer_vocab_size=300",
+        "max_length=512",
+        "per_device_train_batch_size=4",
+        "per_device_eval_batch_size=4",
+        "max_eval_samples=4",
+        "learning_rate=3e-3",
+        "logging_steps=1",
+        "save_steps=3",
+        "max_steps=3",
+        "torch_threads=1",
+        *extra,
+    ]
+    return load_config(None, overrides)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return tiny_dataset(tmp_path_factory.mktemp("data") / "compact", samples=40)
+
+
+@pytest.fixture(scope="module")
+def trained(dataset, tmp_path_factory):
+    from alphaspace.train.sft import train
+
+    out = tmp_path_factory.mktemp("runs") / "tiny"
+    result = train(_config(dataset, out))
+    return result
+
+
+def test_training_writes_a_complete_run_folder(trained):
+    run = trained.run_dir
+    assert trained.steps == 3 and trained.train_tokens > 0
+    assert trained.eval_loss is not None and trained.eval_loss > 0
+    for name in ("config.json", "model.safetensors", "tokenizer.json", "config.yaml", "loss.png", "log_history.json"):
+        assert (run / name).is_file(), name
+    assert (run / "checkpoint-3" / "alphaspace.json").is_file()
+    metadata = json.loads((run / "alphaspace.json").read_text())
+    assert metadata["encoding"] == "compact" and metadata["model"] == "tiny"
+    losses = [h["loss"] for h in json.loads((run / "log_history.json").read_text()) if "loss" in h]
+    assert len(losses) == 3
+
+
+def test_the_trained_checkpoint_plans_with_constrained_decoding(trained):
+    from alphaspace.policies import ModelPolicy
+    from train_helpers import episodes
+
+    policy = ModelPolicy(trained.run_dir, max_new_tokens=300)
+    plans = policy.plan_batch(episodes(2, seed=9))
+    assert all(len(plan.actions) == 7 for plan in plans)
+
+
+def test_resume_continues_from_the_last_checkpoint(trained, dataset):
+    from alphaspace.train.sft import train
+
+    with pytest.raises(CheckpointError, match="--resume"):
+        train(_config(dataset, trained.run_dir))
+    result = train(_config(dataset, trained.run_dir, "max_steps=5", "save_steps=5"), resume=True)
+    assert result.steps == 5
+    assert (trained.run_dir / "checkpoint-5").is_dir()
+
+
+def test_resume_without_a_checkpoint_is_an_error(dataset, tmp_path):
+    from alphaspace.train.sft import train
+
+    with pytest.raises(CheckpointError, match="nothing to resume"):
+        train(_config(dataset, tmp_path / "fresh"), resume=True)
+
+
+def test_assistant_only_loss_is_the_default_and_train_on_prompt_switches_it(tmp_path, dataset):
+    from alphaspace.train.sft import sft_arguments
+
+    assert sft_arguments(_config(dataset, tmp_path), tmp_path, True).assistant_only_loss
+    assert not sft_arguments(_config(dataset, tmp_path, "train_on_prompt=true"), tmp_path, True).assistant_only_loss
+
+
+def test_lora_run_saves_the_adapter_and_a_merged_model(dataset, tmp_path):
+    from alphaspace.train.sft import train
+
+    out = tmp_path / "lora"
+    result = train(_config(dataset, out, "lora.enabled=true", "lora.r=4", "max_steps=2"))
+    assert result.steps == 2
+    assert (out / "adapter" / "adapter_config.json").is_file()
+    assert (out / "model.safetensors").is_file()
+
+
+def test_dataset_in_another_encoding_is_refused_before_training(dataset, tmp_path):
+    from alphaspace.train.sft import train
+
+    with pytest.raises(ConfigError, match="'compact' encoding"):
+        train(_config(dataset, tmp_path / "run", "encoding=desk"))
+    checkpoint = tiny_checkpoint(tmp_path / "desk-model", encoding="desk")
+    with pytest.raises(CheckpointError, match="trained on the 'desk' encoding"):
+        train(_config(dataset, tmp_path / "run2", f"model={checkpoint}"))
+    assert not (tmp_path / "run2" / "checkpoint-1").exists()
+
+
+def test_checkpoint_without_the_semantic_tokens_is_refused(dataset, tmp_path):
+    from alphaspace.train.sft import train
+
+    checkpoint = tiny_checkpoint(tmp_path / "bare", with_semantic_tokens=False)
+    with pytest.raises(CheckpointError, match="lacks 673 of the 673 semantic tokens"):
+        train(_config(dataset, tmp_path / "run", f"model={checkpoint}", "add_semantic_tokens=false"))
