@@ -35,7 +35,13 @@ def test_hard_suite_is_hard():
     shared_shape = sum(len({o.shape for o in e.scene.objects}) < len(e.scene.objects) - 2 for e in episodes)
     assert shared_shape == len(episodes)
     assert all(max(o.height for o in e.scene.objects) >= 25 for e in episodes)
-    edge = sum(any(min(o.x, o.y) <= 5 or max(o.x, o.y) >= 94 for o in e.scene.objects) for e in episodes)
+    profile = get_profile("hard")
+
+    def at_edge(o):
+        low, high = profile.position_range(o.shape)
+        return low in (o.x, o.y) or high in (o.x, o.y)
+
+    edge = sum(any(at_edge(o) for o in e.scene.objects) for e in episodes)
     assert edge == len(episodes)
 
 

@@ -106,15 +106,15 @@ def test_profile_reports_violations():
     kinds = {message.split(":")[0] for message in profile.violations(scene)}
     assert kinds == {"object-count", "height", "spacing", "edge"}
     assert profile.violations(scene)[0].startswith("object-count: 3 objects, allowed [4, 7]")
-    assert math.isclose(profile.required_distance("cube", "cube"), 16.25)
+    assert math.isclose(profile.required_distance("cube", "cube"), 18.75)  # finger reach 13.5 + 4.25 + 1
 
 
 def test_too_many_objects_for_the_table():
     identities = [(color, shape, 5) for color in COLORS for shape in ("container", "cube")]
     with pytest.raises(ConstraintError, match=r"38 objects need about .* the table has about"):
         place_objects(random.Random(0), identities, get_profile("default"))
-    crowded = [(color, "container", 5) for color in COLORS]
-    with pytest.raises(ConstraintError, match="could not place 19 objects under profile 'default'"):
+    crowded = [(color, "container", 5) for color in list(COLORS)[:5]]  # 12 cm boxes: at most 4 fit
+    with pytest.raises(ConstraintError, match="could not place 5 objects under profile 'default'"):
         place_objects(random.Random(0), crowded, get_profile("default"), attempts=3)
 
 

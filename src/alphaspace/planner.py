@@ -22,15 +22,16 @@ from alphaspace.world import (
     CLOSED,
     CONTAINER_FLOOR,
     DEFAULT_ORIENTATION,
+    GRASP_DEPTH,
     MAX_Z,
     OPEN,
     Action,
     Plan,
     Scene,
     fine_to_cell,
+    grasp_height,
 )
 
-GRASP_DEPTH = 5
 CLEARANCE = 3
 RELEASE_GAP = 1
 STEP_NAMES = (
@@ -42,10 +43,6 @@ STEP_NAMES = (
     "lower to the release height",
     "open the gripper",
 )
-
-
-def grasp_height(height: int) -> int:
-    return max(height - GRASP_DEPTH, min(1, height - 1))
 
 
 def destination(scene: Scene, task: Task) -> tuple[int, int]:

@@ -70,19 +70,32 @@ class ShapeGeometry:
 
 
 # Footprints shared with the simulator (1 unit = 5 mm). Every graspable object is at most 4 cm wide,
-# half the Panda's 8 cm opening; a container is an 8 cm open box with 5 mm walls and floor.
+# half the Panda's 8 cm opening; a container is a 12 cm open box with 5 mm walls and floor (wide enough
+# for the closed fingers, 1.6-2.6 cm thick, to reach its floor around any object and open again).
 SHAPE_GEOMETRY: dict[str, ShapeGeometry] = {
     "cube": ShapeGeometry(width=6.0, radius=4.25),  # 3 cm side
     "cylinder": ShapeGeometry(width=6.0, radius=3.0),  # 3 cm diameter
-    "triangular prism": ShapeGeometry(width=7.0, radius=4.05),  # 3.5 cm equilateral side
-    "star": ShapeGeometry(width=8.0, radius=4.0),  # 5-point star, 2 cm outer radius
-    "moon": ShapeGeometry(width=8.0, radius=4.0),  # crescent, 2 cm outer radius
-    CONTAINER: ShapeGeometry(width=16.0, radius=11.32),  # 8 cm square box
+    "triangular prism": ShapeGeometry(width=6.1, radius=4.65),  # 3.5 cm side, a face toward the fingers
+    "star": ShapeGeometry(width=4.7, radius=2.85),  # 5-point star, 1.3 cm outer radius (fits one pad)
+    "moon": ShapeGeometry(width=7.7, radius=5.1),  # crescent, 2 cm outer radius, centred on its centroid
+    CONTAINER: ShapeGeometry(width=24.0, radius=16.97),  # 12 cm square box
 }
 CONTAINER_WALL = 1.0  # 5 mm walls
 CONTAINER_FLOOR = 1  # the floor's top, in units above the table
 GRIPPER_OPENING = 16.0  # open Panda fingers: 8 cm between the pads
-FINGER_REACH = 11.0  # open fingers' outer faces reach 5.5 cm either side of the grasp centre
+FINGER_REACH = 13.5  # open fingers' outer faces reach 6.63 cm either side of the grasp centre (+1 mm)
+# The Panda hand above the fingers: its underside 4.6 cm above the fingertips, 21 cm long along the
+# closing axis (table x, at the default yaw) and 6.3 cm wide across it. A neighbour taller than the
+# hand's underside must stay outside that rectangle.
+HAND_LIFT = 9.2
+HAND_HALF_LENGTH, HAND_HALF_WIDTH = 20.8, 6.3
+GRASP_DEPTH = 5  # the fingers close around the top 2.5 cm of an object
+
+
+def grasp_height(height: int) -> int:
+    """Fingertip Z that grasps an object of ``height``: around its top ``GRASP_DEPTH`` units, the tips at
+    least 1 unit above the table (at the table for an object 1 unit tall)."""
+    return max(height - GRASP_DEPTH, min(1, height - 1))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -321,6 +334,7 @@ class SceneProfile:
     container_heights: tuple[int, int] = (MIN_HEIGHT, MAX_HEIGHT)
     min_center_distance: float = 4.0
     gripper_clearance: bool = False
+    hand_clearance: bool = False
     margin: float = 1.0
     _distances: dict[tuple[str, str], float] = field(default_factory=dict, compare=False, repr=False)
 
@@ -350,6 +364,33 @@ class SceneProfile:
         edge = math.ceil(SHAPE_GEOMETRY[shape].radius)
         return edge, GRID_SIZE - 1 - edge
 
+    def hand_level(self, shape: str, height: int) -> float:
+        """Height of the hand's underside when it works at an object: grasping it, or (a container)
+        releasing the shortest object into it."""
+        if shape == CONTAINER:
+            return CONTAINER_FLOOR + 1 + grasp_height(self.object_heights[0]) + HAND_LIFT
+        return grasp_height(height) + HAND_LIFT
+
+    def hand_blocked(self, host: tuple[str, int, int, int], other: tuple[str, int, int, int]) -> bool:
+        """Whether ``other`` (shape, height, x, y) stands in the way of the hand working at ``host``."""
+        if not self.hand_clearance:
+            return False
+        host_shape, host_height, hx, hy = host
+        shape, height, x, y = other
+        if height <= self.hand_level(host_shape, host_height):
+            return False
+        reach = SHAPE_GEOMETRY[shape].radius + self.margin
+        return abs(x - hx) < HAND_HALF_LENGTH + reach and abs(y - hy) < HAND_HALF_WIDTH + reach
+
+    def conflict(self, a: tuple[str, int, int, int], b: tuple[str, int, int, int]) -> str:
+        """Why two objects given as (shape, height, x, y) may not stand where they are ('' if they may)."""
+        need = self.required_distance(a[0], b[0])
+        if (a[2] - b[2]) ** 2 + (a[3] - b[3]) ** 2 < need * need:
+            return f"{math.hypot(a[2] - b[2], a[3] - b[3]):.1f} apart, need {need:.1f}"
+        if self.hand_blocked(a, b) or self.hand_blocked(b, a):
+            return "too close for the hand above the fingers"
+        return ""
+
     def violations(self, scene: Scene) -> list[str]:
         """Every way ``scene`` breaks this profile, as short messages (empty when it complies)."""
         problems = []
@@ -365,24 +406,25 @@ class SceneProfile:
                 problems.append(f"edge: the {obj.name} at [{obj.x}, {obj.y}] must lie in [{low}, {high}]")
         for i, a in enumerate(scene.objects):
             for b in scene.objects[i + 1 :]:
-                need = self.required_distance(a.shape, b.shape)
-                gap = math.hypot(a.x - b.x, a.y - b.y)
-                if gap < need:
-                    problems.append(f"spacing: the {a.name} and the {b.name} are {gap:.1f} apart, need {need:.1f}")
+                why = self.conflict((a.shape, a.height, a.x, a.y), (b.shape, b.height, b.x, b.y))
+                if why:
+                    problems.append(f"spacing: the {a.name} and the {b.name} are {why}")
         return problems
 
-    def is_free(self, scene: Scene, x: int, y: int, shape: str, ignore: int | None = None) -> bool:
-        """Whether an object of ``shape`` could stand at (x, y) beside every object but ``ignore``."""
+    def is_free(
+        self, scene: Scene, x: int, y: int, shape: str, ignore: int | None = None, height: int | None = None
+    ) -> bool:
+        """Whether an object of ``shape`` (and ``height``; the ignored object's by default) could stand
+        at (x, y) beside every object but ``ignore``."""
         low, high = self.position_range(shape)
         if not (low <= x <= high and low <= y <= high):
             return False
-        for index, obj in enumerate(scene.objects):
-            if index == ignore:
-                continue
-            need = self.required_distance(shape, obj.shape)
-            if (obj.x - x) ** 2 + (obj.y - y) ** 2 < need * need:
-                return False
-        return True
+        if height is None:
+            height = scene.objects[ignore].height if ignore is not None else self.object_heights[0]
+        here = (shape, height, x, y)
+        return not any(
+            self.conflict(here, (o.shape, o.height, o.x, o.y)) for i, o in enumerate(scene.objects) if i != ignore
+        )
 
 
 PROFILES: dict[str, SceneProfile] = {
@@ -392,6 +434,7 @@ PROFILES: dict[str, SceneProfile] = {
         object_heights=(3, MAX_HEIGHT),  # the fingers need 1 cm of object to hold
         container_heights=(4, 10),  # 2-5 cm deep: the hand must reach the floor
         gripper_clearance=True,
+        hand_clearance=True,
     ),
 }
 # Crowded scenes for evaluation: the default profile's physical rules with 8-10 objects.
@@ -434,17 +477,20 @@ def place_objects(
     ranges = {shape: profile.position_range(shape) for shape in shapes}
     draw = rng.random
     for _ in range(attempts):
-        placed: list[tuple[int, int, str]] = []
+        placed: list[tuple[int, int, str, int]] = []
         positions: dict[int, tuple[int, int]] = {}
         for index in order:
-            shape = identities[index][1]
+            _, shape, height = identities[index]
             low, high = ranges[shape]
             span = high - low + 1
             for _ in range(tries_per_object):
                 # uniform integers from random() directly: several times faster than randint
                 x, y = low + int(draw() * span), low + int(draw() * span)
-                if all((x - px) ** 2 + (y - py) ** 2 >= squared[shape, ps] for px, py, ps in placed):
-                    placed.append((x, y, shape))
+                if all((x - px) ** 2 + (y - py) ** 2 >= squared[shape, ps] for px, py, ps, _ in placed) and not (
+                    profile.hand_clearance
+                    and any(profile.conflict((shape, height, x, y), (ps, ph, px, py)) for px, py, ps, ph in placed)
+                ):
+                    placed.append((x, y, shape, height))
                     positions[index] = (x, y)
                     break
             else:

@@ -128,12 +128,12 @@ def _place_tightly(
     """One object on the table's edge, each container's nearest neighbour at the least allowed distance."""
     placed: list[SceneObject] = []
 
-    def fits(x: int, y: int, shape: str) -> bool:
+    def fits(x: int, y: int, shape: str, height: int) -> bool:
         low, high = profile.position_range(shape)
         return (
             low <= x <= high
             and low <= y <= high
-            and all(math.hypot(o.x - x, o.y - y) >= profile.required_distance(shape, o.shape) for o in placed)
+            and not any(profile.conflict((shape, height, x, y), (o.shape, o.height, o.x, o.y)) for o in placed)
         )
 
     order = sorted(range(len(identities)), key=lambda i: identities[i][1] != CONTAINER)
@@ -153,7 +153,7 @@ def _place_tightly(
                 x, y = round(anchor.x + reach * math.cos(angle)), round(anchor.y + reach * math.sin(angle))
             else:
                 x, y = rng.randint(low, high), rng.randint(low, high)
-            if fits(x, y, shape):
+            if fits(x, y, shape, height):
                 obj = SceneObject(color, shape, x, y, height)
                 placed.append(obj)
                 positions[index] = obj
