@@ -155,12 +155,60 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
+def add_render(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "render", help="draw a scene (PNG) or an executed plan (GIF) with the simulated Panda, headless"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="a .png (scene) or, with --plan, a .gif (episode)")
+    parser.add_argument("--episode", type=Path, help="JSON file with {'scene': ..., 'task': ...} (default: sample one)")
+    parser.add_argument("--kind", choices=("place", "stack", "move"), default="place", help="task kind to sample")
+    parser.add_argument("--profile", choices=("paper", "default"), default="default")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sampled scene")
+    parser.add_argument(
+        "--plan", choices=("oracle", "published"), help="execute this plan and write its animation (needs .gif)"
+    )
+    parser.add_argument("--camera", choices=("front", "top"), default="front")
+    parser.add_argument("--size", default="640x480", help="WIDTHxHEIGHT in pixels (default: 640x480)")
+    parser.add_argument("--fps", type=int, default=10, help="frames per simulated second in a GIF")
+
+    def run(args: argparse.Namespace) -> int:
+        import json
+        import random
+
+        from alphaspace.planner import plan, published_plan
+        from alphaspace.sim.render import render_episode, render_scene
+        from alphaspace.tasks import Task, sample_episode
+        from alphaspace.world import Scene, get_profile
+
+        width, _, height = args.size.partition("x")
+        if not (width.isdigit() and height.isdigit()):
+            raise SystemExit(f"alphaspace render: --size looks like 640x480, got {args.size!r}")
+        if args.episode:
+            data = json.loads(args.episode.read_text())
+            scene, task = Scene.from_dict(data["scene"]), Task.from_dict(data["task"])
+        else:
+            scene, task = sample_episode(random.Random(args.seed), args.kind, get_profile(args.profile))
+        print(f"task: {task.instruction or task.kind}")
+        if args.plan is None:
+            render_scene(scene, args.out, args.camera, int(width), int(height))
+            print(f"wrote {args.out}")
+            return 0
+        chosen = plan(scene, task) if args.plan == "oracle" else published_plan(scene, task, random.Random(args.seed))
+        outcome = render_episode(scene, task, chosen, args.out, args.camera, int(width), int(height), args.fps)
+        print(outcome.describe())
+        print(f"wrote {args.out}")
+        return 0
+
+    parser.set_defaults(run=run)
+
+
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     add_generate,
     add_validate,
     add_demo,
     add_train,
     add_plan,
+    add_render,
 ]
 
 

@@ -1,0 +1,152 @@
+"""The Gymnasium environment ``alphaspace/Manipulation-v0``.
+
+``reset(seed)`` samples a scene and a task (``kind`` and ``profile`` fixed at construction or drawn
+per episode); the observation holds the prompt text (the ``desk`` encoding) and the structured state:
+each object's colour, shape, position and height in grid units, and the task. An action is one 7-D
+discrete action ``[x, y, z, roll, pitch, yaw, gripper]``; it runs in the physics simulator and its
+feedback comes back in ``info``. After any step that leaves the gripper open, the task's success check
+runs on a copy of the state (withdraw, settle, check): reward 1 and ``terminated`` on success.
+Episodes are truncated after ``max_steps`` (15, EB-Manipulation's limit).
+"""
+
+from __future__ import annotations
+
+import random
+from typing import Any, ClassVar
+
+import gymnasium
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from alphaspace.sim.checks import ROBOT, judge
+from alphaspace.sim.execute import Simulation
+from alphaspace.sim.outcome import MAX_STEPS
+from alphaspace.tasks import TASK_KINDS, Task, sample_episode
+from alphaspace.world import COLORS, GRID_SIZE, MAX_ROTATION, MAX_Z, SHAPES, Scene, get_profile
+
+MAX_OBJECTS = 7
+OBJECT_FEATURES = ("present", "color", "shape", "x", "y", "z", "height")
+
+
+class ManipulationEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        kind: str | None = None,
+        profile: str = "default",
+        unique: bool = False,
+        max_steps: int = MAX_STEPS,
+        render_mode: str | None = None,
+    ) -> None:
+        if kind is not None and kind not in TASK_KINDS:
+            raise ValueError(f"kind must be one of {', '.join(TASK_KINDS)} or None, got {kind!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.kind = kind
+        self.profile = get_profile(profile)
+        self.unique = unique
+        self.max_steps = max_steps
+        self.render_mode = render_mode
+        self.action_space = spaces.MultiDiscrete([GRID_SIZE, GRID_SIZE, MAX_Z + 1] + [MAX_ROTATION + 1] * 3 + [2])
+        self.observation_space = spaces.Dict(
+            {
+                "prompt": spaces.Text(max_length=100_000, min_length=0, charset=_CHARSET),
+                "objects": spaces.Box(-1000.0, 1000.0, shape=(MAX_OBJECTS, len(OBJECT_FEATURES)), dtype=np.float32),
+                "task": spaces.Box(-1, GRID_SIZE, shape=(5,), dtype=np.int64),
+            }
+        )
+        self.scene: Scene | None = None
+        self.task: Task | None = None
+        self.simulation: Simulation | None = None
+        self.steps = 0
+        self._camera: Any = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Any], dict]:
+        super().reset(seed=seed)
+        options = options or {}
+        if "scene" in options and "task" in options:
+            self.scene, self.task = options["scene"], options["task"]
+        else:
+            rng = random.Random(int(self.np_random.integers(2**63)))
+            kind = options.get("kind", self.kind) or rng.choice(TASK_KINDS)
+            self.scene, self.task = sample_episode(rng, kind, self.profile, self.unique)
+        assert self.scene is not None and self.task is not None
+        self.task.check(self.scene)
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+        self.simulation = Simulation(self.scene, visual=self.render_mode is not None)
+        self.steps = 0
+        return self._observation(), {"instruction": self.task.instruction, "scene": self.scene.to_dict()}
+
+    def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        if self.simulation is None or self.task is None or self.scene is None:
+            raise RuntimeError("call reset() before step()")
+        self.steps += 1
+        feedback = self.simulation.step(list(np.asarray(action).tolist()), self.steps)
+        success, check, reason = False, "", "the gripper is closed"
+        if self.simulation.gripper_open:
+            success, check, reason = self._judge_copy()
+        truncated = not success and self.steps >= self.max_steps
+        info = {
+            "feedback": feedback.message,
+            "status": feedback.status,
+            "success": success,
+            "check": check,
+            "reason": reason,
+        }
+        return self._observation(), float(success), success, truncated, info
+
+    def _judge_copy(self) -> tuple[bool, str, str]:
+        """Withdraw, settle and check on a saved copy of the state, then restore it."""
+        simulation = self.simulation
+        assert simulation is not None and self.task is not None and self.scene is not None
+        if any(ROBOT in pose.touching for pose in simulation.final_poses()[self.task.source : self.task.source + 1]):
+            return False, "", "the object still touches the gripper"
+        model, data = simulation.model, simulation.data
+        kind = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(model, kind))
+        mujoco.mj_getState(model, data, state, kind)
+        saved = (simulation.commanded.copy(), simulation.held, simulation.gripper_open, simulation.on_frame)
+        simulation.on_frame = None
+        simulation.withdraw_and_settle()
+        verdict = judge(self.scene, self.task, simulation.final_poses())
+        mujoco.mj_setState(model, data, state, kind)
+        mujoco.mj_forward(model, data)
+        simulation.commanded, simulation.held, simulation.gripper_open, simulation.on_frame = saved
+        return verdict
+
+    def _observation(self) -> dict[str, Any]:
+        assert self.scene is not None and self.task is not None and self.simulation is not None
+        from alphaspace.tokens import encode_desk
+
+        objects = np.zeros((MAX_OBJECTS, len(OBJECT_FEATURES)), dtype=np.float32)
+        colors, shapes = list(COLORS), list(SHAPES)
+        for row, (obj, pose) in enumerate(zip(self.scene.objects, self.simulation.final_poses(), strict=True)):
+            if row >= MAX_OBJECTS:
+                break
+            objects[row] = (1, colors.index(obj.color), shapes.index(obj.shape), *pose.position, obj.height)
+        task = self.task
+        cell = task.target_cell or (-1, -1)
+        target = -1 if task.target is None else task.target
+        task_vector = np.array([TASK_KINDS.index(task.kind), task.source, target, *cell], dtype=np.int64)
+        return {"prompt": encode_desk(self.scene, task.instruction), "objects": objects, "task": task_vector}
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array" or self.simulation is None:
+            return None
+        from alphaspace.sim.render import Camera
+
+        if self._camera is None:
+            self._camera = Camera(self.simulation, "front", 480, 360)
+        return self._camera.frame()
+
+    def close(self) -> None:
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+
+
+_CHARSET = frozenset(chr(c) for c in range(32, 127)) | {"\n"}

@@ -1,0 +1,346 @@
+"""Executing a plan on the simulated Panda, and judging it by physics.
+
+Each action is carried out as EB-Manipulation does: move the tool to the action's pose, then set the
+gripper. A move is a straight line in Cartesian space (position interpolated linearly, orientation by
+slerp, minimum-jerk timing at ``TOOL_SPEED``); every waypoint is solved by damped-least-squares IK
+before the arm moves, so an unreachable pose is reported ("Could not find a path") and nothing moves.
+The joints follow the waypoints through the Panda's own position actuators; the fingers are driven
+only by the gripper actuator and hold objects by contact and friction alone.
+
+A move stops where the robot, or the object it holds, touches the table or another object it was not
+touching when the move began: that is a collision. Every action has bounded simulated time. After the
+last action the judge lifts the tool ``WITHDRAW_HEIGHT`` straight up (the gripper as the plan left it),
+lets the scene settle for ``SETTLE_TIME`` and runs the task kind's success check.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from alphaspace.sim.checks import FLOOR, ROBOT, TABLE, ObjectPose, judge
+from alphaspace.sim.mapping import action_pose, to_grid
+from alphaspace.sim.outcome import (
+    COLLIDED,
+    DROPPED,
+    MAX_STEPS,
+    REACHED,
+    SKIPPED,
+    UNREACHABLE,
+    Outcome,
+    StepFeedback,
+    plan_steps,
+    read_step,
+    step_values,
+)
+from alphaspace.sim.robot import (
+    ARM_JOINTS,
+    FINGER_BODIES,
+    FINGER_JOINTS,
+    GRIPPER_ACTUATOR,
+    GRIPPER_CLOSED_CTRL,
+    GRIPPER_OPEN_CTRL,
+    ROBOT_BODIES,
+    Kinematics,
+)
+from alphaspace.sim.scene import build_model, object_body_name
+from alphaspace.tasks import Task
+from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN, Plan, Scene
+
+TOOL_SPEED = 0.25  # m/s along a straight line
+TURN_SPEED = 1.5  # rad/s for the tool's orientation
+CONTROL_PERIOD = 0.02  # s between joint targets (50 Hz)
+WAYPOINT_JUMP = 0.35  # rad: a larger joint change between waypoints means the IK branch switched
+POSITION_TOLERANCE = 0.002  # m: the move has arrived
+MAX_SETTLE_TIME = 0.6  # s allowed after the last waypoint to arrive
+COLLISION_HOLD_TIME = 0.2  # s the arm holds still after stopping on a collision
+GRIPPER_TIME = 0.8  # s at most for the fingers to open or close
+GRIPPER_RAMP = 0.3  # s over which the finger command moves to its goal
+MIN_GRIPPER_TIME = 0.35
+OPEN_LEAD = 0.002  # m: an opening finger pushes on what blocks it with about 1 N
+FINGER_TRAVEL = 0.04  # m each finger moves from closed to open
+WITHDRAW_HEIGHT = 0.10  # m the judge lifts the tool after the plan
+SETTLE_TIME = 1.0  # s of simulated time before the success check
+START_POSE = (10, 50, 60)  # the tool starts above the table's near edge, pointing down
+HOME_JOINTS = np.array([0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853])  # panda.xml's "home" keyframe
+
+
+@functools.lru_cache(maxsize=1)
+def start_joints() -> tuple[float, ...]:
+    """Arm joints of the start pose, solved once from the Menagerie's home posture."""
+    from alphaspace.world import Scene as _Scene
+    from alphaspace.world import SceneObject
+
+    model = build_model(_Scene((SceneObject("red", "cube", 50, 50, 3),)))
+    kinematics = Kinematics(model)
+    position, rotation = action_pose(*START_POSE, *DEFAULT_ORIENTATION)
+    result = kinematics.solve(position, rotation, HOME_JOINTS, iterations=300, posture=HOME_JOINTS)
+    return tuple(float(v) for v in result.joints)
+
+
+class Simulation:
+    """One episode: a freshly built model of ``scene`` with the Panda at its start pose.
+
+    ``on_frame``, when given, is called with the simulation every ``frame_period`` seconds of simulated
+    time (for recording videos).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        visual: bool = False,
+        on_frame: Callable[[Simulation], None] | None = None,
+        frame_period: float = 0.1,
+    ) -> None:
+        self.scene = scene
+        self.model = build_model(scene, visual)
+        self.data = mujoco.MjData(self.model)
+        self.kinematics = Kinematics(self.model)
+        model = self.model
+        self.arm_qpos = np.array([model.joint(n).qposadr[0] for n in ARM_JOINTS])
+        self.arm_actuators = np.array([model.actuator(f"actuator{i}").id for i in range(1, 8)])
+        self.gripper = model.actuator(GRIPPER_ACTUATOR).id
+        self.finger_qpos = np.array([model.joint(n).qposadr[0] for n in FINGER_JOINTS])
+        self.tool = model.site("tool").id
+        self.steps_per_tick = max(1, round(CONTROL_PERIOD / model.opt.timestep))
+        # Who owns each geom: -1 robot, -2 table, -3 floor or scenery, >= 0 an object's index.
+        robot_bodies = {model.body(n).id for n in (*ROBOT_BODIES, *FINGER_BODIES)}
+        object_bodies = {model.body(object_body_name(i)).id: i for i in range(len(scene.objects))}
+        self.owner = np.full(model.ngeom, -3)
+        for geom in range(model.ngeom):
+            body = int(model.geom_bodyid[geom])
+            if body in robot_bodies:
+                self.owner[geom] = -1
+            elif body in object_bodies:
+                self.owner[geom] = object_bodies[body]
+        self.owner[model.geom("table").id] = -2
+        self.fingers = [
+            {g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body(name).id} for name in FINGER_BODIES
+        ]
+        self.object_bodies = [model.body(object_body_name(i)).id for i in range(len(scene.objects))]
+        self.held: int | None = None
+        self.gripper_open = True
+        self.on_frame = on_frame
+        self.frame_period = frame_period
+        self._next_frame = 0.0
+        self.commanded = np.array(start_joints())
+        self._reset()
+
+    # -----------------------------------------------------------------------------------------
+    # Low-level stepping
+
+    def _reset(self) -> None:
+        data = self.data
+        data.qpos[self.arm_qpos] = self.commanded
+        data.qpos[self.finger_qpos] = 0.04
+        data.ctrl[self.arm_actuators] = self.commanded
+        data.ctrl[self.gripper] = GRIPPER_OPEN_CTRL
+        mujoco.mj_forward(self.model, data)
+        self._run(0.2)  # objects settle onto the table
+
+    def _run(self, seconds: float) -> None:
+        for _ in range(max(1, round(seconds / self.model.opt.timestep))):
+            mujoco.mj_step(self.model, self.data)
+            self._maybe_frame()
+
+    def _tick(self) -> None:
+        for _ in range(self.steps_per_tick):
+            mujoco.mj_step(self.model, self.data)
+        self._maybe_frame()
+
+    def _maybe_frame(self) -> None:
+        if self.on_frame is not None and self.data.time >= self._next_frame:
+            self._next_frame = self.data.time + self.frame_period
+            self.on_frame(self)
+
+    # -----------------------------------------------------------------------------------------
+    # State
+
+    def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.data.site_xpos[self.tool].copy(), self.data.site_xmat[self.tool].reshape(3, 3).copy()
+
+    def _contact_pairs(self) -> set[tuple[int, int]]:
+        """(mover, other) owner pairs in contact, where the mover is the robot (-1) or the held object."""
+        pairs: set[tuple[int, int]] = set()
+        if self.data.ncon == 0:
+            return pairs
+        owners = self.owner[self.data.contact.geom]
+        held = -1 if self.held is None else self.held
+        for a, b in {(int(a), int(b)) for a, b in owners}:
+            for mover, other in ((a, b), (b, a)):
+                if mover in (-1, held) and other not in (-1, held):
+                    pairs.add((mover, other))
+        return pairs
+
+    def _touching(self, index: int) -> tuple[str | int, ...]:
+        owner = self.owner
+        found: set[str | int] = set()
+        for contact in self.data.contact[: self.data.ncon]:
+            a, b = int(owner[contact.geom[0]]), int(owner[contact.geom[1]])
+            for mine, other in ((a, b), (b, a)):
+                if mine == index and other != index:
+                    found.add({-1: ROBOT, -2: TABLE, -3: FLOOR}.get(other, other))
+        return tuple(sorted(found, key=lambda t: (isinstance(t, int), str(t))))
+
+    def _between_fingers(self) -> int | None:
+        """The object touching both fingers, if any."""
+        touched: list[set[int]] = [set(), set()]
+        for contact in self.data.contact[: self.data.ncon]:
+            g1, g2 = int(contact.geom[0]), int(contact.geom[1])
+            for side, finger in enumerate(self.fingers):
+                for mine, other in ((g1, g2), (g2, g1)):
+                    if mine in finger and self.owner[other] >= 0:
+                        touched[side].add(int(self.owner[other]))
+        both = touched[0] & touched[1]
+        return min(both) if both else None
+
+    def final_poses(self) -> list[ObjectPose]:
+        poses = []
+        for index, body in enumerate(self.object_bodies):
+            position = to_grid(self.data.xpos[body])
+            quaternion = tuple(float(v) for v in self.data.xquat[body])
+            poses.append(ObjectPose(self.scene.objects[index].name, position, quaternion, self._touching(index)))  # type: ignore[arg-type]
+        return poses
+
+    def _name(self, owner: int) -> str:
+        return "the table" if owner == -2 else "the floor" if owner == -3 else f"the {self.scene.objects[owner].name}"
+
+    # -----------------------------------------------------------------------------------------
+    # Motion
+
+    def plan_line(self, position: np.ndarray, rotation: np.ndarray) -> list[np.ndarray] | None:
+        """Joint targets, one per control tick, for a straight line from the current tool pose; None
+        when some waypoint has no IK solution on the arm's current branch."""
+        start_position, start_rotation = self.kinematics.tool_pose(self.commanded)
+        start_quat, goal_quat = np.zeros(4), np.zeros(4)
+        mujoco.mju_mat2Quat(start_quat, start_rotation.flatten())
+        mujoco.mju_mat2Quat(goal_quat, rotation.flatten())
+        turn = np.zeros(3)
+        mujoco.mju_subQuat(turn, goal_quat, start_quat)  # rotation vector, start frame
+        distance = float(np.linalg.norm(position - start_position))
+        duration = max(distance / TOOL_SPEED, float(np.linalg.norm(turn)) / TURN_SPEED, CONTROL_PERIOD)
+        ticks = max(1, math.ceil(duration / CONTROL_PERIOD))
+        joints, path = self.commanded.copy(), []
+        waypoint_quat, waypoint_rotation = np.zeros(4), np.zeros(9)
+        for tick in range(1, ticks + 1):
+            t = tick / ticks
+            s = t * t * (3 - 2 * t)  # smooth start and stop
+            waypoint_quat[:] = start_quat
+            mujoco.mju_quatIntegrate(waypoint_quat, turn, s)
+            mujoco.mju_quat2Mat(waypoint_rotation, waypoint_quat)
+            target = start_position + s * (position - start_position)
+            result = self.kinematics.solve(target, waypoint_rotation.reshape(3, 3), joints, iterations=60)
+            if not result.converged or np.abs(result.joints - joints).max() > WAYPOINT_JUMP:
+                return None
+            joints = result.joints
+            path.append(joints)
+        return path
+
+    def move(self, position: np.ndarray, rotation: np.ndarray, check_collisions: bool = True) -> tuple[str, str]:
+        path = self.plan_line(position, rotation)
+        if path is None:
+            return UNREACHABLE, "Could not find a path."
+        already = self._contact_pairs()
+        for joints in path:
+            self.data.ctrl[self.arm_actuators] = joints
+            self._tick()
+            if check_collisions:
+                new = self._contact_pairs() - already
+                if new:
+                    self.commanded = self.data.qpos[self.arm_qpos].copy()
+                    self.data.ctrl[self.arm_actuators] = self.commanded
+                    self._run(COLLISION_HOLD_TIME)
+                    names = sorted({self._name(other) for _, other in new})
+                    return COLLIDED, f"Collided with {' and '.join(names)}."
+        self.commanded = path[-1]
+        waited = 0.0
+        while waited < MAX_SETTLE_TIME and np.linalg.norm(self.tool_pose()[0] - position) > POSITION_TOLERANCE:
+            self._tick()
+            waited += CONTROL_PERIOD
+        return REACHED, ""
+
+    def set_gripper(self, value: int) -> str:
+        """Drive the finger actuator open or closed and wait until the fingers stop; '' or a note."""
+        want_open = value == OPEN
+        if want_open == self.gripper_open:
+            return ""
+        self.gripper_open = want_open
+        start = float(self.data.ctrl[self.gripper])
+        goal = GRIPPER_OPEN_CTRL if want_open else GRIPPER_CLOSED_CTRL
+        elapsed = 0.0
+        while elapsed < GRIPPER_TIME:
+            # Ramp the command so that the squeeze builds and releases gently (no kick on release).
+            command = start + (goal - start) * min(1.0, (elapsed + CONTROL_PERIOD) / GRIPPER_RAMP)
+            if want_open:
+                # Open until fully open or blocked (by a container's wall, say), pushing at most
+                # OPEN_LEAD beyond where the fingers are, as the real hand's move command does.
+                width = float(self.data.qpos[self.finger_qpos].mean())
+                command = min(command, (width + OPEN_LEAD) * GRIPPER_OPEN_CTRL / FINGER_TRAVEL)
+            self.data.ctrl[self.gripper] = command
+            self._tick()
+            elapsed += CONTROL_PERIOD
+            speed = float(np.abs(self.data.qvel[self.model.joint(FINGER_JOINTS[0]).dofadr[0]]))
+            if elapsed >= MIN_GRIPPER_TIME and speed < 1e-3:
+                break
+        if want_open:
+            self.held = None
+            return ""
+        self.held = self._between_fingers()
+        if self.held is None:
+            return " The gripper closed on nothing."
+        return f" Grasped the {self.scene.objects[self.held].name}."
+
+    # -----------------------------------------------------------------------------------------
+    # Actions and judging
+
+    def step(self, raw: Any, index: int) -> StepFeedback:
+        action, status, message = read_step(raw)
+        values = step_values(raw)
+        if action is None:
+            return StepFeedback(index, values, status, message)
+        position, rotation = action_pose(action.x, action.y, action.z, action.roll, action.pitch, action.yaw)
+        status, message = self.move(position, rotation)
+        if status == REACHED:
+            message = f"Reached [{action.x}, {action.y}, {action.z}]."
+        if status != UNREACHABLE:
+            message += self.set_gripper(action.gripper)
+        if self.held is not None and action.gripper == CLOSED and self._between_fingers() != self.held:
+            dropped = self.scene.objects[self.held].name
+            self.held = None
+            return StepFeedback(index, values, DROPPED, f"{message} Dropped the {dropped}.".strip())
+        return StepFeedback(index, values, status, message)
+
+    def withdraw_and_settle(self) -> None:
+        position, rotation = self.tool_pose()
+        position[2] += WITHDRAW_HEIGHT
+        self.move(position, rotation, check_collisions=False)
+        self._run(SETTLE_TIME)
+
+
+def execute(
+    scene: Scene,
+    task: Task,
+    plan: Plan | list[Any],
+    visual: bool = False,
+    on_frame: Callable[[Simulation], None] | None = None,
+    frame_period: float = 0.1,
+) -> Outcome:
+    """Run ``plan`` for ``task`` in a fresh simulation of ``scene`` and judge the result by physics."""
+    task.check(scene)
+    steps_in = plan_steps(plan)
+    simulation = Simulation(scene, visual=visual, on_frame=on_frame, frame_period=frame_period)
+    feedback = []
+    for number, raw in enumerate(steps_in, start=1):
+        if number > MAX_STEPS:
+            feedback.append(StepFeedback(number, step_values(raw), SKIPPED, f"Skipped: over {MAX_STEPS} steps."))
+            continue
+        feedback.append(simulation.step(raw, number))
+    simulation.withdraw_and_settle()
+    poses = simulation.final_poses()
+    success, check, reason = judge(scene, task, poses)
+    return Outcome(success, check, reason, tuple(feedback), tuple(poses), float(simulation.data.time))

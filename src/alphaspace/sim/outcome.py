@@ -1,0 +1,113 @@
+"""What executing a plan returns: per-action feedback in the spirit of EB-Manipulation's, the judge's
+verdict and the final poses. Shared by the physics simulator and the kinematic checker."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from alphaspace.errors import ActionError
+from alphaspace.sim.checks import ObjectPose
+from alphaspace.world import GRID_SIZE, MAX_ROTATION, MAX_Z, Action, Plan
+
+MAX_STEPS = 15  # EB-Manipulation's episode limit; later steps are skipped with feedback
+REACHED, UNREACHABLE, OUTSIDE, COLLIDED, DROPPED, INVALID, SKIPPED = (
+    "reached",
+    "unreachable",
+    "outside-workspace",
+    "collided",
+    "dropped",
+    "invalid",
+    "skipped",
+)
+
+
+@dataclass(frozen=True)
+class StepFeedback:
+    index: int  # 1-based step number
+    action: tuple[Any, ...]
+    status: str
+    message: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"step": self.index, "action": list(self.action), "status": self.status, "message": self.message}
+
+
+@dataclass(frozen=True)
+class Outcome:
+    success: bool
+    check: str
+    reason: str
+    steps: tuple[StepFeedback, ...]
+    final_poses: tuple[ObjectPose, ...]
+    sim_time: float = 0.0
+    judge: str = "physics"
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def feedback(self) -> list[str]:
+        return [f"Step {s.index}: {s.message}" for s in self.steps]
+
+    def statuses(self) -> list[str]:
+        return [s.status for s in self.steps]
+
+    def describe(self) -> str:
+        verdict = "success" if self.success else "failure"
+        lines = [f"{verdict} ({self.judge}, {self.check}): {self.reason}", *self.feedback]
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "success": self.success,
+            "check": self.check,
+            "reason": self.reason,
+            "judge": self.judge,
+            "sim_time": round(self.sim_time, 4),
+            "steps": [s.to_dict() for s in self.steps],
+            "final_poses": [p.to_dict() for p in self.final_poses],
+        }
+
+
+def plan_steps(plan: Plan | list[Any] | tuple[Any, ...]) -> list[Any]:
+    """The raw steps of a plan: a ``Plan``'s actions or any sequence of 7-value sequences."""
+    if isinstance(plan, Plan):
+        return list(plan.actions)
+    if isinstance(plan, list | tuple):
+        return list(plan)
+    raise ActionError(f"a plan must be a Plan or a list of actions, got {type(plan).__name__}")
+
+
+def read_step(raw: Any) -> tuple[Action | None, str, str]:
+    """(action, status, message): the step as an ``Action``, or None with the reason it cannot run."""
+    if isinstance(raw, Action):
+        return raw, REACHED, ""
+    try:
+        values = list(raw)
+    except TypeError:
+        return None, INVALID, f"Invalid action {raw!r}: expected 7 integers [x, y, z, roll, pitch, yaw, gripper]"
+    if len(values) != 7:
+        return None, INVALID, f"Invalid action {values}: expected 7 values, got {len(values)}"
+    integers = []
+    for value in values:
+        if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
+            return None, INVALID, f"Invalid action {values}: every value must be an integer"
+        integers.append(int(value))
+    x, y, z = integers[:3]
+    if not (0 <= x < GRID_SIZE and 0 <= y < GRID_SIZE and 0 <= z <= MAX_Z):
+        return (
+            None,
+            OUTSIDE,
+            (f"Outside the workspace: [{x}, {y}, {z}] (x and y in [0, {GRID_SIZE - 1}], z in [0, {MAX_Z}])"),
+        )
+    if not all(0 <= v <= MAX_ROTATION for v in integers[3:6]) or integers[6] not in (0, 1):
+        return None, INVALID, f"Invalid action {integers}: rotations in [0, {MAX_ROTATION}], gripper 0 or 1"
+    return Action(*integers), REACHED, ""
+
+
+def step_values(raw: Any) -> tuple[Any, ...]:
+    if isinstance(raw, Action):
+        return tuple(raw.to_list())
+    try:
+        return tuple(raw)
+    except TypeError:
+        return (raw,)

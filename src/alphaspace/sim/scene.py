@@ -1,0 +1,264 @@
+"""Building a MuJoCo model from a ``Scene``: the table, the Panda beside it and one free body per object.
+
+Sizes come from ``world.SHAPE_GEOMETRY`` and ``UNIT_METRES`` (1 unit = 5 mm); each body's frame sits at
+the centre of its footprint on its bottom face, so its position is the object's grid cell and height 0.
+
+* cube: a box, 3 cm square (6 units), ``height`` tall.
+* cylinder: 3 cm across (6 units).
+* triangular prism: an equilateral triangle of 3.5 cm sides, one side facing -x and the opposite
+  corner +x, so the fingers press a face and an edge; 3.03 cm (6.1 units) across the closing axis.
+* star: five points of 1.3 cm outer radius, one pointing along +x; six convex pieces (the inner
+  pentagon and five triangles); 2.35 cm (4.7 units) across the fingers' closing axis.
+* moon: a crescent of 2 cm outer radius with its horns toward +y, centred on its centroid; eight
+  convex pieces along the arc; 3.85 cm (7.7 units) across the closing axis.
+* container: an open box, 12 cm square outside (24 units), 5 mm walls and a 5 mm floor, ``height`` tall.
+  Containers are heavy (ceramic) so that the fingers brushing a wall do not carry them away.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import mujoco
+import numpy as np
+
+from alphaspace.sim.mapping import cell_centre
+from alphaspace.sim.robot import TOOL_OFFSET, SimulationError, panda_spec
+from alphaspace.world import (
+    CONTAINER,
+    CONTAINER_FLOOR,
+    CONTAINER_WALL,
+    GRID_SIZE,
+    SHAPE_GEOMETRY,
+    UNIT_METRES,
+    Scene,
+    SceneObject,
+)
+
+TABLE_SIZE = GRID_SIZE * UNIT_METRES  # 0.5 m
+TABLE_THICKNESS = 0.04
+# The Panda's base stands on a pedestal 0.275 m in front of the table's front edge, centred in y, its
+# base level with the table top, facing +x: the whole table is then reachable top-down for Z 0-60.
+BASE_POSITION = (-0.275, TABLE_SIZE / 2, 0.0)
+OBJECT_DENSITY = 500.0  # kg/m3, wood
+CONTAINER_DENSITY = 2500.0  # kg/m3, ceramic
+OBJECT_FRICTION = (1.0, 0.01, 0.0001)
+# Stiffer contacts than MuJoCo's default (time constant 0.02 s, here 2 time steps) so that objects sink under 1 mm.
+CONTACT_SOLREF = (0.008, 1.0)
+TIMESTEP = 0.004
+MOON_PIECES = 8
+# Small enough that the two points facing one finger (1.18 x 1.3 cm apart) both land on its 1.7 cm pad.
+STAR_OUTER_RADIUS = 0.013
+MOON_OUTER_RADIUS = 0.02
+OBJECT_PREFIX = "object"
+
+
+def object_body_name(index: int) -> str:
+    return f"{OBJECT_PREFIX}{index}"
+
+
+def rgba(color: tuple[int, int, int]) -> list[float]:
+    return [color[0] / 255, color[1] / 255, color[2] / 255, 1.0]
+
+
+def _prism(outline: list[tuple[float, float]], height: float) -> list[float]:
+    """Vertices of a vertical prism over a convex outline (metres), bottom at z = 0."""
+    return [v for x, y in outline for z in (0.0, height) for v in (x, y, z)]
+
+
+def star_outline(outer_radius: float) -> list[list[tuple[float, float]]]:
+    """The star's convex pieces: the inner pentagon, then one triangle per point.
+
+    One point faces +x and the two opposite points -x, the orientation of least width across the
+    fingers' closing axis: squeezed there the star cannot turn (a grip on two single points can).
+    The star is shifted along x so that its extent is centred on the body's origin."""
+    inner_radius = outer_radius * 0.382  # a regular five-pointed star
+    shift = outer_radius * (1 - math.cos(math.radians(36))) / 2
+    tips = [math.radians(72 * k) for k in range(5)]
+    inner_points = [
+        (inner_radius * math.cos(a + math.radians(36)) - shift, inner_radius * math.sin(a + math.radians(36)))
+        for a in tips
+    ]
+    pieces = [inner_points]
+    for k, angle in enumerate(tips):
+        tip = (outer_radius * math.cos(angle) - shift, outer_radius * math.sin(angle))
+        pieces.append([inner_points[k - 1], tip, inner_points[k]])
+    return pieces
+
+
+def moon_outline(outer_radius: float, pieces: int = MOON_PIECES) -> list[list[tuple[float, float]]]:
+    """A crescent: the outer disc minus a disc of 0.6 its radius shifted 0.55 radius toward +y, cut
+    into quadrilaterals between matching points of the outer and inner arcs, and moved so that its
+    centroid is the body's origin (the fingers then close across the centre of mass)."""
+    inner_radius, shift = 0.6 * outer_radius, 0.55 * outer_radius
+    centroid_y = -(inner_radius**2 * shift) / (outer_radius**2 - inner_radius**2)
+    # Where the circles meet (the horns): x^2 + y^2 = R^2 and x^2 + (y - d)^2 = r^2.
+    horn_y = (outer_radius**2 - inner_radius**2 + shift**2) / (2 * shift)
+    horn_x = math.sqrt(outer_radius**2 - horn_y**2)
+    outer_start = math.atan2(horn_y, -horn_x)  # left horn, going round through the bottom
+    outer_end = math.atan2(horn_y, horn_x) + 2 * math.pi
+    inner_start = math.atan2(horn_y - shift, -horn_x)
+    inner_end = math.atan2(horn_y - shift, horn_x) + 2 * math.pi
+    outlines = []
+    for k in range(pieces):
+        points = []
+        for t in (k / pieces, (k + 1) / pieces):
+            a = outer_start + t * (outer_end - outer_start)
+            points.append((outer_radius * math.cos(a), outer_radius * math.sin(a) - centroid_y))
+        for t in ((k + 1) / pieces, k / pieces):
+            a = inner_start + t * (inner_end - inner_start)
+            points.append((inner_radius * math.cos(a), shift + inner_radius * math.sin(a) - centroid_y))
+        outlines.append(points)
+    return outlines
+
+
+def triangle_outline(side: float) -> list[tuple[float, float]]:
+    """One side faces -x and the opposite corner points along +x, so the fingers (closing along x)
+    press a flat face and an edge; centred on its extent along x so that both fingers touch at once."""
+    circumradius = side / math.sqrt(3)
+    shift = circumradius / 4  # the extent along x is [-R/2, R]; centre it
+    return [
+        (circumradius * math.cos(math.radians(a)) - shift, circumradius * math.sin(math.radians(a)))
+        for a in (0, 120, 240)
+    ]
+
+
+def _add_object(spec: mujoco.MjSpec, index: int, obj: SceneObject, color: tuple[int, int, int]) -> None:
+    x, y = cell_centre(obj.x, obj.y)
+    height = obj.height * UNIT_METRES
+    body = spec.worldbody.add_body(name=object_body_name(index), pos=[x, y, 0.0])
+    body.add_freejoint(name=f"{object_body_name(index)}_free")
+    colour = rgba(color)
+    geometry = SHAPE_GEOMETRY[obj.shape]
+    half_width = geometry.width * UNIT_METRES / 2
+    common = {
+        "rgba": colour,
+        "friction": list(OBJECT_FRICTION),
+        "condim": 4,
+        "density": OBJECT_DENSITY,
+        "solref": list(CONTACT_SOLREF),
+        "contype": 1,
+        "conaffinity": 3,
+    }
+    box, cylinder, mesh = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_MESH
+    if obj.shape == "cube":
+        body.add_geom(type=box, size=[half_width, half_width, height / 2], pos=[0, 0, height / 2], **common)
+    elif obj.shape == "cylinder":
+        body.add_geom(type=cylinder, size=[half_width, height / 2, 0], pos=[0, 0, height / 2], **common)
+    elif obj.shape == CONTAINER:
+        wall, floor = CONTAINER_WALL * UNIT_METRES, CONTAINER_FLOOR * UNIT_METRES
+        heavy = {**common, "density": CONTAINER_DENSITY}
+        body.add_geom(type=box, size=[half_width, half_width, floor / 2], pos=[0, 0, floor / 2], **heavy)
+        wall_height = height - floor
+        middle = floor + wall_height / 2
+        for sign in (-1, 1):
+            offset = sign * (half_width - wall / 2)
+            body.add_geom(type=box, size=[wall / 2, half_width, wall_height / 2], pos=[offset, 0, middle], **heavy)
+            body.add_geom(
+                type=box, size=[half_width - wall, wall / 2, wall_height / 2], pos=[0, offset, middle], **heavy
+            )
+    else:
+        if obj.shape == "triangular prism":
+            outlines = [triangle_outline(geometry.width * UNIT_METRES)]
+        elif obj.shape == "star":
+            outlines = star_outline(STAR_OUTER_RADIUS)
+        elif obj.shape == "moon":
+            outlines = moon_outline(MOON_OUTER_RADIUS)
+        else:  # pragma: no cover - world.SHAPES and this list move together
+            raise SimulationError(f"no body for the shape {obj.shape!r}")
+        for piece, outline in enumerate(outlines):
+            name = f"{object_body_name(index)}_piece{piece}"
+            spec.add_mesh(name=name, uservert=_prism(outline, height))
+            body.add_geom(type=mesh, meshname=name, **common)
+
+
+@functools.lru_cache(maxsize=2)
+def _base_spec(visual: bool) -> mujoco.MjSpec:
+    """The Panda, the table, lights and cameras: everything but the objects."""
+    spec = panda_spec(visual)
+    spec.option.timestep = TIMESTEP
+    # Several contact points between convex pieces (an edge on a finger pad is a line, not a point).
+    spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_MULTICCD
+    # Elliptic friction cones with a high impedance ratio make friction grasps slip far less.
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10.0
+    spec.compiler.degree = False
+    for geom in spec.geoms:  # the robot's geoms: as stiff as the objects', so a squeeze cannot sink in
+        geom.solref = list(CONTACT_SOLREF)
+    world = spec.worldbody
+    # Place the robot: move its base body (link0) onto the pedestal.
+    robot = spec.body("link0")
+    robot.pos = list(BASE_POSITION)
+    spec.body("hand").add_site(name="tool", pos=[0, 0, TOOL_OFFSET], size=[0.004, 0, 0], rgba=[1, 0, 0, 0])
+    box = mujoco.mjtGeom.mjGEOM_BOX
+    world.add_geom(
+        name="table",
+        type=box,
+        size=[TABLE_SIZE / 2, TABLE_SIZE / 2, TABLE_THICKNESS / 2],
+        pos=[TABLE_SIZE / 2, TABLE_SIZE / 2, -TABLE_THICKNESS / 2],
+        rgba=[0.62, 0.5, 0.38, 1],
+        friction=list(OBJECT_FRICTION),
+        solref=list(CONTACT_SOLREF),
+        contype=1,
+        conaffinity=3,
+    )
+    pedestal_height = 0.7 + BASE_POSITION[2]
+    world.add_geom(
+        name="pedestal",
+        type=box,
+        size=[0.1, 0.1, pedestal_height / 2],
+        pos=[BASE_POSITION[0], BASE_POSITION[1], BASE_POSITION[2] - pedestal_height / 2],
+        rgba=[0.3, 0.3, 0.32, 1],
+        contype=0,
+        conaffinity=0,
+    )
+    world.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.1], pos=[0, 0, -0.7], rgba=[0.35, 0.4, 0.45, 1]
+    )
+    directional = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+    world.add_light(name="key", pos=[0.25, 0.25, 1.5], dir=[0.2, 0.1, -1], type=directional, diffuse=[0.5] * 3)
+    world.add_light(name="fill", pos=[1.0, -0.5, 1.0], dir=[-0.6, 0.5, -0.6], type=directional, diffuse=[0.25] * 3)
+    for light in spec.lights:
+        light.castshadow = False  # shadows cost most of a CPU frame
+    spec.visual.headlight.ambient = [0.25] * 3
+    spec.visual.headlight.diffuse = [0.2] * 3
+    centre = np.array([TABLE_SIZE / 2, TABLE_SIZE / 2, 0.0])
+    _add_camera(spec, "front", eye=np.array([0.95, -0.3, 0.75]), target=np.array([0.12, 0.25, 0.08]))
+    _add_camera(spec, "top", eye=centre + np.array([0, 0, 0.9]), target=centre, up=np.array([1.0, 0, 0]))
+    return spec
+
+
+def _add_camera(
+    spec: mujoco.MjSpec, name: str, eye: np.ndarray, target: np.ndarray, up: np.ndarray | None = None
+) -> None:
+    forward = target - eye
+    forward /= np.linalg.norm(forward)
+    up = np.array([0, 0, 1.0]) if up is None else up
+    right = np.cross(forward, up)
+    right /= np.linalg.norm(right)
+    camera_up = np.cross(right, forward)
+    # A MuJoCo camera looks along its -z axis with +y up: its frame is (right, up, -forward).
+    matrix = np.column_stack((right, camera_up, -forward))
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, matrix.flatten())
+    spec.worldbody.add_camera(name=name, pos=list(eye), quat=list(quat), fovy=45)
+
+
+def build_spec(scene: Scene, visual: bool = False) -> mujoco.MjSpec:
+    """An editable model of ``scene``: a copy of the robot and table, plus one body per object."""
+    if not isinstance(scene, Scene):
+        raise SimulationError(f"build_spec needs a Scene, got {type(scene).__name__}")
+    from alphaspace.world import COLORS
+
+    spec = _base_spec(visual).copy()
+    for index, obj in enumerate(scene.objects):
+        _add_object(spec, index, obj, COLORS[obj.color])
+    return spec
+
+
+def build_model(scene: Scene, visual: bool = False) -> mujoco.MjModel:
+    try:
+        return build_spec(scene, visual).compile()
+    except ValueError as error:  # MuJoCo reports compile failures as ValueError
+        raise SimulationError(f"the scene cannot be built: {error}") from None
