@@ -212,7 +212,10 @@ def sample_episode(
         identities = _identities(rng, kind, profile, unique)
         order = list(range(len(identities)))
         rng.shuffle(order)
-        scene = place_objects(rng, [identities[i] for i in order], profile)
+        try:
+            scene = place_objects(rng, [identities[i] for i in order], profile)
+        except ConstraintError:
+            continue  # these objects did not fit: draw another set
         source = order.index(0)
         if kind != "move":
             task = Task(kind, source, order.index(1))
@@ -222,7 +225,7 @@ def sample_episode(
                 continue
             task = Task(kind, source, target_cell=cell)
         return scene, Task(task.kind, task.source, task.target, task.target_cell, phrase(scene, task, rng))
-    raise ConstraintError(f"no free target cell found for a move under profile {profile.name!r}")
+    raise ConstraintError(f"no {kind} episode fits under profile {profile.name!r} in {attempts} attempts")
 
 
 def free_cell(

@@ -475,22 +475,36 @@ def place_objects(
     shapes = {shape for _, shape, _ in identities}
     squared = {(a, b): profile.required_distance(a, b) ** 2 for a in shapes for b in shapes}
     ranges = {shape: profile.position_range(shape) for shape in shapes}
+    # The hand rule inlined (see ``SceneProfile.hand_blocked``): this loop is the generator's hottest.
+    levels = [profile.hand_level(s, h) if profile.hand_clearance else math.inf for _, s, h in identities]
+    reaches = [SHAPE_GEOMETRY[s].radius + profile.margin for _, s, _ in identities]
     draw = rng.random
     for _ in range(attempts):
-        placed: list[tuple[int, int, str, int]] = []
+        placed: list[tuple[int, int, str, int, float, float]] = []
         positions: dict[int, tuple[int, int]] = {}
         for index in order:
             _, shape, height = identities[index]
+            level, reach = levels[index], reaches[index]
             low, high = ranges[shape]
             span = high - low + 1
             for _ in range(tries_per_object):
                 # uniform integers from random() directly: several times faster than randint
                 x, y = low + int(draw() * span), low + int(draw() * span)
-                if all((x - px) ** 2 + (y - py) ** 2 >= squared[shape, ps] for px, py, ps, _ in placed) and not (
-                    profile.hand_clearance
-                    and any(profile.conflict((shape, height, x, y), (ps, ph, px, py)) for px, py, ps, ph in placed)
+                if all(
+                    (x - px) ** 2 + (y - py) ** 2 >= squared[shape, ps]
+                    and not (
+                        height > p_level
+                        and abs(x - px) < HAND_HALF_LENGTH + reach
+                        and abs(y - py) < HAND_HALF_WIDTH + reach
+                    )
+                    and not (
+                        p_height > level
+                        and abs(x - px) < HAND_HALF_LENGTH + p_reach
+                        and abs(y - py) < HAND_HALF_WIDTH + p_reach
+                    )
+                    for px, py, ps, p_height, p_level, p_reach in placed
                 ):
-                    placed.append((x, y, shape, height))
+                    placed.append((x, y, shape, height, level, reach))
                     positions[index] = (x, y)
                     break
             else:
