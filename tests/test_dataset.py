@@ -138,3 +138,20 @@ def test_push_to_hub_uploads_the_folder(tmp_path, monkeypatch):
     assert calls == [{"repo_id": "someone/alphaspace", "folder_path": str(tmp_path / "ds"), "repo_type": "dataset"}]
     with pytest.raises(DatasetError):
         dataset.push_to_hub(tmp_path, "someone/alphaspace")
+
+
+def test_a_sample_that_cannot_be_built_is_reported(tmp_path, monkeypatch):
+    from alphaspace.errors import ConstraintError
+
+    real = dataset.make_sample
+
+    def flaky(config, index, kind):
+        if index == 3:
+            raise ConstraintError("could not place 7 objects")
+        return real(config, index, kind)
+
+    monkeypatch.setattr(dataset, "make_sample", flaky)
+    summary = generate(GenerateConfig(samples=10, shard_size=10), tmp_path / "ds", workers=1, progress=False)
+    assert summary.stats.samples == 9
+    assert "failed: sample 3" in summary.describe() and "could not place" in summary.describe()
+    assert read_info(tmp_path / "ds")["stats"]["failed_samples"] == 1

@@ -31,7 +31,7 @@ import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from alphaspace import planner, tokens
-from alphaspace.errors import DatasetError
+from alphaspace.errors import AlphaSpaceError, DatasetError
 from alphaspace.tasks import TASK_KINDS, Task, sample_episode
 from alphaspace.world import CONTAINER, Scene, get_profile
 
@@ -198,6 +198,7 @@ class Stats:
     token_samples: int = 0
     prompt_tokens: int = 0
     answer_tokens: int = 0
+    failures: list[str] = field(default_factory=list)
 
     def add(self, row: dict[str, Any], split: str, index: int) -> None:
         self.splits[split] += 1
@@ -221,6 +222,7 @@ class Stats:
             getattr(self, name).update(getattr(other, name))
         for name in ("unique", "prompt_chars", "answer_chars", "token_samples", "prompt_tokens", "answer_tokens"):
             setattr(self, name, getattr(self, name) + getattr(other, name))
+        self.failures.extend(other.failures)
 
     @property
     def samples(self) -> int:
@@ -240,6 +242,8 @@ class Stats:
             "mean_answer_chars": self.answer_chars / n,
             "mean_prompt_tokens_rough": self.prompt_tokens / t,
             "mean_answer_tokens_rough": self.answer_tokens / t,
+            "failed_samples": len(self.failures),
+            "failures": sorted(self.failures)[:20],
         }
 
 
@@ -285,7 +289,11 @@ def _write_shard(job: tuple[GenerateConfig, Path, int, int, list[str]]) -> Stats
 
     try:
         for offset, kind in enumerate(kinds):
-            row = make_sample(config, start + offset, kind)
+            try:
+                row = make_sample(config, start + offset, kind)
+            except AlphaSpaceError as error:  # one sample that cannot be built is reported, not fatal
+                stats.failures.append(f"sample {start + offset} ({kind}): {error}")
+                continue
             split = split_of(row["seed"], config.validation_fraction, config.test_fraction)
             buffers[split].append(row)
             stats.add(row, split, start + offset)
@@ -317,6 +325,7 @@ class Summary:
             f"  objects per scene: {d['objects_per_scene']}\n"
             f"  mean prompt: {d['mean_prompt_chars']:.0f} chars, ~{d['mean_prompt_tokens_rough']:.0f} tokens; "
             f"mean answer: {d['mean_answer_chars']:.0f} chars, ~{d['mean_answer_tokens_rough']:.0f} tokens"
+            + "".join(f"\n  failed: {failure}" for failure in d["failures"])
         )
 
 
