@@ -1,3 +1,4 @@
+import json
 import random
 
 from alphaspace.cli import main
@@ -15,8 +16,18 @@ def test_scene_picture(tmp_path):
 
 
 def test_demo_runs_end_to_end(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path / "run"), "--samples", "200", "--workers", "1"]) == 0
+    """The main job at toy scale: a few hundred samples, seconds of training, two episodes per suite."""
+    out = tmp_path / "run"
+    code = main(
+        ["demo", "--out", str(out), "--samples", "300", "--train-minutes", "0.05", "--episodes", "2", "--workers", "1"]
+    )
+    assert code == 0
     printed = capsys.readouterr().out
-    assert "wrote 200 samples" in printed and "no violations" in printed and "--- answer ---" in printed
-    assert (tmp_path / "run" / "scenes.png").stat().st_size > 10_000
-    assert (tmp_path / "run" / "dataset" / "dataset_info.json").exists()
+    assert "wrote 300 samples" in printed and "no violations" in printed
+    assert "| standard-900 | tiny (trained here) | physics |" in printed
+    assert "| eb-subset-24 | oracle | physics | 2/2 (100.0%) |" in printed
+    runs = json.loads((out / "results.json").read_text())["runs"]
+    assert [r["summary"]["policy"] for r in runs] == ["tiny (trained here)", "tiny (trained here)", "oracle", "random"]
+    for name in ("scenes.png", "success.png", "success.gif", "failure.gif"):
+        assert (out / name).stat().st_size > 1000, name
+    assert "not EB-Manipulation" in (out / "report.md").read_text()

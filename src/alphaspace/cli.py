@@ -81,17 +81,27 @@ def add_validate(sub: argparse._SubParsersAction) -> None:
 
 
 def add_demo(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("demo", help="the main job on this CPU: generate, validate and draw a small dataset")
+    parser = sub.add_parser("demo", help="the main job on this CPU: generate, train tiny, evaluate in physics")
     parser.add_argument("--out", type=Path, default=Path("demo-output"), help="run folder (default: demo-output)")
-    parser.add_argument("--samples", type=int, default=5_000)
-    parser.add_argument("--encoding", choices=("desk", "compact"), default="compact")
+    parser.add_argument("--samples", type=int, default=120_000, help="compact training samples to generate")
+    parser.add_argument("--train-minutes", type=float, default=15.0, help="training time budget")
+    parser.add_argument("--config", type=Path, help="training config (default: configs/cpu-tiny.yaml)")
+    parser.add_argument("--episodes", type=int, default=0, help="evaluate only the first N episodes of each suite")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
 
     def run(args: argparse.Namespace) -> int:
-        from alphaspace.demo import run_demo
+        from alphaspace.demo import DemoSettings, run_demo
 
-        return run_demo(args.out, args.samples, args.encoding, args.seed, args.workers or None)
+        settings = DemoSettings(
+            samples=args.samples,
+            train_minutes=args.train_minutes,
+            config=args.config,
+            episode_limit=args.episodes,
+            workers=args.workers or None,
+            seed=args.seed,
+        )
+        return run_demo(args.out, settings)
 
     parser.set_defaults(run=run)
 
@@ -155,6 +165,48 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
+def add_eval(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("eval", help="evaluate a policy on fixed suites in the simulator")
+    parser.add_argument("--suite", action="append", required=True, help="suite name or JSONL path (repeatable)")
+    parser.add_argument("--policy", choices=("oracle", "random", "model", "api"), required=True)
+    parser.add_argument("--checkpoint", type=Path, help="model checkpoint folder (--policy model)")
+    parser.add_argument("--unconstrained", action="store_true", help="model: decode without the answer grammar")
+    parser.add_argument("--model", help="model name at the API (--policy api)")
+    parser.add_argument("--api-base", help="OpenAI-compatible base URL, e.g. http://localhost:8000/v1")
+    parser.add_argument("--api-key-env", default="OPENAI_API_KEY", help="environment variable holding the key")
+    parser.add_argument("--encoding", choices=("desk", "compact"), default="desk", help="api: prompt encoding")
+    parser.add_argument("--timeout", type=float, default=60.0, help="api: seconds per request")
+    parser.add_argument("--judge", choices=("physics", "kinematic"), default="physics")
+    parser.add_argument("--workers", type=int, default=0, help="simulation processes (default: all cores)")
+    parser.add_argument("--out", type=Path, default=Path("runs/eval"), help="folder for results.json and report.md")
+
+    def run(args: argparse.Namespace) -> int:
+        from alphaspace.bench.runner import evaluate, make_policy, markdown_table, write_results
+        from alphaspace.bench.suites import load_suite
+
+        suites = [load_suite(name) for name in args.suite]
+        policy = make_policy(
+            args.policy,
+            checkpoint=args.checkpoint,
+            model=args.model,
+            api_base=args.api_base,
+            api_key_env=args.api_key_env,
+            encoding=args.encoding,
+            timeout=args.timeout,
+            constrained=not args.unconstrained,
+        )
+        results = [evaluate(suite, policy, args.judge, workers=args.workers or None) for suite in suites]
+        path = write_results(results, args.out)
+        print(markdown_table(results))
+        for suite in suites:
+            for error in suite.errors:
+                print(f"lost: {error}")
+        print(f"wrote {path} and {path.with_name('report.md')}")
+        return 0
+
+    parser.set_defaults(run=run)
+
+
 def add_render(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "render", help="draw a scene (PNG) or an executed plan (GIF) with the simulated Panda, headless"
@@ -208,6 +260,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     add_demo,
     add_train,
     add_plan,
+    add_eval,
     add_render,
 ]
 

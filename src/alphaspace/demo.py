@@ -1,10 +1,23 @@
-"""``alphaspace demo``: the main job on a CPU. Generates a small dataset, validates it, prints its
-statistics and one sample, and writes a top-down picture of a few of its scenes."""
+"""``alphaspace demo``: the main job on a CPU, end to end.
+
+1. generate a compact dataset (validated row by row) and draw a few of its scenes;
+2. train the ``tiny`` model on it (``configs/cpu-tiny.yaml``, within a time budget);
+3. evaluate the trained model on ``standard-900`` and ``eb-subset-24``, and the oracle and random
+   policies on ``eb-subset-24``, every episode in the physics simulator;
+4. write the table (``report.md``), every episode (``results.json``), a bar chart beside the published
+   EB-Manipulation numbers, and a GIF of one success and one failure.
+
+``eb-subset-24`` mirrors the size and task mix of the paper's evaluation; it is our own suite, not
+EB-Manipulation.
+"""
 
 from __future__ import annotations
 
 import json
+import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pyarrow.parquet as pq
 
@@ -15,23 +28,107 @@ from alphaspace.validate import validate_path
 from alphaspace.world import Scene
 
 
-def run_demo(
-    out: Path, samples: int = 5_000, encoding: str = "compact", seed: int = 0, workers: int | None = None
-) -> int:
+@dataclass(frozen=True)
+class DemoSettings:
+    samples: int = 120_000
+    train_minutes: float = 15.0
+    config: Path | None = None  # default: configs/cpu-tiny.yaml beside the package
+    suites: tuple[str, ...] = ("standard-900", "eb-subset-24")
+    baseline_suite: str = "eb-subset-24"
+    episode_limit: int = 0  # 0: every episode of each suite (tests use a few)
+    workers: int | None = None
+    seed: int = 0
+
+
+def default_config() -> Path:
+    here = Path(__file__).resolve()
+    for folder in (Path.cwd(), *here.parents):
+        candidate = folder / "configs" / "cpu-tiny.yaml"
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError("configs/cpu-tiny.yaml not found; run from the repository or pass --config")
+
+
+def _stage(number: int, text: str, started: float) -> None:
+    print(f"\n[{number}/4 at {(time.perf_counter() - started) / 60:.1f} min] {text}", flush=True)
+
+
+def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
+    from alphaspace.bench.plots import success_chart
+    from alphaspace.bench.runner import SUITE_NOTE, evaluate, make_policy, markdown_table, write_results
+    from alphaspace.bench.suites import LoadedSuite, load_suite
+    from alphaspace.policies import ModelPolicy
+    from alphaspace.train.config import load_config
+    from alphaspace.train.sft import train
+
+    started = time.perf_counter()
     out = Path(out)
     data = out / "dataset"
-    print(f"[1/3] generating {samples} {encoding} samples into {data}")
-    config = GenerateConfig(samples=samples, encoding=encoding, seed=seed, shard_size=max(1, min(5_000, samples // 2)))
-    print(generate(config, data, workers=workers, overwrite=True).describe())
-    print(f"[2/3] validating {data}")
-    report = validate_path(data, workers=workers)
-    print(report.describe())
-    print("[3/3] drawing test scenes")
-    rows = pq.read_table(split_files(data)["test"][0] if split_files(data)["test"] else split_files(data)["train"][0])
-    picked = rows.slice(0, 6).to_pylist()
+    _stage(1, f"generating {settings.samples} compact samples into {data}", started)
+    config = GenerateConfig(samples=settings.samples, encoding="compact", seed=settings.seed)
+    print(generate(config, data, workers=settings.workers, overwrite=True).describe())
+    report = validate_path(data, workers=settings.workers)
+    print(report.describe(examples=2))
+    first_split = split_files(data)["test"] or split_files(data)["train"]
+    picked = pq.read_table(first_split[0]).slice(0, 6).to_pylist()
     episodes = [(Scene.from_json(r["scene"]), Task.from_dict(json.loads(r["task"]))) for r in picked]
-    picture = save_scenes(episodes, out / "scenes.png")
-    sample = picked[0]["Conversation"]
-    print(f"wrote {picture}\n\nOne sample.")
-    print(f"--- prompt ---\n{sample[0]['content']}\n--- answer ---\n{sample[1]['content']}")
-    return 0 if report.ok else 1
+    print(f"scenes: {save_scenes(episodes, out / 'scenes.png')}")
+
+    _stage(2, f"training the tiny model for up to {settings.train_minutes:g} minutes", started)
+    train_config = load_config(
+        settings.config or default_config(),
+        [f"dataset={data}", f"output_dir={out / 'model'}", f"max_minutes={settings.train_minutes}"],
+    )
+    result = train(train_config)
+    print(result.describe())
+
+    _stage(3, "evaluating in the physics simulator", started)
+    model = ModelPolicy(result.run_dir)
+    model.name = "tiny (trained here)"
+    results = []
+
+    def suite(name: str) -> LoadedSuite:
+        loaded = load_suite(name)
+        if settings.episode_limit:
+            loaded = LoadedSuite(loaded.name, loaded.episodes[: settings.episode_limit], loaded.errors)
+        return loaded
+
+    for name in settings.suites:
+        results.append(evaluate(suite(name), model, "physics", workers=settings.workers))
+    for policy in ("oracle", "random"):
+        results.append(
+            evaluate(suite(settings.baseline_suite), make_policy(policy), "physics", workers=settings.workers)
+        )
+
+    _stage(4, "writing the report", started)
+    path = write_results(results, out)
+    chart = success_chart(
+        [(f"{r.policy}\n{r.suite}", 100 * r.summary()["success_rate"]) for r in results],
+        out / "success.png",
+        "Success in our MuJoCo judge (blue) beside published EB-Manipulation numbers (grey)",
+    )
+    gifs = _episode_gifs(results, out)
+    table = markdown_table(results)
+    print(table)
+    print(f"\n{SUITE_NOTE} The grey bars in {chart.name} are published EB-Manipulation results, not measured here.")
+    print(f"wrote {path}, {path.with_name('report.md')}, {chart}" + "".join(f", {g}" for g in gifs))
+    print(f"total {(time.perf_counter() - started) / 60:.1f} min")
+    return 0
+
+
+def _episode_gifs(results: list[Any], out: Path) -> list[Path]:
+    """A GIF of the first success and the first failure with a plan (physics, fixed camera)."""
+    from alphaspace.bench.suites import load_suite
+    from alphaspace.sim.render import render_episode
+
+    written = []
+    for want, name in ((True, "success.gif"), (False, "failure.gif")):
+        for result in results:
+            record = next((e for e in result.episodes if e["success"] == want and e["plan"]), None)
+            if record is None:
+                continue
+            episode = next(e for e in load_suite(result.suite).episodes if e.episode == record["episode"])
+            render_episode(episode.scene, episode.task, record["plan"], out / name)
+            written.append(out / name)
+            break
+    return written

@@ -1,0 +1,206 @@
+"""The evaluation runner: a suite x a policy, every episode judged in the physics simulator (or the
+kinematic checker), in parallel, with a progress bar; results.json and a Markdown report.
+
+Policies answer in the main process (batched); plans are judged over worker processes in episode
+order, so the results are identical for any number of workers. An episode without a plan (an answer
+that does not parse, a timeout, an API error) counts as a failure with that reason.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from alphaspace.baselines import Response, respond
+from alphaspace.bench.suites import LoadedSuite
+from alphaspace.sim.parallel import iter_evaluate
+from alphaspace.tasks import TASK_KINDS
+
+JUDGES = ("physics", "kinematic")
+
+
+@dataclass
+class EvalResult:
+    suite: str
+    policy: str
+    judge: str
+    episodes: list[dict[str, Any]]
+    suite_errors: list[str] = field(default_factory=list)
+    plan_seconds: float = 0.0
+    judge_seconds: float = 0.0
+
+    @property
+    def successes(self) -> int:
+        return sum(e["success"] for e in self.episodes)
+
+    def summary(self) -> dict[str, Any]:
+        by_kind: dict[str, list[int]] = {}
+        for e in self.episodes:
+            total = by_kind.setdefault(e["kind"], [0, 0])
+            total[0] += e["success"]
+            total[1] += 1
+        statuses = Counter(s for e in self.episodes for s in e["statuses"])
+        lost = Counter(e["error_kind"] for e in self.episodes if e["error_kind"])
+        n = max(1, len(self.episodes))
+        return {
+            "suite": self.suite,
+            "policy": self.policy,
+            "judge": self.judge,
+            "episodes": len(self.episodes),
+            "successes": self.successes,
+            "success_rate": self.successes / n,
+            "by_kind": {k: {"successes": v[0], "episodes": v[1], "rate": v[0] / v[1]} for k, v in by_kind.items()},
+            "format_error_rate": lost.get("format", 0) / n,
+            "lost_episodes": dict(lost),
+            "suite_lines_lost": len(self.suite_errors),
+            "unreachable_steps": statuses.get("unreachable", 0),
+            "collision_steps": statuses.get("collided", 0),
+            "dropped_steps": statuses.get("dropped", 0),
+            "plans_per_second": len(self.episodes) / self.plan_seconds if self.plan_seconds else None,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"summary": self.summary(), "suite_errors": self.suite_errors, "episodes": self.episodes}
+
+
+def evaluate(
+    suite: LoadedSuite,
+    policy: Any,
+    judge: str = "physics",
+    workers: int | None = None,
+    batch_size: int = 32,
+    progress: bool = True,
+) -> EvalResult:
+    """Every episode of ``suite``: the policy's answer, then the judge's verdict."""
+    if judge not in JUDGES:
+        raise ValueError(f"judge must be one of {', '.join(JUDGES)}, got {judge!r}")
+    episodes = suite.episodes
+    name = str(getattr(policy, "name", type(policy).__name__))
+    responses: list[Response] = []
+    started = time.perf_counter()
+    with tqdm(total=len(episodes), desc=f"{suite.name}: {name} plans", unit="ep", disable=not progress) as bar:
+        for start in range(0, len(episodes), batch_size):
+            batch = episodes[start : start + batch_size]
+            responses.extend(respond(policy, [(e.scene, e.task) for e in batch]))
+            bar.update(len(batch))
+    plan_seconds = time.perf_counter() - started
+    jobs = [(e.scene, e.task, r.plan) for e, r in zip(episodes, responses, strict=True) if r.plan is not None]
+    started = time.perf_counter()
+    verdicts = []
+    with tqdm(total=len(jobs), desc=f"{suite.name}: {name} {judge}", unit="ep", disable=not progress) as bar:
+        for outcome in iter_evaluate(jobs, workers, judge):
+            verdicts.append(
+                {
+                    "success": bool(outcome.success),
+                    "reason": outcome.reason,
+                    "statuses": outcome.statuses(),
+                    "feedback": outcome.feedback,
+                }
+            )
+            bar.update()
+    judge_seconds = time.perf_counter() - started
+    records = []
+    verdict_iter = iter(verdicts)
+    for episode, response in zip(episodes, responses, strict=True):
+        record: dict[str, Any] = {
+            "episode": episode.episode,
+            "kind": episode.task.kind,
+            "instruction": episode.task.instruction,
+            "answer": response.answer,
+            "plan": response.plan.to_lists() if response.plan else None,
+            "error_kind": response.error_kind,
+        }
+        if response.plan is None:
+            record.update(success=False, reason=f"{response.error_kind}: {response.error}", statuses=[], feedback=[])
+        else:
+            record.update(next(verdict_iter))
+        records.append(record)
+    return EvalResult(suite.name, name, judge, records, list(suite.errors), plan_seconds, judge_seconds)
+
+
+def markdown_table(results: Sequence[EvalResult]) -> str:
+    """One row per (suite, policy): success overall and by task kind, lost episodes, step failures, speed."""
+    lines = [
+        "| suite | policy | judge | success | place | stack | move | format errors | other lost "
+        "| unreachable steps | collision steps | plans/s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for result in results:
+        s = result.summary()
+        kinds = []
+        for kind in TASK_KINDS:
+            k = s["by_kind"].get(kind)
+            kinds.append(f"{k['successes']}/{k['episodes']}" if k else "–")
+        other = sum(v for key, v in s["lost_episodes"].items() if key != "format") + s["suite_lines_lost"]
+        speed = f"{s['plans_per_second']:.1f}" if s["plans_per_second"] else "–"
+        lines.append(
+            f"| {s['suite']} | {s['policy']} | {s['judge']} | {s['successes']}/{s['episodes']} "
+            f"({100 * s['success_rate']:.1f}%) | {' | '.join(kinds)} | {100 * s['format_error_rate']:.1f}% "
+            f"| {other} | {s['unreachable_steps']} | {s['collision_steps']} | {speed} |"
+        )
+    return "\n".join(lines)
+
+
+SUITE_NOTE = (
+    "`eb-subset-24` has the size and task mix of the paper's EB-Manipulation evaluation (12 place, 12 stack) "
+    "but is our own suite, judged in our MuJoCo simulator; it is not EB-Manipulation."
+)
+
+
+def write_results(results: Sequence[EvalResult], folder: Path) -> Path:
+    """``results.json`` (every episode) and ``report.md`` (the table) in ``folder``, written atomically."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    payload = {"runs": [r.to_dict() for r in results]}
+    report = f"# Evaluation\n\n{markdown_table(results)}\n\n{SUITE_NOTE}\n"
+    for name, text in (("results.json", json.dumps(payload, indent=1)), ("report.md", report)):
+        temporary = folder / f".{name}.partial"
+        temporary.write_text(text)
+        temporary.replace(folder / name)
+    return folder / "results.json"
+
+
+POLICIES = ("oracle", "random", "model", "api")
+
+
+def make_policy(
+    kind: str,
+    checkpoint: Path | None = None,
+    model: str | None = None,
+    api_base: str | None = None,
+    api_key_env: str = "OPENAI_API_KEY",
+    encoding: str = "desk",
+    timeout: float = 60.0,
+    constrained: bool = True,
+) -> Any:
+    """A policy by name, with a clear error for what it lacks."""
+    from alphaspace.errors import DatasetError
+
+    if kind == "oracle":
+        from alphaspace.policies import OraclePolicy
+
+        return OraclePolicy()
+    if kind == "random":
+        from alphaspace.baselines import RandomPolicy
+
+        return RandomPolicy()
+    if kind == "model":
+        if checkpoint is None or not Path(checkpoint).exists():
+            raise DatasetError(f"--policy model needs --checkpoint DIR that exists, got {checkpoint}")
+        from alphaspace.policies import ModelPolicy
+
+        return ModelPolicy(checkpoint, constrained=constrained)
+    if kind == "api":
+        if not model:
+            raise DatasetError("--policy api needs --model NAME (and --api-base URL for a non-OpenAI server)")
+        from alphaspace.baselines import ChatAPIPolicy
+
+        return ChatAPIPolicy(model, api_base=api_base, api_key_env=api_key_env, encoding=encoding, timeout=timeout)
+    raise DatasetError(f"unknown policy {kind!r}; known: {', '.join(POLICIES)}")
