@@ -12,6 +12,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import shutil
 import statistics
 import tempfile
@@ -64,16 +65,24 @@ class PeakMemory:
         self._thread.join()
 
 
-def run_generate(config: GenerateConfig, workers: int, scratch: Path) -> tuple[float, int, int]:
-    """(seconds, peak bytes, bytes on disk) for one end-to-end run."""
+def _cpu_seconds() -> float:
+    """CPU time of this process and its finished children (the pool's workers)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def run_generate(config: GenerateConfig, workers: int, scratch: Path) -> tuple[float, int, int, float]:
+    """(wall seconds, peak bytes, bytes on disk, CPU seconds) for one end-to-end run."""
     out = scratch / "ds"
     with PeakMemory() as memory:
+        cpu = _cpu_seconds()
         started = time.perf_counter()
         generate(config, out, workers=workers, overwrite=True, progress=False)
         seconds = time.perf_counter() - started
+        cpu = _cpu_seconds() - cpu
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     shutil.rmtree(out)
-    return seconds, memory.peak, size
+    return seconds, memory.peak, size, cpu
 
 
 def run_baseline(config: GenerateConfig, samples: int, scratch: Path) -> float:
@@ -132,12 +141,16 @@ def main() -> None:
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
     with tempfile.TemporaryDirectory() as folder:
         scratch = Path(folder)
-        baseline = statistics.median(
-            run_baseline(GenerateConfig(), args.baseline_samples, scratch) for _ in range(args.runs)
-        )
-        full = [run_generate(GenerateConfig(samples=args.samples), args.workers, scratch) for _ in range(args.runs)]
+        # Baseline and full run alternate, so each ratio compares runs made under the same load.
+        baselines, full = [], []
+        for _ in range(args.runs):
+            baselines.append(run_baseline(GenerateConfig(), args.baseline_samples, scratch))
+            full.append(run_generate(GenerateConfig(samples=args.samples), args.workers, scratch))
+        baseline = statistics.median(baselines)
         seconds = statistics.median(r[0] for r in full)
         peak = max(r[1] for r in full)
+        ratio = statistics.median(args.samples / r[0] / b for r, b in zip(full, baselines, strict=True))
+        cpu_per_sample = statistics.median(r[3] / args.samples for r in full)
         print(
             f"\n## Full paper mix ({args.samples} samples, desk, default profile, "
             f"{args.workers} workers, {args.runs} runs)\n"
@@ -148,7 +161,9 @@ def main() -> None:
         print(f"| peak resident memory, all processes | {peak / 2**30:.2f} GiB |")
         print(f"| size on disk | {full[0][2] / 2**20:.0f} MiB |")
         print(f"| baseline: 1 core, indented JSON (median) | {baseline:.0f} samples/s |")
-        print(f"| ratio against the baseline | {args.samples / seconds / baseline:.1f}x |")
+        print(f"| ratio against the baseline (median of paired runs) | {ratio:.1f}x |")
+        print(f"| CPU time per sample, all processes (median) | {1e6 * cpu_per_sample:.0f} µs |")
+        print(f"| load average after the runs | {os.getloadavg()[0]:.1f} |")
         print(
             f"\n## Samples/s by encoding ({args.encoding_samples} samples, "
             f"{args.workers} workers, median of {args.runs})\n"
