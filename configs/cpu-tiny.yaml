@@ -6,16 +6,21 @@ dataset: data/compact
 output_dir: runs/cpu-tiny
 tokenizer_vocab_size: 1024
 max_length: 512
-max_eval_samples: 256
-per_device_train_batch_size: 32
-learning_rate: 3.0e-3
+max_train_samples: 60000
+max_eval_samples: 128
+per_device_train_batch_size: 16
+learning_rate: 2.0e-3
 lr_scheduler_type: cosine
 warmup_ratio: 0.05
 weight_decay: 0.0
 num_train_epochs: 1
+# 15 minutes of the 2 cores: counted in CPU time, so that a machine shared with other jobs trains the
+# same number of steps (it only takes longer); on an idle machine it is 15 minutes of wall time.
 max_minutes: 15
+budget_clock: cpu
+torch_threads: 2
 logging_steps: 20
-eval_steps: 200
+eval_steps: 500
 save_steps: 200
 use_cpu: true
 bf16: false

@@ -119,3 +119,35 @@ def test_checkpoint_without_the_semantic_tokens_is_refused(dataset, tmp_path):
     checkpoint = tiny_checkpoint(tmp_path / "bare", with_semantic_tokens=False)
     with pytest.raises(CheckpointError, match="lacks 673 of the 673 semantic tokens"):
         train(_config(dataset, tmp_path / "run", f"model={checkpoint}", "add_semantic_tokens=false"))
+
+
+def test_plan_command_prints_the_reasoning_and_the_plan(trained, tmp_path, capsys):
+    from alphaspace.cli import main
+    from train_helpers import episodes
+
+    scene, task = episodes(1, seed=21)[0]
+    (tmp_path / "scene.json").write_text(scene.to_json())
+    code = main(
+        [
+            "plan",
+            "--checkpoint",
+            str(trained.run_dir),
+            "--scene",
+            str(tmp_path / "scene.json"),
+            "--instruction",
+            task.instruction,
+        ]
+    )
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "Reasoning:" in out and out.count("[") >= 7 and "  7. [" in out
+
+
+def test_train_command_reports_bad_config_before_training(tmp_path, capsys):
+    from alphaspace.cli import main
+
+    config = tmp_path / "bad.yaml"
+    config.write_text("model: tiny\nbatch_size: 4\n")
+    assert main(["train", "--config", str(config), "--output-dir", str(tmp_path / "run")]) == 2
+    assert "unknown config key batch_size" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -18,6 +19,7 @@ from alphaspace.tasks import Task
 from alphaspace.world import Plan, Scene
 
 Episode = tuple[Scene, Task]
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # see alphaspace.train: spinning threads starve a shared CPU
 
 
 @runtime_checkable

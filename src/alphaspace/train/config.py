@@ -57,6 +57,9 @@ class TrainConfig:
     num_train_epochs: float = 1.0
     max_steps: int = -1
     max_minutes: float = 0.0  # 0: no time budget
+    # What the budget counts: wall (elapsed) or cpu (process CPU time / threads: core-minutes, the
+    # same on an idle machine and on one shared with other jobs).
+    budget_clock: str = "wall"
     per_device_train_batch_size: int = 16
     per_device_eval_batch_size: int = 32
     gradient_accumulation_steps: int = 1
@@ -97,6 +100,8 @@ class TrainConfig:
             raise ConfigError(f"learning_rate must be positive, got {self.learning_rate}")
         if self.max_minutes < 0:
             raise ConfigError(f"max_minutes must be 0 (no budget) or positive, got {self.max_minutes}")
+        if self.budget_clock not in ("wall", "cpu"):
+            raise ConfigError(f"budget_clock must be wall or cpu, got {self.budget_clock!r}")
         if self.encoding and self.encoding not in ("desk", "compact"):
             raise ConfigError(f"encoding must be desk or compact, got {self.encoding!r}")
         if self.lora.enabled and self.lora.r < 1:

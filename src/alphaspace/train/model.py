@@ -39,11 +39,11 @@ PRESETS: dict[str, ModelPreset] = {
     "tiny": ModelPreset(
         "tiny",
         architecture={
-            "hidden_size": 192,
+            "hidden_size": 128,
             "intermediate_size": 512,
             "num_hidden_layers": 3,
-            "num_attention_heads": 6,
-            "num_key_value_heads": 6,
+            "num_attention_heads": 4,
+            "num_key_value_heads": 4,
             "max_position_embeddings": 1024,
         },
     ),

@@ -40,6 +40,8 @@ class TrainResult:
     train_tokens: int
     eval_loss: float | None
     stopped_by_budget: bool
+    cpu_seconds: float = 0.0
+    threads: int = 1
 
     def describe(self) -> str:
         speed = self.train_tokens / self.seconds if self.seconds else 0.0
@@ -47,7 +49,9 @@ class TrainResult:
         budget = " (stopped by the time budget)" if self.stopped_by_budget else ""
         return (
             f"trained {self.steps} steps in {self.seconds / 60:.1f} min{budget}: {self.train_tokens} tokens "
-            f"({speed:.0f} tokens/s), eval loss {loss}\nmodel: {self.run_dir}"
+            f"({speed:.0f} tokens/s), eval loss {loss}\n"
+            f"CPU time {self.cpu_seconds / 60:.1f} min on {self.threads} threads "
+            f"({self.cpu_seconds / max(self.seconds, 1e-9):.2f} cores busy on average)\nmodel: {self.run_dir}"
         )
 
 
@@ -164,22 +168,34 @@ def lora_config(config: TrainConfig, model: Any) -> Any:
 
 
 class TimeSchedule:
-    """Warm-up then cosine decay over the run's wall-clock budget, as a learning-rate factor.
+    """Warm-up then cosine decay over the run's time budget, as a learning-rate factor.
 
     With a time budget the number of steps is not known in advance; following elapsed time, the
-    learning rate still reaches its floor exactly when the budget ends.
+    learning rate still reaches its floor exactly when the budget ends. ``clock``: ``wall`` (elapsed
+    time) or ``cpu`` (this process's CPU time divided by its torch threads: minutes of the cores it
+    uses, the same on an idle machine and on one shared with other work).
     """
 
-    def __init__(self, minutes: float, warmup_ratio: float, floor: float = 0.0) -> None:
+    def __init__(self, minutes: float, warmup_ratio: float, clock: str = "wall", floor: float = 0.0) -> None:
+        import torch
+
         self.seconds = minutes * 60.0
         self.warmup_ratio = warmup_ratio
         self.floor = floor
+        self.threads = max(1, torch.get_num_threads())
+        self.clock = clock
         self.started: float | None = None
+
+    def now(self) -> float:
+        return time.process_time() / self.threads if self.clock == "cpu" else time.monotonic()
+
+    def start(self) -> None:
+        self.started = self.now()
 
     def fraction(self) -> float:
         if self.started is None:
             return 0.0
-        return min(1.0, (time.monotonic() - self.started) / self.seconds)
+        return min(1.0, (self.now() - self.started) / self.seconds)
 
     def __call__(self, step: int) -> float:
         done = self.fraction()
@@ -197,7 +213,7 @@ def _callbacks(config: TrainConfig, run_dir: Path, encoding: str, schedule: Time
 
         def on_train_begin(self, args, state, control, **kwargs):  # type: ignore[no-untyped-def]
             if schedule is not None:
-                schedule.started = time.monotonic()
+                schedule.start()
 
         def on_step_end(self, args, state, control, **kwargs):  # type: ignore[no-untyped-def]
             if schedule is not None and schedule.fraction() >= 1.0:
@@ -306,7 +322,9 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     model = prepare_model(config, tokenizer, encoding)
     config.save(run_dir / "config.yaml")
 
-    schedule = TimeSchedule(config.max_minutes, config.warmup_ratio) if config.max_minutes else None
+    schedule = (
+        TimeSchedule(config.max_minutes, config.warmup_ratio, config.budget_clock) if config.max_minutes else None
+    )
     callbacks = _callbacks(config, run_dir, encoding, schedule)
     trainer = SFTTrainer(
         model=model,
@@ -321,9 +339,9 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         # Trainer keeps an optimizer and scheduler that exist before train(); ours follows the clock.
         trainer.create_optimizer()
         trainer.lr_scheduler = torch.optim.lr_scheduler.LambdaLR(trainer.optimizer, schedule)
-    started = time.monotonic()
+    started, cpu_started = time.monotonic(), time.process_time()
     output = trainer.train(resume_from_checkpoint=last if resume else None)
-    seconds = time.monotonic() - started
+    seconds, cpu_seconds = time.monotonic() - started, time.process_time() - cpu_started
     eval_loss = trainer.evaluate()["eval_loss"] if validation is not None else None
 
     final = trainer.model
@@ -342,4 +360,6 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         train_tokens=int(trainer.state.num_input_tokens_seen),
         eval_loss=eval_loss,
         stopped_by_budget=bool(callbacks[0].stopped),
+        cpu_seconds=cpu_seconds,
+        threads=torch.get_num_threads(),
     )
