@@ -55,6 +55,7 @@ from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN, Plan, Scene
 TOOL_SPEED = 0.25  # m/s along a straight line
 TURN_SPEED = 1.5  # rad/s for the tool's orientation
 CONTROL_PERIOD = 0.02  # s between joint targets (50 Hz)
+STILL = 1e-3  # rad: a move whose joints change less than this is no move
 WAYPOINT_JUMP = 0.35  # rad: a larger joint change between waypoints means the IK branch switched
 POSITION_TOLERANCE = 0.002  # m: the move has arrived
 MAX_SETTLE_TIME = 0.6  # s allowed after the last waypoint to arrive
@@ -245,6 +246,8 @@ class Simulation:
         path = self.plan_line(position, rotation)
         if path is None:
             return UNREACHABLE, "Could not find a path."
+        if np.abs(path[-1] - self.commanded).max() < STILL:
+            check_collisions = False  # holding still (a gripper-only step) cannot collide
         already = self._contact_pairs()
         for joints in path:
             self.data.ctrl[self.arm_actuators] = joints

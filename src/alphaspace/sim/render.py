@@ -7,6 +7,9 @@ far edge; ``top`` looks straight down at the table.
 
 from __future__ import annotations
 
+import importlib
+import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +25,17 @@ from alphaspace.world import Plan, Scene
 CAMERAS = ("front", "top")
 
 
+def _use_headless_backend() -> None:
+    """MuJoCo picks its GL backend when first imported; if that happened before ``alphaspace.sim`` set
+    ``MUJOCO_GL`` and there is no display, switch to the headless backend ``MUJOCO_GL`` names."""
+    from mujoco import gl_context
+
+    wanted = os.environ.get("MUJOCO_GL", "egl").lower()
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY") and wanted in ("egl", "osmesa"):
+        backend = importlib.import_module(f"mujoco.{wanted}")
+        gl_context.GLContext = backend.GLContext  # type: ignore[attr-defined]
+
+
 class Camera:
     """An offscreen renderer for one simulation and one fixed camera."""
 
@@ -32,6 +46,7 @@ class Camera:
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         try:
+            _use_headless_backend()
             self.renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as error:  # no GL backend: say how to get one
             raise SimulationError(

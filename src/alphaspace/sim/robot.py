@@ -23,8 +23,8 @@ FINGER_JOINTS = ("finger_joint1", "finger_joint2")
 GRIPPER_ACTUATOR = "actuator8"
 GRIPPER_OPEN_CTRL, GRIPPER_CLOSED_CTRL = 255.0, 0.0
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # objects and the table use contype 1, conaffinity 3
-GRIPPER_STIFFNESS = 300.0  # N/m on the fingers' tendon
-GRIPPER_DAMPING = 30.0  # N s/m
+GRIPPER_STIFFNESS = 800.0  # N/m on the fingers' tendon
+GRIPPER_DAMPING = 50.0  # N s/m
 ROBOT_BODIES = ("link0", "link1", "link2", "link3", "link4", "link5", "link6", "link7", "hand")
 FINGER_BODIES = ("left_finger", "right_finger")
 # The fingertips' lowest point lies 0.1123 m along the hand's z axis (measured on the finger hulls).

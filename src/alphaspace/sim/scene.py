@@ -47,6 +47,8 @@ OBJECT_FRICTION = (1.0, 0.01, 0.0001)
 # Stiffer contacts than MuJoCo's default (time constant 0.02 s, here 2 time steps) so that objects sink under 1 mm.
 CONTACT_SOLREF = (0.008, 1.0)
 TIMESTEP = 0.004
+# Extra friction-only solver passes: without them a held object creeps (tilts) in the grasp.
+NOSLIP_ITERATIONS = 0
 MOON_PIECES = 8
 # Small enough that the two points facing one finger (1.18 x 1.3 cm apart) both land on its 1.7 cm pad.
 STAR_OUTER_RADIUS = 0.013
@@ -183,6 +185,7 @@ def _base_spec(visual: bool) -> mujoco.MjSpec:
     # Elliptic friction cones with a high impedance ratio make friction grasps slip far less.
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0
+    spec.option.noslip_iterations = NOSLIP_ITERATIONS
     spec.compiler.degree = False
     for geom in spec.geoms:  # the robot's geoms: as stiff as the objects', so a squeeze cannot sink in
         geom.solref = list(CONTACT_SOLREF)

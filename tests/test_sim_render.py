@@ -1,0 +1,32 @@
+"""Headless rendering: a PNG of a scene, a GIF of an executed plan, and the render command."""
+
+import numpy as np
+from PIL import Image
+
+from alphaspace.cli import main
+from alphaspace.sim.render import render_episode, render_scene
+from alphaspace.tasks import Task
+from alphaspace.world import Scene, SceneObject
+
+SCENE = Scene((SceneObject("red", "cube", 30, 30, 6), SceneObject("blue", "container", 40, 70, 6)))
+
+
+def test_scene_png(tmp_path):
+    path = render_scene(SCENE, tmp_path / "scene.png", camera="top", width=160, height=120)
+    image = np.asarray(Image.open(path))
+    assert image.shape == (120, 160, 3)
+    assert image.std() > 10  # a picture, not a blank frame
+
+
+def test_episode_gif(tmp_path):
+    steps = [[30, 30, 15, 0, 60, 90, 1], [30, 30, 2, 0, 60, 90, 1]]
+    outcome = render_episode(SCENE, Task("place", 0, 1), steps, tmp_path / "episode.gif", width=96, height=72, fps=5)
+    gif = Image.open(tmp_path / "episode.gif")
+    assert gif.n_frames >= 5
+    assert outcome.statuses() == ["reached", "reached"]
+
+
+def test_render_command(tmp_path, capsys):
+    assert main(["render", "--kind", "stack", "--seed", "2", "--size", "96x72", "--out", str(tmp_path / "s.png")]) == 0
+    assert (tmp_path / "s.png").stat().st_size > 0
+    assert "wrote" in capsys.readouterr().out
