@@ -57,13 +57,18 @@ NAMES = set(COLORS) | {word for shape in SHAPES for word in shape.split()}
 
 
 def validate(args: argparse.Namespace) -> dict:
-    results: dict = {"episodes_per_kind": args.episodes, "profile": args.profile, "kinds": {}}
+    results: dict = {
+        "episodes_per_kind": args.episodes,
+        "published_episodes_per_kind": args.published_episodes,
+        "profile": args.profile,
+        "kinds": {},
+    }
     started = time.perf_counter()
     for kind in TASK_KINDS:
         sampled = episodes(kind, args.episodes, args.profile)
         rules = {
             "oracle": [(s, t, plan(s, t)) for s, t, _ in sampled],
-            "published": [(s, t, published_plan(s, t, rng)) for s, t, rng in sampled],
+            "published": [(s, t, published_plan(s, t, rng)) for s, t, rng in sampled[: args.published_episodes]],
         }
         results["kinds"][kind] = {}
         for rule, batch in rules.items():
@@ -91,8 +96,11 @@ def validate(args: argparse.Namespace) -> dict:
 
 
 def print_validation(results: dict) -> None:
-    n = results["episodes_per_kind"]
-    print(f"Physics success on {n} random '{results['profile']}' scenes per kind ({results['seconds']} s)\n")
+    n, m = results["episodes_per_kind"], results["published_episodes_per_kind"]
+    print(
+        f"Physics success on {n} random '{results['profile']}' scenes per kind (published rules: the first {m}), "
+        f"{results['seconds']} s\n"
+    )
     print("| kind | oracle | oracle, no collision feedback | published rules | published, no collision feedback |")
     print("|---|---|---|---|---|")
     for kind, rules in results["kinds"].items():
@@ -184,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="mode", required=True)
     v = sub.add_parser("validate", help="oracle and published success rates by task kind")
     v.add_argument("--episodes", type=int, default=1000)
+    v.add_argument("--published-episodes", type=int, help="scenes per kind for the published rules (default: all)")
     v.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
     v.add_argument("--profile", default="default")
     v.add_argument("--json", type=Path)
@@ -195,6 +204,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.mode == "validate":
         args.workers = args.workers or None
+        if args.published_episodes is None:
+            args.published_episodes = args.episodes
         result = validate(args)
         print_validation(result)
     else:

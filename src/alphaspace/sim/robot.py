@@ -74,9 +74,9 @@ def panda_spec(visual: bool) -> mujoco.MjSpec:
     # The arm holds its own weight, as the real Panda's controller does, so joint targets are met.
     for name in (*ROBOT_BODIES, *FINGER_BODIES):
         spec.body(name).gravcomp = 1.0
-    # The Menagerie's finger servo pushes with only 100 N/m (1.5 N on a 3 cm object). A 300 N/m servo
-    # (about 4.5 N) holds every object without slipping, yet lets no edge sink far into the pads; it is
-    # the same actuator with the same 0-255 command and 100 N force limit.
+    # The Menagerie's finger servo pushes with only 100 N/m (1.5 N on a 3 cm object): a tall object held
+    # near its top tilts in the grasp. 800 N/m (about 12 N) holds every shape upright, well under the
+    # real hand's 70 N; it is the same actuator with the same 0-255 command and 100 N force limit.
     gripper = spec.actuator(GRIPPER_ACTUATOR)
     gripper.gainprm[0] = GRIPPER_STIFFNESS * 0.04 / GRIPPER_OPEN_CTRL
     gripper.biasprm[1] = -GRIPPER_STIFFNESS

@@ -47,10 +47,10 @@ OBJECT_FRICTION = (1.0, 0.01, 0.0001)
 # Stiffer contacts than MuJoCo's default (time constant 0.02 s, here 2 time steps) so that objects sink under 1 mm.
 CONTACT_SOLREF = (0.008, 1.0)
 TIMESTEP = 0.004
-# Extra friction-only solver passes: without them a held object creeps (tilts) in the grasp.
+# Friction-only solver passes after the main solve; measured unnecessary with the firm grip below.
 NOSLIP_ITERATIONS = 0
 MOON_PIECES = 8
-# Small enough that the two points facing one finger (1.18 x 1.3 cm apart) both land on its 1.7 cm pad.
+# Small enough that the two points facing one finger (1.53 cm apart) both land on its 1.7 cm pad.
 STAR_OUTER_RADIUS = 0.013
 MOON_OUTER_RADIUS = 0.02
 OBJECT_PREFIX = "object"
