@@ -12,7 +12,7 @@ Episodes are truncated after ``max_steps`` (15, EB-Manipulation's limit).
 from __future__ import annotations
 
 import random
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium
 import mujoco
@@ -30,7 +30,7 @@ OBJECT_FEATURES = ("present", "color", "shape", "x", "y", "z", "height")
 
 
 class ManipulationEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012  (Gymnasium's own attribute)
 
     def __init__(
         self,

@@ -101,11 +101,9 @@ class KinematicWorld:
         for index, body in enumerate(self.bodies):
             if index == held:
                 continue
-            if body.shape == "container":
-                rings = _container_walls(body)
-                parts = rings
-            else:
-                parts = [None]
+            parts: list[tuple[float, float, float, float] | None] = (
+                list(_container_walls(body)) if body.shape == "container" else [None]
+            )
             for part in parts:
                 top = body.top
                 for sign in (-1, 1):  # the two fingers
@@ -167,7 +165,8 @@ class KinematicWorld:
             return
         body = self.bodies[self.held]
         index, self.held = self.held, None
-        rest, support = 0.0, TABLE
+        rest: float = 0.0
+        support: str | int = TABLE
         for other_index, other in enumerate(self.bodies):
             if other_index == index:
                 continue
