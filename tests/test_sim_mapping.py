@@ -73,3 +73,26 @@ def test_ik_reports_a_pose_out_of_reach(kinematics):
     result = kinematics.solve(position + np.array([1.2, 0, 0]), rotation, np.array(start_joints()), iterations=200)
     assert not result.converged
     assert result.position_error > 0.1
+
+
+def test_moves_follow_a_straight_line():
+    from alphaspace.sim.execute import Simulation
+
+    simulation = Simulation(Scene((SceneObject("red", "cube", 80, 80, 5),)))
+    start, _ = simulation.kinematics.tool_pose(simulation.commanded)
+    goal, rotation = action_pose(70, 15, 10, *DEFAULT_ORIENTATION)
+    path = simulation.plan_line(goal, rotation)
+    assert path is not None and len(path) > 10
+    direction = (goal - start) / np.linalg.norm(goal - start)
+    for joints in path:
+        point, point_rotation = simulation.kinematics.tool_pose(joints)
+        offset = point - start
+        assert np.linalg.norm(offset - offset.dot(direction) * direction) < 1e-3  # on the line
+        assert np.allclose(point_rotation, rotation, atol=2e-2)  # pointing down all the way
+    assert np.linalg.norm(simulation.kinematics.tool_pose(path[-1])[0] - goal) < 5e-4
+
+
+def test_other_yaws_turn_the_closing_axis():
+    _, rotation = action_pose(50, 50, 20, 0, 60, 60)  # yaw 0 degrees
+    assert np.allclose(np.abs(rotation[:, 1]), [0, 1, 0])  # fingers now close along y
+    assert np.allclose(rotation[:, 2], [0, 0, -1])
