@@ -8,9 +8,10 @@ The joints follow the waypoints through the Panda's own position actuators; the 
 only by the gripper actuator and hold objects by contact and friction alone.
 
 A move stops where the robot, or the object it holds, touches the table or another object it was not
-touching when the move began: that is a collision. Every action has bounded simulated time. After the
-last action the judge lifts the tool ``WITHDRAW_HEIGHT`` straight up (the gripper as the plan left it),
-lets the scene settle for ``SETTLE_TIME`` and runs the task kind's success check.
+touching when the move began, or presses 2 mm deeper into one it was: that is a collision. Every
+action has bounded simulated time. After the last action the judge lifts the tool ``WITHDRAW_HEIGHT``
+straight up (the gripper as the plan left it), lets the scene settle for ``SETTLE_TIME`` and runs the
+task kind's success check.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN, Plan, Scene
 TOOL_SPEED = 0.25  # m/s along a straight line
 TURN_SPEED = 1.5  # rad/s for the tool's orientation
 CONTROL_PERIOD = 0.02  # s between joint targets (50 Hz)
+PUSH_DEPTH = 0.002  # m
 STILL = 1e-3  # rad: a move whose joints change less than this is no move
 WAYPOINT_JUMP = 0.35  # rad: a larger joint change between waypoints means the IK branch switched
 POSITION_TOLERANCE = 0.002  # m: the move has arrived
@@ -165,18 +167,20 @@ class Simulation:
     def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
         return self.data.site_xpos[self.tool].copy(), self.data.site_xmat[self.tool].reshape(3, 3).copy()
 
-    def _contact_pairs(self) -> set[tuple[int, int]]:
-        """(mover, other) owner pairs in contact, where the mover is the robot (-1) or the held object."""
-        pairs: set[tuple[int, int]] = set()
+    def _contact_depths(self) -> dict[tuple[int, int], float]:
+        """(mover, other) owner pairs in contact, where the mover is the robot (-1) or the held object,
+        each with its deepest penetration (metres, positive)."""
+        depths: dict[tuple[int, int], float] = {}
         if self.data.ncon == 0:
-            return pairs
+            return depths
         owners = self.owner[self.data.contact.geom]
+        distances = self.data.contact.dist
         held = -1 if self.held is None else self.held
-        for a, b in {(int(a), int(b)) for a, b in owners}:
+        for (a, b), distance in zip(owners.tolist(), distances.tolist(), strict=True):
             for mover, other in ((a, b), (b, a)):
                 if mover in (-1, held) and other not in (-1, held):
-                    pairs.add((mover, other))
-        return pairs
+                    depths[mover, other] = max(depths.get((mover, other), 0.0), -distance)
+        return depths
 
     def _touching(self, index: int) -> tuple[str | int, ...]:
         owner = self.owner
@@ -248,12 +252,17 @@ class Simulation:
             return UNREACHABLE, "Could not find a path."
         if np.abs(path[-1] - self.commanded).max() < STILL:
             check_collisions = False  # holding still (a gripper-only step) cannot collide
-        already = self._contact_pairs()
+        already = self._contact_depths()
         for joints in path:
             self.data.ctrl[self.arm_actuators] = joints
             self._tick()
             if check_collisions:
-                new = self._contact_pairs() - already
+                # A new contact, or one the move began in pushed PUSH_DEPTH deeper, is a collision.
+                new = {
+                    pair
+                    for pair, depth in self._contact_depths().items()
+                    if pair not in already or depth > already[pair] + PUSH_DEPTH
+                }
                 if new:
                     self.commanded = self.data.qpos[self.arm_qpos].copy()
                     self.data.ctrl[self.arm_actuators] = self.commanded
@@ -312,6 +321,8 @@ class Simulation:
             message = f"Reached [{action.x}, {action.y}, {action.z}]."
         if status != UNREACHABLE:
             message += self.set_gripper(action.gripper)
+        if self.held is None and not self.gripper_open:
+            self.held = self._between_fingers()  # an object the closed fingers took hold of since
         if self.held is not None and action.gripper == CLOSED and self._between_fingers() != self.held:
             dropped = self.scene.objects[self.held].name
             self.held = None
