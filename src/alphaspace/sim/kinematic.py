@@ -98,9 +98,10 @@ class KinematicWorld:
             else (SHAPE_GEOMETRY[self.bodies[held].shape].width / 2 if held is not None else 0.0)
         )
         outer = FINGER_REACH if self.open else inner + FINGER_THICKNESS
+        lowest = z if held is None else z - self.hang  # the lowest point of the fingers or the load
         for index, body in enumerate(self.bodies):
-            if index == held:
-                continue
+            if index == held or lowest >= body.top:
+                continue  # everything that moves is above this body
             parts: list[tuple[float, float, float, float] | None] = (
                 list(_container_walls(body)) if body.shape == "container" else [None]
             )
