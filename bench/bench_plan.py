@@ -55,7 +55,10 @@ def main() -> None:
     parser.add_argument("--raw", type=int, default=200, help="samples decoded without the grammar (0: skip)")
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--json", type=Path, help="also write the results here")
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
 
     needed = max(args.latency, args.throughput, args.accuracy, args.raw)
     samples = held_out_samples(args.dataset, "test", needed)

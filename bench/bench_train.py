@@ -64,14 +64,15 @@ def _timing_callback() -> Any:
 
     class Timing(TrainerCallback):
         def __init__(self) -> None:
-            self.marks: list[tuple[float, int]] = []
+            self.marks: list[tuple[float, float, int]] = []
 
         def on_step_end(self, args, state, control, **kwargs):  # type: ignore[no-untyped-def]
-            self.marks.append((time.perf_counter(), int(state.num_input_tokens_seen)))
+            self.marks.append((time.perf_counter(), time.process_time(), int(state.num_input_tokens_seen)))
 
-        def tokens_per_second(self) -> float:
-            (start, first), (end, last) = self.marks[WARMUP_STEPS - 1], self.marks[-1]
-            return (last - first) / (end - start)
+        def tokens_per_second(self) -> tuple[float, float]:
+            """(tokens per wall second, tokens per CPU second of the process)."""
+            (wall0, cpu0, first), (wall1, cpu1, last) = self.marks[WARMUP_STEPS - 1], self.marks[-1]
+            return (last - first) / (wall1 - wall0), (last - first) / (cpu1 - cpu0)
 
     return Timing()
 
@@ -122,14 +123,15 @@ def _ours(config: Any, model: Any, tokenizer: Any, train: Any, out: Path, callba
     )
 
 
-def measure(kind: str, config: Any, tokenizer: Any, train: Any, out: Path) -> tuple[float, int]:
+def measure(kind: str, config: Any, tokenizer: Any, train: Any, out: Path) -> tuple[float, float, int]:
     model = random_model(PRESETS[config.model], tokenizer, config.model_overrides, seed=config.seed)
     callback = _timing_callback()
     build = _plain_trainer if kind == "trainer" else _ours
     trainer = build(config, model, tokenizer, train, out, callback)
     with PeakMemory() as memory:
         trainer.train()
-    return callback.tokens_per_second(), memory.peak - memory.before
+    wall, cpu = callback.tokens_per_second()
+    return wall, cpu, memory.peak - memory.before
 
 
 def main() -> None:
@@ -153,29 +155,41 @@ def main() -> None:
         torch.set_num_threads(config.torch_threads)
     train, _, _ = load_conversations(config)
     kinds = ["trainer", "sft"] + (["sft-packed"] if args.packing else [])
-    results: dict[str, list[tuple[float, int]]] = {kind: [] for kind in kinds}
+    results: dict[str, list[tuple[float, float, int]]] = {kind: [] for kind in kinds}
     with tempfile.TemporaryDirectory() as scratch:
         tokenizer, _ = prepare_tokenizer(config, train, Path(scratch))
         for run in range(args.runs):
             for kind in kinds if run % 2 == 0 else reversed(kinds):  # alternate the order against drift
                 kind_config = load_config(args.config, [*overrides, f"packing={kind == 'sft-packed'}"])
-                speed, peak = measure(kind, kind_config, tokenizer, train, Path(scratch) / f"{kind}-{run}")
-                results[kind].append((speed, peak))
-                print(f"run {run + 1}: {kind:10s} {speed:8.0f} tokens/s, peak +{peak / 2**20:.0f} MiB", flush=True)
+                speed, cpu_speed, peak = measure(kind, kind_config, tokenizer, train, Path(scratch) / f"{kind}-{run}")
+                results[kind].append((speed, cpu_speed, peak))
+                print(
+                    f"run {run + 1}: {kind:10s} {speed:8.0f} tokens/s, {cpu_speed:8.0f} tokens per CPU-second, "
+                    f"peak +{peak / 2**20:.0f} MiB",
+                    flush=True,
+                )
 
-    baseline = statistics.median(s for s, _ in results["trainer"])
+    baseline = statistics.median(s for s, _, _ in results["trainer"])
+    cpu_baseline = statistics.median(c for _, c, _ in results["trainer"])
     print(
         f"\nMachine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "
         f"{torch.get_num_threads()} threads; model {config.model} {config.model_overrides or ''}; "
         f"batch {config.per_device_train_batch_size}; {args.steps} steps ({WARMUP_STEPS} warm-up) x {args.runs} runs\n"
     )
-    print("| trainer | tokens/s (median) | runs | vs plain Trainer | peak memory (median) |")
-    print("|---|---|---|---|---|")
+    print(
+        "| trainer | tokens/s (median) | runs | vs plain Trainer | tokens per CPU-second (median) | vs plain Trainer "
+        "| peak memory (median) |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for kind, values in results.items():
-        speed = statistics.median(s for s, _ in values)
-        peak = statistics.median(p for _, p in values)
-        runs = ", ".join(f"{s:.0f}" for s, _ in values)
-        print(f"| {kind} | {speed:.0f} | {runs} | {speed / baseline:.2f}x | {peak / 2**20:.0f} MiB |")
+        speed = statistics.median(s for s, _, _ in values)
+        cpu_speed = statistics.median(c for _, c, _ in values)
+        peak = statistics.median(p for _, _, p in values)
+        runs = ", ".join(f"{s:.0f}" for s, _, _ in values)
+        print(
+            f"| {kind} | {speed:.0f} | {runs} | {speed / baseline:.2f}x | {cpu_speed:.0f} | "
+            f"{cpu_speed / cpu_baseline:.2f}x | {peak / 2**20:.0f} MiB |"
+        )
 
 
 if __name__ == "__main__":

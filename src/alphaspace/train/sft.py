@@ -108,7 +108,12 @@ def prepare_tokenizer(config: TrainConfig, train: Any, run_dir: Path) -> tuple[A
     pretrained = preset is None or preset.pretrained
     if saved.is_dir():
         return AutoTokenizer.from_pretrained(saved), pretrained
-    source = config.tokenizer or (preset.hub_id if preset and preset.pretrained else config.model if not preset else "")
+    if config.tokenizer:
+        source = config.tokenizer
+    elif preset is None:
+        source = config.model  # a Hub id or a checkpoint folder: its own tokenizer
+    else:
+        source = preset.hub_id  # empty for the random presets: build one from the corpus
     if source:
         tokenizer = AutoTokenizer.from_pretrained(source)
     else:
