@@ -336,7 +336,8 @@ class SceneProfile:
     gripper_clearance: bool = False
     hand_clearance: bool = False
     margin: float = 1.0
-    _distances: dict[tuple[str, str], float] = field(default_factory=dict, compare=False, repr=False)
+    _distances: dict[tuple[str, str], float] = field(default_factory=dict, init=False, compare=False, repr=False)
+    _tables: dict[str, Any] = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def height_range(self, shape: str) -> tuple[int, int]:
         return self.container_heights if shape == CONTAINER else self.object_heights
@@ -363,6 +364,13 @@ class SceneProfile:
             return 0, GRID_SIZE - 1
         edge = math.ceil(SHAPE_GEOMETRY[shape].radius)
         return edge, GRID_SIZE - 1 - edge
+
+    def placement_tables(self) -> tuple[dict[tuple[str, str], float], dict[str, tuple[int, int]]]:
+        """(squared least distance per shape pair, centre range per shape), computed once per profile."""
+        if not self._tables:
+            self._tables["squared"] = {(a, b): self.required_distance(a, b) ** 2 for a in SHAPES for b in SHAPES}
+            self._tables["ranges"] = {shape: self.position_range(shape) for shape in SHAPES}
+        return self._tables["squared"], self._tables["ranges"]
 
     def hand_level(self, shape: str, height: int) -> float:
         """Height of the hand's underside when it works at an object: grasping it, or (a container)
@@ -472,9 +480,7 @@ def place_objects(
         )
     # Big footprints first: they are the hardest to fit.
     order = sorted(range(len(identities)), key=lambda i: -profile.required_distance(identities[i][1], CONTAINER))
-    shapes = {shape for _, shape, _ in identities}
-    squared = {(a, b): profile.required_distance(a, b) ** 2 for a in shapes for b in shapes}
-    ranges = {shape: profile.position_range(shape) for shape in shapes}
+    squared, ranges = profile.placement_tables()
     # The hand rule inlined (see ``SceneProfile.hand_blocked``): this loop is the generator's hottest.
     levels = [profile.hand_level(s, h) if profile.hand_clearance else math.inf for _, s, h in identities]
     reaches = [SHAPE_GEOMETRY[s].radius + profile.margin for _, s, _ in identities]
