@@ -113,14 +113,8 @@ def draw_scene(ax: plt.Axes, scene: Scene, task: Task | None = None, title: str 
     ax.set_title(title, fontsize=7, wrap=True)
 
 
-def save_scenes(episodes: Sequence[tuple[Scene, Task | None]], path: Path, columns: int = 3) -> Path:
-    """Write a PNG grid of top-down scene pictures, titled with each task's instruction (atomically)."""
-    rows = math.ceil(len(episodes) / columns)
-    figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 4.4 * rows), squeeze=False)
-    for ax in axes.flat[len(episodes) :]:
-        ax.axis("off")
-    for ax, (scene, task) in zip(axes.flat, episodes, strict=False):
-        draw_scene(ax, scene, task, task.instruction if task else "")
+def save_figure(figure: plt.Figure, path: Path | str) -> Path:
+    """Write ``figure`` as a PNG at ``path`` atomically (a partial file is never left under that name)."""
     figure.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -129,3 +123,14 @@ def save_scenes(episodes: Sequence[tuple[Scene, Task | None]], path: Path, colum
     plt.close(figure)
     os.replace(temporary, path)
     return path
+
+
+def save_scenes(episodes: Sequence[tuple[Scene, Task | None]], path: Path, columns: int = 3) -> Path:
+    """Write a PNG grid of top-down scene pictures, titled with each task's instruction (atomically)."""
+    rows = math.ceil(len(episodes) / columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 4.4 * rows), squeeze=False)
+    for ax in axes.flat[len(episodes) :]:
+        ax.axis("off")
+    for ax, (scene, task) in zip(axes.flat, episodes, strict=False):
+        draw_scene(ax, scene, task, task.instruction if task else "")
+    return save_figure(figure, path)

@@ -3,7 +3,6 @@ EB-Manipulation (reported there, not measured here; a different benchmark and si
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -11,6 +10,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+
+from alphaspace.plot import save_figure
 
 # Success on 24 EB-Manipulation episodes (12 pick-and-place + 12 stack), as the AlphaSpace paper reports.
 PUBLISHED = {"AlphaSpace 1.5B": 66.67, "GPT-4o": 37.5, "Claude 3.5 Sonnet": 29.17}
@@ -40,11 +41,4 @@ def success_chart(measured: Sequence[tuple[str, float]], path: Path, title: str 
         va="top",
         fontsize=7,
     )
-    figure.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(f".{path.name}.partial.png")
-    figure.savefig(temporary, dpi=130)
-    plt.close(figure)
-    os.replace(temporary, path)
-    return path
+    return save_figure(figure, path)
