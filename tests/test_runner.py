@@ -75,3 +75,12 @@ def test_policy_factory_errors():
 def test_success_chart(tmp_path):
     path = success_chart([("oracle", 100.0), ("random", 0.0)], tmp_path / "chart.png")
     assert path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_kinematic_judge_agrees_on_the_oracle_and_random():
+    suite = _small_suite(4)
+    oracle = evaluate(suite, make_policy("oracle"), "kinematic", workers=1, progress=False)
+    assert oracle.successes == 4 and oracle.judge == "kinematic"
+    assert evaluate(suite, make_policy("random"), "kinematic", workers=1, progress=False).successes == 0
+    with pytest.raises(ValueError, match="judge must be one of physics, kinematic"):
+        evaluate(suite, make_policy("oracle"), "dreams", progress=False)
