@@ -26,7 +26,7 @@ import torch
 
 from alphaspace.train.config import load_config
 from alphaspace.train.model import PRESETS, random_model
-from alphaspace.train.sft import load_conversations, prepare_tokenizer, sft_arguments
+from alphaspace.train.sft import _trainer_class, load_conversations, prepare_tokenizer, sft_arguments
 
 WARMUP_STEPS = 3
 
@@ -112,13 +112,11 @@ def _plain_trainer(config: Any, model: Any, tokenizer: Any, train: Any, out: Pat
 
 
 def _ours(config: Any, model: Any, tokenizer: Any, train: Any, out: Path, callback: Any) -> Any:
-    from trl import SFTTrainer
-
     arguments = sft_arguments(config, out, has_eval=False)
     arguments.save_strategy = "no"
     arguments.logging_steps = 1000
     arguments.disable_tqdm = True
-    return SFTTrainer(
+    return _trainer_class(config)(
         model=model, args=arguments, train_dataset=train, processing_class=tokenizer, callbacks=[callback]
     )
 

@@ -9,6 +9,8 @@ max_length: 512
 max_train_samples: 60000
 max_eval_samples: 128
 per_device_train_batch_size: 16
+# Batches of similar lengths: less padding (a plain random order wastes ~8% of each batch).
+group_by_length: true
 learning_rate: 2.0e-3
 lr_scheduler_type: cosine
 warmup_ratio: 0.05

@@ -105,7 +105,56 @@ def random_model(preset: ModelPreset, tokenizer: Any, overrides: dict[str, Any] 
     except TypeError as error:
         raise CheckpointError(f"model_overrides: {error}") from None
     torch.manual_seed(seed)
-    return Qwen2ForCausalLM(config)
+    model = Qwen2ForCausalLM(config)
+    structure_embeddings(model, tokenizer, seed)
+    return model
+
+
+def structure_embeddings(model: Any, tokenizer: Any, seed: int = 0) -> int:
+    """Give a random model's semantic tokens embeddings that reflect what they name; returns the rows set.
+
+    A coarse cell ``<|r-c|>`` starts as a row vector plus a column vector, a local cell likewise, and a
+    whole number (the offline tokenizer's ``0``-``120``) as sinusoids of its value. Cells that share a
+    row then look alike, so what the model learns about one transfers to its neighbours, and numbers
+    start on a line the model can add along. (Pretrained models keep mean-initialised rows.)
+    """
+    import math
+
+    import torch
+
+    from alphaspace.world import COARSE_SIZE, LOCAL_SIZE
+
+    vocab = tokenizer.get_vocab()
+    weight = model.get_input_embeddings().weight
+    width = weight.shape[1]
+    scale = float(getattr(model.config, "initializer_range", 0.02))
+    generator = torch.Generator().manual_seed(seed)
+    rows_set = 0
+
+    def grid(size: int, name: str) -> None:
+        nonlocal rows_set
+        rows = torch.randn(size, width, generator=generator) * scale
+        cols = torch.randn(size, width, generator=generator) * scale
+        for r in range(size):
+            for c in range(size):
+                token_id = vocab.get(name.format(r=r, c=c))
+                if token_id is not None and token_id < weight.shape[0]:
+                    weight[token_id] = (rows[r] + cols[c]) / math.sqrt(2.0)
+                    rows_set += 1
+
+    numbers = [(n, vocab[str(n)]) for n in range(121) if str(n) in vocab]
+    with torch.no_grad():
+        grid(COARSE_SIZE, "<|{r}-{c}|>")
+        grid(LOCAL_SIZE, "<|local-{r}-{c}|>")
+        if numbers:
+            half = width // 2
+            periods = torch.logspace(math.log10(3.0), math.log10(500.0), half)
+            for value, token_id in numbers:
+                angles = 2 * math.pi * value / periods
+                features = torch.cat([angles.sin(), angles.cos()]) * scale * math.sqrt(2.0)
+                weight[token_id, : 2 * half] = features
+                rows_set += 1
+    return rows_set
 
 
 def read_metadata(checkpoint: Path | str) -> dict[str, Any]:

@@ -268,6 +268,30 @@ def plot_loss(history: list[dict[str, Any]], path: Path) -> None:
 # The run
 
 
+def _trainer_class(config: TrainConfig) -> Any:
+    """TRL's ``SFTTrainer``; on the CPU with the model's own loss instead of TRL's fused LM head.
+
+    The fused head (per-token log-probabilities in tiles, never the full logits) saves GPU memory with
+    its Triton kernel; its torch fallback took ~35% of a CPU training step for our small vocabulary,
+    where the full logits are cheap. Everything else (data preparation, assistant masks, collation,
+    the loop, checkpoints) stays TRL's.
+    """
+    from transformers import Trainer
+    from trl import SFTTrainer
+
+    if not config.use_cpu:
+        return SFTTrainer
+
+    class CpuSFTTrainer(SFTTrainer):
+        def compute_loss(self, model, inputs, return_outputs=False, num_items_in_batch=None):  # type: ignore[no-untyped-def]
+            if self.aux_loss_enabled:
+                return super().compute_loss(model, inputs, return_outputs, num_items_in_batch)
+            inputs["use_cache"] = False
+            return Trainer.compute_loss(self, model, inputs, return_outputs, num_items_in_batch)
+
+    return CpuSFTTrainer
+
+
 def sft_arguments(config: TrainConfig, run_dir: Path, has_eval: bool) -> Any:
     from trl import SFTConfig
 
@@ -309,7 +333,6 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     """Run SFT as configured; with ``resume``, continue from the run folder's last checkpoint."""
     import torch
     from transformers.trainer_utils import get_last_checkpoint
-    from trl import SFTTrainer
 
     config.check()
     if config.torch_threads:
@@ -331,7 +354,7 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         TimeSchedule(config.max_minutes, config.warmup_ratio, config.budget_clock) if config.max_minutes else None
     )
     callbacks = _callbacks(config, run_dir, encoding, schedule)
-    trainer = SFTTrainer(
+    trainer = _trainer_class(config)(
         model=model,
         args=sft_arguments(config, run_dir, validation is not None),
         train_dataset=train_set,
