@@ -83,7 +83,9 @@ def add_validate(sub: argparse._SubParsersAction) -> None:
 def add_demo(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("demo", help="the main job on this CPU: generate, train tiny, evaluate in physics")
     parser.add_argument("--out", type=Path, default=Path("demo-output"), help="run folder (default: demo-output)")
-    parser.add_argument("--samples", type=int, default=120_000, help="compact training samples to generate")
+    parser.add_argument(
+        "--samples", type=int, default=62_000, help="compact samples to generate (1%% each go to validation and test)"
+    )
     parser.add_argument("--train-minutes", type=float, default=15.0, help="training time budget")
     parser.add_argument("--config", type=Path, help="training config (default: configs/cpu-tiny.yaml)")
     parser.add_argument("--episodes", type=int, default=0, help="evaluate only the first N episodes of each suite")

@@ -30,7 +30,7 @@ from alphaspace.world import Scene
 
 @dataclass(frozen=True)
 class DemoSettings:
-    samples: int = 120_000
+    samples: int = 62_000
     train_minutes: float = 15.0
     config: Path | None = None  # default: configs/cpu-tiny.yaml beside the package
     suites: tuple[str, ...] = ("standard-900", "eb-subset-24")
