@@ -44,9 +44,12 @@ BASE_POSITION = (-0.275, TABLE_SIZE / 2, 0.0)
 OBJECT_DENSITY = 500.0  # kg/m3, wood
 CONTAINER_DENSITY = 2500.0  # kg/m3, ceramic
 OBJECT_FRICTION = (1.0, 0.01, 0.0001)
-# Stiffer contacts than MuJoCo's default (time constant 0.02 s, here 2 time steps) so that objects sink under 1 mm.
-CONTACT_SOLREF = (0.008, 1.0)
-TIMESTEP = 0.004
+# Stiffer contacts than MuJoCo's default (time constant 0.02 s, here 2 time steps): a light object
+# under a heavy one landing on it (a tall cube dropped onto a 1.5 cm puck) must not sink into the table
+# and tip the stack; at 8 ms (4 ms steps) it sank 5 mm and 2% of oracle stacks fell.
+CONTACT_SOLREF = (0.004, 1.0)
+CONTACT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
+TIMESTEP = 0.002
 # Friction-only solver passes after the main solve; measured unnecessary with the firm grip below.
 NOSLIP_ITERATIONS = 0
 MOON_PIECES = 8
@@ -140,6 +143,7 @@ def _add_object(spec: mujoco.MjSpec, index: int, obj: SceneObject, color: tuple[
         "condim": 4,
         "density": OBJECT_DENSITY,
         "solref": list(CONTACT_SOLREF),
+        "solimp": list(CONTACT_SOLIMP),
         "contype": 1,
         "conaffinity": 3,
     }
@@ -189,6 +193,7 @@ def _base_spec(visual: bool) -> mujoco.MjSpec:
     spec.compiler.degree = False
     for geom in spec.geoms:  # the robot's geoms: as stiff as the objects', so a squeeze cannot sink in
         geom.solref = list(CONTACT_SOLREF)
+        geom.solimp = list(CONTACT_SOLIMP)
     world = spec.worldbody
     # Place the robot: move its base body (link0) onto the pedestal.
     robot = spec.body("link0")
@@ -203,6 +208,7 @@ def _base_spec(visual: bool) -> mujoco.MjSpec:
         rgba=[0.62, 0.5, 0.38, 1],
         friction=list(OBJECT_FRICTION),
         solref=list(CONTACT_SOLREF),
+        solimp=list(CONTACT_SOLIMP),
         contype=1,
         conaffinity=3,
     )
