@@ -101,6 +101,23 @@ def test_fast_decoder_and_generate_agree(checkpoint, constrained):
     assert fast.answer_batch(batch[:1]) == slow.answer_batch(batch[:1])
 
 
+def test_speculation_keeps_the_greedy_output(checkpoint):
+    from alphaspace.decoding import _lookup
+
+    assert _lookup([1, 2, 3, 9, 1, 2, 3], 2) == [9, 1]
+    assert _lookup([5, 6, 7], 3) == []
+    policy = ModelPolicy(checkpoint, max_new_tokens=300)
+    batch = episodes(3, seed=13)
+    policy.decoder.lookahead = 0
+    plain = [policy.answer_batch([episode])[0] for episode in batch]
+    forwards = policy.decoder.forwards
+    policy.decoder.lookahead = 8
+    speculated = [policy.answer_batch([episode])[0] for episode in batch]
+    assert speculated == plain
+    assert policy.decoder.accepted > 0
+    assert policy.decoder.forwards - forwards < forwards
+
+
 def test_constrained_answers_always_parse_and_unconstrained_ones_are_raw(checkpoint):
     batch = episodes(4, seed=11)
     policy = ModelPolicy(checkpoint, max_new_tokens=300)

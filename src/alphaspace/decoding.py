@@ -276,8 +276,12 @@ class Qwen2Decoder:
 
     SUPPORTED = ("qwen2",)
 
-    def __init__(self, model: Any) -> None:
+    def __init__(self, model: Any, lookahead: int = 8) -> None:
         import torch
+
+        self.lookahead = lookahead  # speculated tokens per step at batch 1 (0: none)
+        self.accepted = 0  # speculated tokens kept, over this decoder's life
+        self.forwards = 0  # forward passes, over this decoder's life
 
         config = model.config
         if config.model_type not in self.SUPPORTED:
@@ -329,12 +333,16 @@ class Qwen2Decoder:
         self.cos, self.sin = angles.cos().to(self.embed.dtype), angles.sin().to(self.embed.dtype)
         self.max_positions = length
 
-    def _forward(self, ids: Any, positions: Any, column: int, key_valid: Any, caches: list[Any]) -> Any:
-        """Logits of the last column for ``ids`` (B, T) written at cache columns ``column``..``column+T``."""
+    def _forward(
+        self, ids: Any, positions: Any, column: int, key_valid: Any, caches: list[Any], every: bool = False
+    ) -> Any:
+        """Logits of the last column (``every``: of all columns) for ``ids`` (B, T) written at cache
+        columns ``column``..``column+T``."""
         import torch
         import torch.nn.functional as F
 
         batch, width = ids.shape
+        self.forwards += 1
         x = F.embedding(ids, self.embed)
         cos = self.cos[positions].unsqueeze(1)
         sin = self.sin[positions].unsqueeze(1)
@@ -366,7 +374,7 @@ class Qwen2Decoder:
             hidden = _rms(x, norm_post, self.eps)
             gate, up = F.linear(hidden, gate_up).chunk(2, dim=-1)
             x = x + F.linear(F.silu(gate) * up, down)
-        return F.linear(_rms(x[:, -1], self.norm, self.eps), self.head)
+        return F.linear(_rms(x if every else x[:, -1], self.norm, self.eps), self.head)
 
     def generate(
         self,
@@ -380,6 +388,8 @@ class Qwen2Decoder:
         ``max_new_tokens`` each, ending at an end token (not included)."""
         import torch
 
+        if len(prompts) == 1 and self.lookahead:
+            return [self._generate_one(list(prompts[0]), max_new_tokens, eos_ids, grammar)]
         batch = len(prompts)
         longest = max(len(p) for p in prompts)
         total = longest + max_new_tokens + 1
@@ -433,6 +443,68 @@ class Qwen2Decoder:
                 column += width
         return outputs
 
+    def _generate_one(
+        self, prompt: list[int], max_new_tokens: int, eos_ids: set[int], grammar: AnswerGrammar | None
+    ) -> list[int]:
+        """Batch 1 with prompt-lookup speculation: the tokens that followed the latest earlier
+        occurrence of the last few tokens are proposed, checked in one forward pass, and kept while
+        they equal the greedy (constrained) choice. The output is the plain greedy one; the answer
+        repeats itself (cells, heights, the orientation) so most steps take several tokens."""
+        import torch
+
+        total = len(prompt) + max_new_tokens + self.lookahead + 2
+        self._rotary(total)
+        caches = [
+            (
+                torch.zeros(1, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
+                torch.zeros(1, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
+            )
+            for _ in self.layers
+        ]
+        sequence, output = list(prompt), []
+        states = [grammar.start] if grammar is not None else []
+        with torch.inference_mode():
+            ids = torch.tensor([sequence], dtype=torch.long)
+            logits = self._forward(ids, torch.arange(len(sequence)).unsqueeze(0), 0, None, caches)[0]
+            column = len(sequence)
+            while len(output) < max_new_tokens:
+                run = self._choose(logits, states, 0, grammar, True)
+                for position, token in enumerate(run):
+                    if token in eos_ids:
+                        return (output + run[:position])[:max_new_tokens]
+                draft = _lookup(sequence + run, self.lookahead)
+                feed = run + draft
+                width = len(feed)
+                positions = torch.arange(column, column + width).unsqueeze(0)
+                every = self._forward(torch.tensor([feed], dtype=torch.long), positions, column, None, caches, True)[0]
+                sequence += run
+                output += run
+                column += len(run)
+                index = len(run) - 1
+                for token in draft:
+                    expected = self._greedy(every[index], states, grammar)
+                    if expected != token or expected in eos_ids or len(output) >= max_new_tokens:
+                        break
+                    if grammar is not None:
+                        states[0] = grammar.advance(states[0], token)
+                    sequence.append(token)
+                    output.append(token)
+                    column += 1
+                    index += 1
+                    self.accepted += 1
+                logits = every[index]
+        return output[:max_new_tokens]
+
+    @staticmethod
+    def _greedy(logits: Any, states: list[State], grammar: AnswerGrammar | None) -> int:
+        """The greedy token within the grammar (the end token once the answer is complete)."""
+        if grammar is None:
+            return int(logits.argmax())
+        if grammar.is_final(states[0]):
+            return sorted(grammar.eos_ids)[0]
+        allowed = grammar.allowed(states[0])
+        return allowed[0] if len(allowed) == 1 else allowed[int(logits[grammar.allowed_index(states[0])].argmax())]
+
     @staticmethod
     def _choose(
         logits: Any, states: list[State], row: int, grammar: AnswerGrammar | None, fast_forward: bool
@@ -456,6 +528,19 @@ class Qwen2Decoder:
                 run.extend(sorted(grammar.eos_ids)[:1])
         states[row] = state
         return run
+
+
+def _lookup(sequence: list[int], length: int) -> list[int]:
+    """The ``length`` tokens that followed the latest earlier occurrence of ``sequence``'s last 3
+    (else 2, else 1) tokens; empty when there is none."""
+    for size in (3, 2, 1):
+        if len(sequence) <= size:
+            continue
+        tail = sequence[-size:]
+        for start in range(len(sequence) - size - 1, -1, -1):
+            if sequence[start : start + size] == tail:
+                return sequence[start + size : start + size + length]
+    return []
 
 
 def _rms(x: Any, weight: Any, eps: float) -> Any:
