@@ -151,3 +151,15 @@ def test_train_command_reports_bad_config_before_training(tmp_path, capsys):
     assert main(["train", "--config", str(config), "--output-dir", str(tmp_path / "run")]) == 2
     assert "unknown config key batch_size" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def test_a_checkpoint_reloads_the_tokenizer_it_was_trained_with(trained, dataset):
+    """A Qwen2 checkpoint folder must not turn our BPE into a Qwen2 tokenizer (other pre-tokenizer)."""
+    from alphaspace.policies import ModelPolicy
+    from alphaspace.train.sft import TOKENIZER_DIR
+    from alphaspace.train.tokenizer import load_tokenizer
+
+    text = "<think>\nLocate the objects.\n- Source: the red cube is at [57, 10], coarse <|14-2|>\n</think>"
+    expected = load_tokenizer(trained.run_dir / TOKENIZER_DIR)(text)["input_ids"]
+    assert load_tokenizer(trained.run_dir)(text)["input_ids"] == expected
+    assert ModelPolicy(trained.run_dir).tokenizer(text)["input_ids"] == expected

@@ -54,17 +54,18 @@ class ModelPolicy:
         checkpoint: Path | str,
         constrained: bool = True,
         encoding: str | None = None,
-        max_new_tokens: int = 640,
+        max_new_tokens: int = 1024,
         batch_size: int = 32,
         backend: str = "auto",
         threads: int | None = None,
         device: str = "cpu",
     ) -> None:
         import torch
-        from transformers import AutoModelForCausalLM, AutoTokenizer
+        from transformers import AutoModelForCausalLM
 
-        from alphaspace.decoding import AnswerGrammar, Qwen2Decoder
+        from alphaspace.decoding import AnswerGrammar, Qwen2Decoder, symbols
         from alphaspace.train.model import CheckpointError, check_semantic_tokens, read_metadata
+        from alphaspace.train.tokenizer import load_tokenizer
 
         path = Path(checkpoint)
         if not (path / "config.json").is_file():
@@ -74,7 +75,7 @@ class ModelPolicy:
         if threads:
             torch.set_num_threads(threads)
         self.name = f"model:{path.name}"
-        self.tokenizer = AutoTokenizer.from_pretrained(path)
+        self.tokenizer = load_tokenizer(path)
         check_semantic_tokens(self.tokenizer, f"checkpoint {path}")
         metadata = read_metadata(path)
         self.encoding = encoding or metadata.get("encoding") or ""
@@ -97,7 +98,8 @@ class ModelPolicy:
         )
         self.eos_ids = {int(self.tokenizer.eos_token_id)}
         self.prefill = self._prefill()
-        steps_tokens = len(self.tokenizer(_LONGEST_STEPS, add_special_tokens=False)["input_ids"]) + 8
+        # The steps may take one token per symbol: reserve that many, so that every answer completes.
+        steps_tokens = len(symbols(_LONGEST_STEPS)) + 1
         self.grammar = AnswerGrammar(
             self.tokenizer, self.prefill, reasoning_budget=max(1, max_new_tokens - steps_tokens)
         )

@@ -99,15 +99,13 @@ def corpus_texts(train: Any, limit: int = 20_000) -> list[str]:
 
 def prepare_tokenizer(config: TrainConfig, train: Any, run_dir: Path) -> tuple[Any, bool]:
     """The run's tokenizer and whether the model behind it is pretrained; saved in ``run_dir/tokenizer``."""
-    from transformers import AutoTokenizer
-
-    from alphaspace.train.tokenizer import build_offline_tokenizer
+    from alphaspace.train.tokenizer import build_offline_tokenizer, load_tokenizer
 
     saved = run_dir / TOKENIZER_DIR
     preset = PRESETS.get(config.model)
     pretrained = preset is None or preset.pretrained
     if saved.is_dir():
-        return AutoTokenizer.from_pretrained(saved), pretrained
+        return load_tokenizer(saved), pretrained
     if config.tokenizer:
         source = config.tokenizer
     elif preset is None:
@@ -115,7 +113,7 @@ def prepare_tokenizer(config: TrainConfig, train: Any, run_dir: Path) -> tuple[A
     else:
         source = preset.hub_id  # empty for the random presets: build one from the corpus
     if source:
-        tokenizer = AutoTokenizer.from_pretrained(source)
+        tokenizer = load_tokenizer(source)
     else:
         tokenizer = build_offline_tokenizer(corpus_texts(train), vocab_size=config.tokenizer_vocab_size)
     if config.add_semantic_tokens:

@@ -8,10 +8,12 @@ wrapped in ``{% generation %}`` so that assistant-only loss works, the end token
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable
+from pathlib import Path
 
 from tokenizers import Regex, Tokenizer, decoders, models, pre_tokenizers, trainers
-from transformers import PreTrainedTokenizerFast
+from transformers import PreTrainedTokenizerBase, PreTrainedTokenizerFast
 
 from alphaspace.errors import AlphaSpaceError
 from alphaspace.tokens import SEMANTIC_TOKENS
@@ -41,6 +43,24 @@ OFFLINE_CHAT_TEMPLATE = (
 
 class TokenizerError(AlphaSpaceError, ValueError):
     """A tokenizer or checkpoint that cannot serve the semantic vocabulary."""
+
+
+def load_tokenizer(path: str | Path) -> PreTrainedTokenizerBase:
+    """The tokenizer saved at ``path`` (a folder or a Hub id), exactly as it was saved.
+
+    ``AutoTokenizer`` picks the class from the folder's model config when there is one: for a Qwen2
+    checkpoint it rebuilds a Qwen2 tokenizer with Qwen2's own pre-tokenizer around our vocabulary, which
+    tokenizes our corpus differently from training. A tokenizer saved as a plain ``tokenizers`` one is
+    therefore loaded as such.
+    """
+    from transformers import AutoTokenizer
+
+    config_path = Path(path) / "tokenizer_config.json"
+    if config_path.is_file():
+        saved_class = json.loads(config_path.read_text()).get("tokenizer_class")
+        if saved_class in ("TokenizersBackend", "PreTrainedTokenizerFast"):
+            return PreTrainedTokenizerFast.from_pretrained(str(path))
+    return AutoTokenizer.from_pretrained(str(path))
 
 
 def build_offline_tokenizer(texts: Iterable[str], vocab_size: int = 1024) -> PreTrainedTokenizerFast:
