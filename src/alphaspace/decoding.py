@@ -346,7 +346,7 @@ class Qwen2Decoder:
         x = F.embedding(ids, self.embed)
         cos = self.cos[positions].unsqueeze(1)
         sin = self.sin[positions].unsqueeze(1)
-        q_size, kv_size = self.heads * self.head_dim, self.kv_heads * self.head_dim
+        q_size, rotated = self.heads * self.head_dim, self.heads + self.kv_heads
         end = column + width
         if width == 1 and key_valid is None:
             mask = None
@@ -361,20 +361,23 @@ class Qwen2Decoder:
         for (norm_in, qkv_weight, qkv_bias, out_weight, norm_post, gate_up, down), (keys, values) in zip(
             self.layers, caches, strict=True
         ):
-            hidden = _rms(x, norm_in, self.eps)
-            q, k, v = F.linear(hidden, qkv_weight, qkv_bias).split([q_size, kv_size, kv_size], dim=-1)
-            q = _rope(q.view(batch, width, self.heads, self.head_dim).transpose(1, 2), cos, sin)
-            k = _rope(k.view(batch, width, self.kv_heads, self.head_dim).transpose(1, 2), cos, sin)
+            hidden = F.rms_norm(x, (x.shape[-1],), norm_in, self.eps)
+            # q, k and v side by side are heads + 2 kv_heads heads; one rotary call turns q and k together.
+            qkv = F.linear(hidden, qkv_weight, qkv_bias).view(batch, width, rotated + self.kv_heads, self.head_dim)
+            qkv = qkv.transpose(1, 2)
+            qk = _rope(qkv[:, :rotated], cos, sin)
+            q, k = qk[:, : self.heads], qk[:, self.heads :]
             keys[:, :, column:end] = k
-            values[:, :, column:end] = v.view(batch, width, self.kv_heads, self.head_dim).transpose(1, 2)
+            values[:, :, column:end] = qkv[:, rotated:]
             attended = F.scaled_dot_product_attention(
                 q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
             )
             x = x + F.linear(attended.transpose(1, 2).reshape(batch, width, q_size), out_weight)
-            hidden = _rms(x, norm_post, self.eps)
+            hidden = F.rms_norm(x, (x.shape[-1],), norm_post, self.eps)
             gate, up = F.linear(hidden, gate_up).chunk(2, dim=-1)
             x = x + F.linear(F.silu(gate) * up, down)
-        return F.linear(_rms(x if every else x[:, -1], self.norm, self.eps), self.head)
+        last = x if every else x[:, -1]
+        return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
 
     def generate(
         self,
@@ -541,12 +544,6 @@ def _lookup(sequence: list[int], length: int) -> list[int]:
             if sequence[start : start + size] == tail:
                 return sequence[start + size : start + size + length]
     return []
-
-
-def _rms(x: Any, weight: Any, eps: float) -> Any:
-    import torch
-
-    return weight * (x * torch.rsqrt(x.pow(2).mean(-1, keepdim=True) + eps))
 
 
 def _rope(x: Any, cos: Any, sin: Any) -> Any:
