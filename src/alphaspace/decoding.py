@@ -280,6 +280,7 @@ class Qwen2Decoder:
         import torch
 
         self.lookahead = lookahead  # speculated tokens per step at batch 1 (0: none)
+        self.reference: list[int] = []  # example answers' tokens, a second source of drafts
         self.accepted = 0  # speculated tokens kept, over this decoder's life
         self.forwards = 0  # forward passes, over this decoder's life
 
@@ -475,7 +476,7 @@ class Qwen2Decoder:
                 for position, token in enumerate(run):
                     if token in eos_ids:
                         return (output + run[:position])[:max_new_tokens]
-                draft = _lookup(sequence + run, self.lookahead)
+                draft = _lookup(sequence + run, self.lookahead, self.reference)
                 feed = run + draft
                 width = len(feed)
                 positions = torch.arange(column, column + width).unsqueeze(0)
@@ -533,9 +534,10 @@ class Qwen2Decoder:
         return run
 
 
-def _lookup(sequence: list[int], length: int) -> list[int]:
+def _lookup(sequence: list[int], length: int, reference: Sequence[int] = ()) -> list[int]:
     """The ``length`` tokens that followed the latest earlier occurrence of ``sequence``'s last 3
-    (else 2, else 1) tokens; empty when there is none."""
+    (else 2, else 1) tokens in ``sequence``, or else their first occurrence in ``reference`` (example
+    answers: the fixed phrases of the format); empty when there is none."""
     for size in (3, 2, 1):
         if len(sequence) <= size:
             continue
@@ -543,6 +545,9 @@ def _lookup(sequence: list[int], length: int) -> list[int]:
         for start in range(len(sequence) - size - 1, -1, -1):
             if sequence[start : start + size] == tail:
                 return sequence[start + size : start + size + length]
+        for start in range(len(reference) - size):
+            if list(reference[start : start + size]) == tail:
+                return list(reference[start + size : start + size + length])
     return []
 
 

@@ -108,6 +108,24 @@ class ModelPolicy:
         if backend == "fast" and not fast_ok:
             raise ValueError("backend 'fast' needs a float32 Qwen2 model on the CPU")
         self.decoder = Qwen2Decoder(self.model) if backend == "fast" or (backend == "auto" and fast_ok) else None
+        if self.decoder is not None:
+            self.decoder.reference = self._example_answers()
+
+    def _example_answers(self) -> list[int]:
+        """Tokens of the oracle's answers to one fixed episode of each kind: the drafts for the format's
+        fixed phrases (they only speed decoding up; the output stays the model's greedy one)."""
+        import random
+
+        from alphaspace.tasks import TASK_KINDS, sample_episode
+        from alphaspace.world import get_profile
+
+        rng = random.Random(0)
+        ids: list[int] = []
+        for kind in TASK_KINDS:
+            scene, task = sample_episode(rng, kind, get_profile("default"))
+            text = tokens.encode_answer(planner.plan(scene, task))
+            ids += self.tokenizer(text, add_special_tokens=False)["input_ids"] + sorted(self.eos_ids)
+        return ids
 
     def _prefill(self) -> str:
         """What the chat template's generation prompt already writes of the answer (e.g. ``<think>\\n``)."""
