@@ -77,7 +77,13 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     _stage(2, f"training the tiny model for up to {settings.train_minutes:g} minutes", started)
     train_config = load_config(
         settings.config or default_config(),
-        [f"dataset={data}", f"output_dir={out / 'model'}", f"max_minutes={settings.train_minutes}"],
+        # The demo promises wall time: count the training budget on the wall clock, whatever the preset says.
+        [
+            f"dataset={data}",
+            f"output_dir={out / 'model'}",
+            f"max_minutes={settings.train_minutes}",
+            "budget_clock=wall",
+        ],
     )
     result = train(train_config)
     print(result.describe())
