@@ -129,29 +129,84 @@ def machine() -> str:
     return f"{model}, {os.cpu_count()} cores, {platform.system()}, Python {platform.python_version()}"
 
 
+# The motion timing of the first release (one tool speed, slower gripper), for a same-process baseline.
+BASELINE_TIMING = {
+    "FREE_SPEED": 0.25,
+    "CARRY_SPEED": 0.25,
+    "GRIPPER_RAMP": 0.6,
+    "GRIPPER_TIME": 0.9,
+    "MIN_GRIPPER_TIME": 0.7,
+    "OPEN_LEAD": 0.002,
+    "SETTLE_TIME": 1.0,
+}
+
+
+def _time_physics(batch: list[tuple]) -> tuple[float, float, float]:
+    """(episodes/s wall clock, episodes per CPU-second, simulated seconds per episode)."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    simulated = 0.0
+    for scene, task, p in batch:
+        simulated += execute(scene, task, p).sim_time
+    return (
+        len(batch) / (time.perf_counter() - wall),
+        len(batch) / (time.process_time() - cpu),
+        simulated / len(batch),
+    )
+
+
 def speed(args: argparse.Namespace) -> dict:
+    import importlib
+
+    execute_module = importlib.import_module("alphaspace.sim.execute")
+
     batch = []
     for kind in TASK_KINDS:
         batch += [(s, t, plan(s, t)) for s, t, _ in episodes(kind, args.episodes, start=10_000)]
     execute(*batch[0])  # warm up: model cache, start pose
-    physics_runs, kinematic_runs = [], []
-    for _ in range(args.runs):
-        started = time.perf_counter()
-        for scene, task, p in batch:
-            execute(scene, task, p)
-        physics_runs.append(len(batch) / (time.perf_counter() - started))
+    current = {name: getattr(execute_module, name) for name in BASELINE_TIMING}
+    runs: dict[str, list[tuple[float, float, float]]] = {"current": [], "baseline": []}
+    kinematic_runs = []
+    for index in range(args.runs):
+        # Alternate the order so that neither setting always runs first.
+        for setting in ("current", "baseline") if index % 2 == 0 else ("baseline", "current"):
+            if setting == "baseline" and not args.baseline:
+                continue
+            for name, value in (BASELINE_TIMING if setting == "baseline" else current).items():
+                setattr(execute_module, name, value)
+            runs[setting].append(_time_physics(batch))
+        for name, value in current.items():
+            setattr(execute_module, name, value)
         started = time.perf_counter()
         for scene, task, p in batch:
             kinematic_execute(scene, task, p)
         kinematic_runs.append(len(batch) / (time.perf_counter() - started))
+
+    def median(setting: str, column: int) -> float:
+        return round(statistics.median(r[column] for r in runs[setting]), 2)
+
     result = {
         "machine": machine(),
         "episodes_per_run": len(batch),
         "runs": args.runs,
-        "physics_episodes_per_s": round(statistics.median(physics_runs), 2),
-        "physics_runs": [round(v, 2) for v in physics_runs],
+        "physics_episodes_per_s": median("current", 0),
+        "physics_runs": [round(r[0], 2) for r in runs["current"]],
+        "physics_episodes_per_cpu_s": median("current", 1),
+        "physics_cpu_runs": [round(r[1], 2) for r in runs["current"]],
+        "simulated_s_per_episode": median("current", 2),
         "kinematic_plans_per_s": round(statistics.median(kinematic_runs), 1),
     }
+    if args.baseline:
+        result.update(
+            {
+                "baseline_timing": BASELINE_TIMING,
+                "baseline_episodes_per_cpu_s": median("baseline", 1),
+                "baseline_cpu_runs": [round(r[1], 2) for r in runs["baseline"]],
+                "baseline_simulated_s_per_episode": median("baseline", 2),
+                "speedup_per_cpu_s": round(
+                    statistics.median(c[1] / b[1] for c, b in zip(runs["current"], runs["baseline"], strict=True)), 2
+                ),
+            }
+        )
     if not args.no_render:
         from alphaspace.sim.execute import Simulation
         from alphaspace.sim.render import Camera, episode_frames
@@ -181,6 +236,17 @@ def print_speed(result: dict) -> None:
         f"Physics: {result['physics_episodes_per_s']} episodes/s on one core (median of {result['runs']} runs of "
         f"{result['episodes_per_run']} oracle episodes, 7 actions each; runs {result['physics_runs']})"
     )
+    print(
+        f"Physics per CPU-second: {result['physics_episodes_per_cpu_s']} episodes (runs {result['physics_cpu_runs']}); "
+        f"{result['simulated_s_per_episode']} simulated s per episode"
+    )
+    if "speedup_per_cpu_s" in result:
+        print(
+            f"Baseline timing {result['baseline_timing']}: {result['baseline_episodes_per_cpu_s']} episodes per "
+            f"CPU-second (runs {result['baseline_cpu_runs']}), "
+            f"{result['baseline_simulated_s_per_episode']} simulated s; "
+            f"speed-up {result['speedup_per_cpu_s']}x (median of per-run ratios)"
+        )
     print(f"Kinematic checker: {result['kinematic_plans_per_s']} plans/s")
     for key, value in result.items():
         if key.startswith(("frame_", "visual_", "gif_")):
@@ -200,6 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--episodes", type=int, default=10, help="episodes per kind per run")
     s.add_argument("--runs", type=int, default=5)
     s.add_argument("--no-render", action="store_true")
+    s.add_argument("--baseline", action="store_true", help="also time the first release's motion timing, same process")
     s.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
     if args.mode == "validate":

@@ -39,8 +39,13 @@ def test_heights_are_computed_from_the_scene():
     safe = grasp + 25 + CLEARANCE  # the green star is the tallest other object
     assert [a.z for a in result.actions] == [safe, grasp, grasp, safe, safe, 12 + grasp + 1, 12 + grasp + 1]
     assert result.actions[4].x == 60 and result.actions[4].y == 60
-    # the reasoning states the values it used, in both coordinate forms
-    for text in ("[20, 20]", "<|5-5|>", "<|local-0-0|>", "height 8", "green star, height 25", f"= {safe}"):
+    # the reasoning states the values it used, the objects as the compact prompt lists them
+    for text in (
+        "Source: <|red|><|cube|><|5-5|><|local-0-0|> 8\n",
+        "Tallest other: <|green|><|star|><|20-5|><|local-0-0|> 25\n",
+        f"Safe Z = 3 + 25 + {CLEARANCE} = {safe}\n",
+        f"Release Z = top 12 + 3 + 1 = {12 + grasp + 1}",
+    ):
         assert text in result.reasoning
     place = plan(scene, Task("place", 0, 3))
     assert place.actions[5].z == 1 + grasp + 1  # container floor + grasp + gap

@@ -53,7 +53,10 @@ def scenes(draw):
 @given(scenes(), st.sampled_from(["Stack the red cube on top of the blue star", "Move the moon to [3, 4]"]))
 def test_scene_compact_prompt_scene(scene, instruction):
     decoded, text = tokens.decode_compact(tokens.encode_compact(scene, instruction), scene.profile)
-    assert decoded == scene and text == instruction
+    assert text == instruction and decoded.profile == scene.profile
+    # the prompt lists the objects tallest first
+    assert decoded.objects == tuple(scene.objects[i] for i in tokens.compact_order(scene))
+    assert [o.height for o in decoded.objects] == sorted((o.height for o in scene.objects), reverse=True)
 
 
 @settings(max_examples=30)
@@ -79,7 +82,9 @@ def test_compact_is_short(episodes):
     for scene, task in episodes:
         desk = tokens.encode_desk(scene, task.instruction)
         compact = tokens.encode_compact(scene, task.instruction)
-        assert tokens.decode_compact(compact, scene.profile)[0] == scene
+        assert sorted(tokens.decode_compact(compact, scene.profile)[0].objects, key=repr) == sorted(
+            scene.objects, key=repr
+        )
         # one token per semantic token, word or mark: compact stays under 15% of the desk
         from alphaspace.dataset import rough_token_count
 
@@ -153,8 +158,8 @@ def test_bad_prompts():
     with pytest.raises(ParseError, match="lacks a <scene>"):
         tokens.decode_compact("Task: hi")
     with pytest.raises(ParseError, match="line 1: malformed scene line"):
-        tokens.decode_compact("<scene>\n<|1-1|><|local-0-0|><|pink|><|cube|> 3\n</scene>")
+        tokens.decode_compact("<scene>\n<|pink|><|cube|><|1-1|><|local-0-0|> 3\n</scene>")
     with pytest.raises(ParseError, match="height"):
-        tokens.decode_compact("<scene>\n<|1-1|><|local-0-0|><|red|><|cube|> 31\n</scene>")
+        tokens.decode_compact("<scene>\n<|red|><|cube|><|1-1|><|local-0-0|> 31\n</scene>")
     with pytest.raises(ValueError, match="unknown encoding"):
         tokens.encode_prompt(Scene((SceneObject("red", "cube", 1, 1, 1),)), "x", "json")

@@ -68,3 +68,29 @@ def test_random_models_start_with_structured_semantic_embeddings():
     assert similarity("<|local-1-2|>", "<|local-1-0|>") > 0.3
     assert similarity("57", "58") > similarity("57", "90")
     assert model.lm_head.weight.data_ptr() == weight.data_ptr()  # tied: the output side shares the structure
+
+
+def test_random_models_start_with_an_induction_circuit():
+    """A random preset model copies at initialisation: shown a random sequence twice, it predicts the
+    second copy from the first (an induction circuit); without the circuit it predicts nothing."""
+    from transformers import Qwen2Config, Qwen2ForCausalLM
+
+    from alphaspace.train.model import induction_circuit
+
+    def repeat_accuracy(model) -> float:
+        torch.manual_seed(1)
+        first = torch.randint(0, 500, (8, 30))
+        ids = torch.cat([first, first], dim=1)
+        with torch.no_grad():
+            predicted = model(ids).logits[:, 30:-1].argmax(-1)
+        return float((predicted == ids[:, 31:]).float().mean())
+
+    architecture = {**PRESETS["tiny"].architecture, "num_key_value_heads": 2}
+    torch.manual_seed(0)
+    model = Qwen2ForCausalLM(Qwen2Config(vocab_size=500, tie_word_embeddings=True, **architecture))
+    assert repeat_accuracy(model) < 0.05
+    assert induction_circuit(model)
+    assert repeat_accuracy(model) > 0.85
+    # too narrow for a free head's worth of dimensions: left alone
+    narrow = Qwen2ForCausalLM(Qwen2Config(vocab_size=50, hidden_size=32, intermediate_size=64, num_attention_heads=2))
+    assert not induction_circuit(narrow)

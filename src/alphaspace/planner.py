@@ -11,6 +11,11 @@ gripper tip's height above the table):
   every object on the table.
 * release: the object's bottom ``RELEASE_GAP`` above where it will rest: the target's top (stack),
   the container's floor (place) or the table (move).
+
+The reasoning is six short lines, each one step a small model can take from what is above it: the
+source, the target and the tallest other object written exactly as the compact prompt lists them
+(``<|color|><|shape|><|r-c|><|local-i-j|> height``, so finding an object is copying its line), then
+each height as its sum. The steps copy the cells and heights from the reasoning.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 import random
 
 from alphaspace.tasks import Task
+from alphaspace.tokens import compact_line
 from alphaspace.world import (
     CLOSED,
     CONTAINER_FLOOR,
@@ -26,6 +32,7 @@ from alphaspace.world import (
     MAX_Z,
     OPEN,
     Action,
+    Cell,
     Plan,
     Scene,
     fine_to_cell,
@@ -65,13 +72,8 @@ def rest_height(scene: Scene, task: Task) -> int:
     return 0
 
 
-def _describe(scene: Scene, index: int) -> str:
-    obj = scene.objects[index]
-    cell = obj.cell
-    return (
-        f"the {obj.name} is at [{obj.x}, {obj.y}], coarse <|{cell.coarse_row}-{cell.coarse_col}|> "
-        f"local <|local-{cell.local_row}-{cell.local_col}|>, height {obj.height}"
-    )
+def _cell_tokens(cell: Cell) -> str:
+    return f"<|{cell.coarse_row}-{cell.coarse_col}|><|local-{cell.local_row}-{cell.local_col}|>"
 
 
 def plan(scene: Scene, task: Task) -> Plan:
@@ -87,33 +89,17 @@ def plan(scene: Scene, task: Task) -> Plan:
     dest_x, dest_y = destination(scene, task)
     roll, pitch, yaw = DEFAULT_ORIENTATION
 
-    lines = ["Locate the objects.", f"- Source: {_describe(scene, task.source)}."]
+    lines = [f"Source: {compact_line(source)}"]
     if task.kind == "move":
-        cell = fine_to_cell(dest_x, dest_y)
-        lines.append(
-            f"- Target cell: [{dest_x}, {dest_y}], coarse <|{cell.coarse_row}-{cell.coarse_col}|> "
-            f"local <|local-{cell.local_row}-{cell.local_col}|>, free."
-        )
+        lines.append(f"Target: [{dest_x}, {dest_y}] {_cell_tokens(fine_to_cell(dest_x, dest_y))}")
     else:
         assert task.target is not None
-        lines.append(f"- Target: {_describe(scene, task.target)}.")
-    lines.append(f"- Tallest other object: the {tallest.name}, height {tallest.height}.")
-    lines.append("Compute the heights.")
-    lines.append(
-        f"- Grasp Z = max({source.height} - {GRASP_DEPTH}, {min(1, source.height - 1)}) = {grasp_z}; "
-        f"held, the {source.shape} hangs {grasp_z} below the fingertips."
-    )
-    lines.append(f"- Safe Z = grasp {grasp_z} + tallest {tallest.height} + clearance {CLEARANCE} = {safe_z}.")
-    where = {
-        "stack": f"the target's top at {rest}",
-        "place": f"the container floor at {rest}",
-        "move": "the table at 0",
-    }
-    lines.append(f"- Release Z = {where[task.kind]} + grasp {grasp_z} + gap {RELEASE_GAP} = {release_z}.")
-    lines.append(
-        f"Plan: open above the source at Z {safe_z}, lower to {grasp_z}, close, lift to {safe_z}, "
-        f"carry to [{dest_x}, {dest_y}], lower to {release_z}, open."
-    )
+        lines.append(f"Target: {compact_line(scene.objects[task.target])}")
+    lines.append(f"Tallest other: {compact_line(tallest)}")
+    lines.append(f"Grasp Z = max({source.height} - {GRASP_DEPTH}, {min(1, source.height - 1)}) = {grasp_z}")
+    lines.append(f"Safe Z = {grasp_z} + {tallest.height} + {CLEARANCE} = {safe_z}")
+    where = {"stack": "top", "place": "floor", "move": "table"}
+    lines.append(f"Release Z = {where[task.kind]} {rest} + {grasp_z} + {RELEASE_GAP} = {release_z}")
     actions = (
         Action(source.x, source.y, safe_z, roll, pitch, yaw, OPEN),
         Action(source.x, source.y, grasp_z, roll, pitch, yaw, OPEN),

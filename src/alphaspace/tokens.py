@@ -3,7 +3,10 @@
 * ``desk``: the published format token for token: a description of the grid, the objects' heights
   as a JSON map, the task, then ``<desk>``, 25 lines of 25 coarse cells, ``</desk>``. A cell is
   ``<|r-c|><|empty|>`` or ``<|r-c|>`` followed by ``<|local-i-j|><|color|><|shape|>`` per object in it.
-* ``compact``: only the occupied cells, each with its object's height, then the task.
+* ``compact``: one line per object, tallest first: ``<|color|><|shape|><|r-c|><|local-i-j|> height``,
+  then the task. The object's name comes first so that a model finds an object named in the task by
+  the tokens that name it and reads its cell and height right after (the reasoning repeats the line);
+  the tallest object, which sets the safe height, is the first line.
 
 An answer is ``<think>`` reasoning ``</think>``, a blank line, then one line per step:
 ``Step k: ["<|r-c|>", "<|local-i-j|>", Z, Roll, Pitch, Yaw, Gripper]``.
@@ -51,7 +54,9 @@ DESK_SYSTEM = (
     '["<|row-col|>", "<|local-row-col|>", Z, Roll, Pitch, Yaw, Gripper] with Z the gripper-tip '
     "height, rotations in 0-120 (3 degrees each) and gripper 1 open, 0 closed."
 )
-COMPACT_SYSTEM = "Objects as cell, local cell, colour, shape, height. Answer with <think></think> and 7 steps."
+COMPACT_SYSTEM = (
+    "Objects, tallest first, as colour, shape, cell, local cell, height. Answer with <think></think> and 7 steps."
+)
 
 # Lookup tables by fine coordinate: encoding a desk is the generator's hot loop.
 _CELL_PREFIX = [[f"<|{r}-{c}|>" for c in range(COARSE_SIZE)] for r in range(COARSE_SIZE)]
@@ -78,8 +83,18 @@ def encode_desk(scene: Scene, instruction: str) -> str:
     return f"{DESK_SYSTEM}\nObject heights: {heights}\nTask: {instruction}\n<desk>\n" + "\n".join(rows) + "\n</desk>"
 
 
+def compact_line(obj: SceneObject) -> str:
+    """An object as the compact encoding writes it: ``<|color|><|shape|><|r-c|><|local-i-j|> height``."""
+    return f"<|{obj.color}|><|{obj.shape}|>{_COARSE_OF[obj.x][obj.y]}{_LOCAL_OF[obj.x][obj.y]} {obj.height}"
+
+
+def compact_order(scene: Scene) -> list[int]:
+    """Indices of ``scene.objects`` in the compact encoding's order: tallest first, ties in scene order."""
+    return sorted(range(len(scene.objects)), key=lambda i: -scene.objects[i].height)
+
+
 def encode_compact(scene: Scene, instruction: str) -> str:
-    lines = [f"{_COARSE_OF[o.x][o.y]}{_object_tokens(o)} {o.height}" for o in scene.objects]
+    lines = [compact_line(scene.objects[i]) for i in compact_order(scene)]
     return f"{COMPACT_SYSTEM}\n<scene>\n" + "\n".join(lines) + f"\n</scene>\nTask: {instruction}"
 
 
@@ -95,7 +110,7 @@ _COLOR_ALT = "|".join(COLORS)
 _SHAPE_ALT = "|".join(sorted(SHAPES, key=len, reverse=True))
 _OBJECT_RE = re.compile(rf"<\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|>")
 _COMPACT_LINE_RE = re.compile(
-    rf"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|>\s+(\d+)"
+    rf"<\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|><\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s+(\d+)"
 )
 _DESK_CELL_RE = re.compile(r"<\|(\d+)-(\d+)\|>((?:(?!<\|\d+-\d+\|>).)*)")
 
@@ -110,16 +125,16 @@ def _section(text: str, start: str, end: str) -> tuple[str, str]:
 
 
 def decode_compact(prompt: str, profile: str = "default") -> tuple[Scene, str]:
-    """(scene, instruction) from a compact prompt."""
+    """(scene, instruction) from a compact prompt; the objects come in the prompt's order (tallest first)."""
     body, instruction = _section(prompt, "<scene>", "</scene>")
     objects = []
     for number, line in enumerate(body.strip().splitlines(), 1):
         match = _COMPACT_LINE_RE.fullmatch(line.strip())
         if match is None:
             raise ParseError("malformed scene line", number, line)
-        r, c, i, j = (int(v) for v in match.group(1, 2, 3, 4))
+        r, c, i, j = (int(v) for v in match.group(3, 4, 5, 6))
         x, y = _cell_to_fine(r, c, i, j, number)
-        objects.append(_make_object(match[5], match[6], x, y, int(match[7]), number))
+        objects.append(_make_object(match[1], match[2], x, y, int(match[7]), number))
     return Scene(tuple(objects), profile), instruction
 
 

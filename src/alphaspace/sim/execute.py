@@ -2,10 +2,11 @@
 
 Each action is carried out as EB-Manipulation does: move the tool to the action's pose, then set the
 gripper. A move is a straight line in Cartesian space (position interpolated linearly, orientation by
-slerp, minimum-jerk timing at ``TOOL_SPEED``); every waypoint is solved by damped-least-squares IK
-before the arm moves, so an unreachable pose is reported ("Could not find a path") and nothing moves.
-The joints follow the waypoints through the Panda's own position actuators; the fingers are driven
-only by the gripper actuator and hold objects by contact and friction alone.
+slerp, smooth-step timing at ``FREE_SPEED``, ``CARRY_SPEED`` while holding an object); every waypoint is
+solved by damped-least-squares IK before the arm moves, so an unreachable pose is reported ("Could not
+find a path") and nothing moves. The joints follow the waypoints through the Panda's own position
+actuators; the fingers are driven only by the gripper actuator and hold objects by contact and
+friction alone.
 
 A move stops where the robot, or the object it holds, touches the table or another object it was not
 touching when the move began, or presses 2 mm deeper into one it was: that is a collision. Every
@@ -53,7 +54,8 @@ from alphaspace.sim.scene import build_model, object_body_name
 from alphaspace.tasks import Task
 from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN, Plan, Scene
 
-TOOL_SPEED = 0.25  # m/s along a straight line
+FREE_SPEED = 0.5  # m/s along a straight line, nothing in the fingers
+CARRY_SPEED = 0.3  # m/s along a straight line while holding an object
 TURN_SPEED = 1.5  # rad/s for the tool's orientation
 CONTROL_PERIOD = 0.02  # s between joint targets (50 Hz)
 PUSH_DEPTH = 0.002  # m
@@ -62,13 +64,13 @@ WAYPOINT_JUMP = 0.35  # rad: a larger joint change between waypoints means the I
 POSITION_TOLERANCE = 0.002  # m: the move has arrived
 MAX_SETTLE_TIME = 0.6  # s allowed after the last waypoint to arrive
 COLLISION_HOLD_TIME = 0.2  # s the arm holds still after stopping on a collision
-GRIPPER_RAMP = 0.6  # s over which the finger command moves to its goal: a gentle squeeze and release
-GRIPPER_TIME = 0.9  # s at most for the fingers to open or close
-MIN_GRIPPER_TIME = 0.7
-OPEN_LEAD = 0.002  # m: an opening finger pushes on what blocks it with about 1 N
+GRIPPER_RAMP = 0.4  # s over which the finger command moves to its goal: a gentle squeeze and release
+GRIPPER_TIME = 0.8  # s at most for the fingers to open or close
+MIN_GRIPPER_TIME = 0.45
+OPEN_LEAD = 0.005  # m: an opening finger pushes on what blocks it with about 4 N (and opens at ~8 cm/s)
 FINGER_TRAVEL = 0.04  # m each finger moves from closed to open
 WITHDRAW_HEIGHT = 0.10  # m the judge lifts the tool after the plan
-SETTLE_TIME = 1.0  # s of simulated time before the success check
+SETTLE_TIME = 0.8  # s of simulated time before the success check
 START_POSE = (10, 50, 60)  # the tool starts above the table's near edge, pointing down
 HOME_JOINTS = np.array([0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853])  # panda.xml's "home" keyframe
 
@@ -147,13 +149,16 @@ class Simulation:
         self._run(0.2)  # objects settle onto the table
 
     def _run(self, seconds: float) -> None:
-        for _ in range(max(1, round(seconds / self.model.opt.timestep))):
+        steps = max(1, round(seconds / self.model.opt.timestep))
+        if self.on_frame is None:
+            mujoco.mj_step(self.model, self.data, nstep=steps)
+            return
+        for _ in range(steps):
             mujoco.mj_step(self.model, self.data)
             self._maybe_frame()
 
     def _tick(self) -> None:
-        for _ in range(self.steps_per_tick):
-            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, nstep=self.steps_per_tick)
         self._maybe_frame()
 
     def _maybe_frame(self) -> None:
@@ -228,7 +233,8 @@ class Simulation:
         turn = np.zeros(3)
         mujoco.mju_subQuat(turn, goal_quat, start_quat)  # rotation vector, start frame
         distance = float(np.linalg.norm(position - start_position))
-        duration = max(distance / TOOL_SPEED, float(np.linalg.norm(turn)) / TURN_SPEED, CONTROL_PERIOD)
+        speed = CARRY_SPEED if self.held is not None else FREE_SPEED
+        duration = max(distance / speed, float(np.linalg.norm(turn)) / TURN_SPEED, CONTROL_PERIOD)
         ticks = max(1, math.ceil(duration / CONTROL_PERIOD))
         joints, path = self.commanded.copy(), []
         waypoint_quat, waypoint_rotation = np.zeros(4), np.zeros(9)
@@ -246,7 +252,10 @@ class Simulation:
             path.append(joints)
         return path
 
-    def move(self, position: np.ndarray, rotation: np.ndarray, check_collisions: bool = True) -> tuple[str, str]:
+    def move(
+        self, position: np.ndarray, rotation: np.ndarray, check_collisions: bool = True, arrive: bool = True
+    ) -> tuple[str, str]:
+        """Follow a straight line to the pose; ``arrive``: then wait (bounded) until the tool is there."""
         path = self.plan_line(position, rotation)
         if path is None:
             return UNREACHABLE, "Could not find a path."
@@ -270,7 +279,7 @@ class Simulation:
                     names = sorted({self._name(other) for _, other in new})
                     return COLLIDED, f"Collided with {' and '.join(names)}."
         self.commanded = path[-1]
-        waited = 0.0
+        waited = 0.0 if arrive else MAX_SETTLE_TIME
         while waited < MAX_SETTLE_TIME and np.linalg.norm(self.tool_pose()[0] - position) > POSITION_TOLERANCE:
             self._tick()
             waited += CONTROL_PERIOD
@@ -332,7 +341,7 @@ class Simulation:
     def withdraw_and_settle(self) -> None:
         position, rotation = self.tool_pose()
         position[2] += WITHDRAW_HEIGHT
-        self.move(position, rotation, check_collisions=False)
+        self.move(position, rotation, check_collisions=False, arrive=False)  # the settling time follows
         self._run(SETTLE_TIME)
 
 

@@ -45,6 +45,7 @@ PRESETS: dict[str, ModelPreset] = {
             "num_attention_heads": 4,
             "num_key_value_heads": 4,
             "max_position_embeddings": 1024,
+            "rope_theta": 1000000.0,
         },
     ),
     "small": ModelPreset(
@@ -56,6 +57,7 @@ PRESETS: dict[str, ModelPreset] = {
             "num_attention_heads": 6,
             "num_key_value_heads": 2,
             "max_position_embeddings": 4096,
+            "rope_theta": 1000000.0,
         },
     ),
     "paper": ModelPreset("paper", hub_id="deepseek-ai/DeepSeek-R1-Distill-Qwen-1.5B"),
@@ -107,7 +109,115 @@ def random_model(preset: ModelPreset, tokenizer: Any, overrides: dict[str, Any] 
     torch.manual_seed(seed)
     model = Qwen2ForCausalLM(config)
     structure_embeddings(model, tokenizer, seed)
+    induction_circuit(model, seed)
     return model
+
+
+def induction_circuit(model: Any, seed: int = 0, match: float = 4.0, sharpness: float = 7.0) -> bool:
+    """Start a random model with a working induction circuit; returns whether it was set.
+
+    Reading a named object's cell and height off the scene is copying what followed its name there,
+    which a transformer does with two layers of heads: the first moves each token's predecessors to
+    its position, the second matches the current context against them and copies the token found.
+    From random weights that circuit forms only after far more steps than a CPU budget allows (the
+    model then guesses cells from the whole scene), so it is written in at the start:
+
+    * the token embeddings leave the last ``head_dim`` dimensions of the residual stream empty;
+    * in layer 0, head 0 attends one token back and head ``group`` (the next key/value group) two
+      back (zero query and key weights; biases that make the rotary score peak at that distance,
+      ``sharpness`` setting how sharply); each writes a projection of that token into its half of the
+      empty dimensions. Layer 0's other heads and its MLP start with zero output;
+    * layer 1, head 0 scores a position by two matches: the current token against the token one
+      before it, and the current token's predecessor against the token two before it, each on slowly
+      turning rotary pairs (so the match holds at any distance). The position that follows the same
+      *pair* of tokens wins (``<|red|><|cube|>`` finds the red cube's cell, not any cube's), and the
+      head copies its token to the output (tied embeddings turn it into that token's logit).
+
+    At initialisation the model predicts ~95% of a repeated random sequence (a plain random one: 0%).
+    Everything stays trainable. Needs 2 layers, 2 key/value heads, query/key biases (Qwen2 has them)
+    and a head dimension of at most a quarter of the hidden size.
+    """
+    import torch
+
+    config = model.config
+    heads, kv_heads, width = config.num_attention_heads, config.num_key_value_heads, config.hidden_size
+    head_dim = getattr(config, "head_dim", None) or width // heads
+    layers = model.model.layers
+    if len(layers) < 2 or kv_heads < 2 or layers[0].self_attn.q_proj.bias is None or 4 * head_dim > width:
+        return False
+    half = head_dim // 2
+    parameters = getattr(config, "rope_parameters", None) or {}
+    theta = parameters.get("rope_theta", getattr(config, "rope_theta", 10000.0))
+    frequencies = theta ** (-torch.arange(half, dtype=torch.float32) / half)
+    slow = [f for f in range(half) if float(frequencies[f]) < 0.004]  # < 0.5 rad over 128 tokens
+    if len(slow) < 2:
+        return False
+    # The slow pairs, split between the two matches.
+    split = len(slow) // 2
+    match_dims = [[f for f in part] + [f + half for f in part] for part in (slow[:split], slow[split:])]
+    tokens = width - head_dim  # the token embedding's dimensions; the rest carry the two predecessors
+    written = half  # dimensions each predecessor gets
+    if max(len(dims) for dims in match_dims) > written:
+        return False
+    group = heads // kv_heads
+    generator = torch.Generator().manual_seed(seed + 1)
+
+    def orthonormal(rows: int, cols: int) -> Any:
+        q, _ = torch.linalg.qr(torch.randn(cols, rows, generator=generator))
+        return q.T[:rows].contiguous()
+
+    embed = model.model.embed_tokens.weight
+    first, second = layers[0].self_attn, layers[1].self_attn
+    read = orthonormal(written, tokens)  # one projection of a token, used by every part of the circuit
+    fast = min(6, half)
+    with torch.no_grad():
+        embed[:, tokens:] = 0.0
+        scale = float(embed[:, :tokens].std()) * (tokens / written) ** 0.5
+        first.o_proj.weight.zero_()
+        layers[0].mlp.down_proj.weight.zero_()
+        for kv_head, offset in enumerate((1, 2)):
+            rows = slice(kv_head * head_dim, (kv_head + 1) * head_dim)
+            key_bias = torch.zeros(head_dim)
+            key_bias[:fast] = sharpness * torch.cos(frequencies[:fast] * offset)
+            key_bias[half : half + fast] = sharpness * torch.sin(frequencies[:fast] * offset)
+            query_bias = torch.zeros(head_dim)
+            query_bias[:fast] = sharpness
+            first.k_proj.weight[rows] = 0.0
+            first.k_proj.bias[rows] = key_bias
+            for h in range(kv_head * group, (kv_head + 1) * group):
+                q_rows = slice(h * head_dim, (h + 1) * head_dim)
+                first.q_proj.weight[q_rows] = 0.0
+                first.q_proj.bias[q_rows] = query_bias
+            first.v_proj.weight[rows] = 0.0
+            first.v_proj.weight[kv_head * head_dim : kv_head * head_dim + written, :tokens] = read
+            first.v_proj.bias[rows] = 0.0
+            # The first query head of the group writes the token into its free dimensions.
+            target = tokens + kv_head * written
+            column = kv_head * group * head_dim
+            first.o_proj.weight[target : target + written, column : column + written] = torch.eye(written) * scale
+        # Layer 1, head 0: the two matches, then copy.
+        previous, before = slice(tokens, tokens + written), slice(tokens + written, tokens + 2 * written)
+        query = torch.zeros(head_dim, width)
+        key = torch.zeros(head_dim, width)
+        ones, twos = match_dims
+        query[ones, :tokens] = read[: len(ones)] * match  # the current token ...
+        key[ones, previous] = torch.eye(written)[: len(ones)] * match  # ... against the one before
+        query[twos, previous] = torch.eye(written)[: len(twos)] * match  # its predecessor ...
+        key[twos, before] = torch.eye(written)[: len(twos)] * match  # ... against the one two before
+        head = slice(0, head_dim)
+        second.k_proj.weight[head] = key
+        second.k_proj.bias[head] = 0.0
+        for h in range(group):
+            q_rows = slice(h * head_dim, (h + 1) * head_dim)
+            second.q_proj.weight[q_rows] = query
+            second.q_proj.bias[q_rows] = 0.0
+        copy = orthonormal(head_dim, tokens)
+        second.v_proj.weight[head] = 0.0
+        second.v_proj.weight[head, :tokens] = copy
+        second.v_proj.bias[head] = 0.0
+        second.o_proj.weight[:, head] = 0.0
+        second.o_proj.weight[:tokens, head] = copy.T
+    return True
 
 
 def structure_embeddings(model: Any, tokenizer: Any, seed: int = 0) -> int:

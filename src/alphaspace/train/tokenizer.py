@@ -17,6 +17,7 @@ from transformers import PreTrainedTokenizerBase, PreTrainedTokenizerFast
 
 from alphaspace.errors import AlphaSpaceError
 from alphaspace.tokens import SEMANTIC_TOKENS
+from alphaspace.world import COLORS, SHAPES
 
 USER_TOKEN = "<|user|>"
 ASSISTANT_TOKEN = "<|assistant|>"
@@ -27,6 +28,8 @@ OFFLINE_SPECIAL_TOKENS = [PAD_TOKEN, END_TOKEN, USER_TOKEN, ASSISTANT_TOKEN, UNK
 # Whole numbers are single tokens: coordinates, heights and the sums in the reasoning then cost one
 # token each, and a small model adds numbers instead of digit strings.
 NUMBER_TOKENS = [str(n) for n in range(121)]
+# Colour and shape words, each with its leading space, as pre-tokens of their own.
+OBJECT_WORDS = r" ?\b(?:" + "|".join(sorted((*COLORS, *SHAPES), key=len, reverse=True)) + r")\b"
 
 # The offline tokenizer's template: one user turn, one assistant turn ended by END_TOKEN.
 OFFLINE_CHAT_TEMPLATE = (
@@ -67,8 +70,10 @@ def build_offline_tokenizer(texts: Iterable[str], vocab_size: int = 1024) -> Pre
     """A byte-level BPE tokenizer trained on ``texts``, with the semantic vocabulary, whole numbers
     0-120 as added tokens and a chat template that marks the assistant span.
 
-    Text is not split at spaces, so the corpus' fixed phrases ("Tallest other object: the") become a
-    few tokens each; digits runs are cut out so that numbers never merge with words.
+    Text is not split at spaces, so the corpus' fixed phrases ("Tallest other: ") become a few tokens
+    each; digit runs and colour and shape words (with their leading space) are cut out, so that numbers
+    never merge with words and "the red cube" in any instruction names red and cube by the same
+    two tokens.
     ``vocab_size`` counts the BPE part (the byte alphabet and merges); the added tokens come on top.
     """
     minimum = 256 + len(OFFLINE_SPECIAL_TOKENS)
@@ -77,6 +82,7 @@ def build_offline_tokenizer(texts: Iterable[str], vocab_size: int = 1024) -> Pre
     tokenizer = Tokenizer(models.BPE(unk_token=None))
     tokenizer.pre_tokenizer = pre_tokenizers.Sequence(
         [
+            pre_tokenizers.Split(Regex(OBJECT_WORDS), behavior="isolated"),
             pre_tokenizers.Split(Regex(r"\d+"), behavior="isolated"),
             pre_tokenizers.ByteLevel(add_prefix_space=False, use_regex=False),
         ]
