@@ -14,8 +14,9 @@ gripper tip's height above the table):
 
 The reasoning is six short lines, each one step a small model can take from what is above it: the
 source, the target and the tallest other object written exactly as the compact prompt lists them
-(``<|color|><|shape|><|r-c|><|local-i-j|> height``, so finding an object is copying its line), then
-each height as its sum. The steps copy the cells and heights from the reasoning.
+(``<|color|><|shape|><|r-c|><|local-i-j|> height``, so finding an object is copying its line), a move's
+target cell as ``4 * coarse + local`` per coordinate before its cell tokens, then each height as its
+sum. The steps copy the cells and heights from the reasoning.
 """
 
 from __future__ import annotations
@@ -91,7 +92,12 @@ def plan(scene: Scene, task: Task) -> Plan:
 
     lines = [f"Source: {compact_line(source)}"]
     if task.kind == "move":
-        lines.append(f"Target: [{dest_x}, {dest_y}] {_cell_tokens(fine_to_cell(dest_x, dest_y))}")
+        cell = fine_to_cell(dest_x, dest_y)
+        # Each coordinate as 4 * coarse + local first: the cell tokens are then read off those numbers.
+        lines.append(
+            f"Target: [{dest_x}, {dest_y}] = [4 * {cell.coarse_row} + {cell.local_row}, "
+            f"4 * {cell.coarse_col} + {cell.local_col}] {_cell_tokens(cell)}"
+        )
     else:
         assert task.target is not None
         lines.append(f"Target: {compact_line(scene.objects[task.target])}")

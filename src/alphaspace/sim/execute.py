@@ -54,11 +54,14 @@ from alphaspace.sim.scene import build_model, object_body_name
 from alphaspace.tasks import Task
 from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN, Plan, Scene
 
-FREE_SPEED = 0.5  # m/s along a straight line, nothing in the fingers
+FREE_SPEED = 0.4  # m/s along a straight line, nothing in the fingers
 CARRY_SPEED = 0.3  # m/s along a straight line while holding an object
 TURN_SPEED = 1.5  # rad/s for the tool's orientation
 CONTROL_PERIOD = 0.02  # s between joint targets (50 Hz)
 PUSH_DEPTH = 0.002  # m
+# Contact checks per control tick while moving: every 10 ms, so that a fast finger is stopped a few
+# millimetres into what it hits (checked only every tick, one can be pushed through a small object).
+COLLISION_CHECKS_PER_TICK = 2
 STILL = 1e-3  # rad: a move whose joints change less than this is no move
 WAYPOINT_JUMP = 0.35  # rad: a larger joint change between waypoints means the IK branch switched
 POSITION_TOLERANCE = 0.002  # m: the move has arrived
@@ -262,10 +265,16 @@ class Simulation:
         if np.abs(path[-1] - self.commanded).max() < STILL:
             check_collisions = False  # holding still (a gripper-only step) cannot collide
         already = self._contact_depths()
+        checks = COLLISION_CHECKS_PER_TICK if check_collisions else 1
+        steps = max(1, self.steps_per_tick // checks)
         for joints in path:
             self.data.ctrl[self.arm_actuators] = joints
-            self._tick()
-            if check_collisions:
+            for check in range(checks):
+                mujoco.mj_step(self.model, self.data, nstep=steps)
+                if check == checks - 1:
+                    self._maybe_frame()
+                if not check_collisions:
+                    continue
                 # A new contact, or one the move began in pushed PUSH_DEPTH deeper, is a collision.
                 new = {
                     pair
