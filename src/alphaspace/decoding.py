@@ -486,7 +486,7 @@ class Qwen2Decoder:
                 column += len(run)
                 index = len(run) - 1
                 for token in draft:
-                    expected = self._greedy(every[index], states, grammar)
+                    expected = self._greedy(every[index], states[0] if states else None, grammar)
                     if expected != token or expected in eos_ids or len(output) >= max_new_tokens:
                         break
                     if grammar is not None:
@@ -500,14 +500,12 @@ class Qwen2Decoder:
         return output[:max_new_tokens]
 
     @staticmethod
-    def _greedy(logits: Any, states: list[State], grammar: AnswerGrammar | None) -> int:
-        """The greedy token within the grammar (the end token once the answer is complete)."""
-        if grammar is None:
+    def _greedy(logits: Any, state: State | None, grammar: AnswerGrammar | None) -> int:
+        """The greedy token within the grammar (an end token once the answer is complete)."""
+        if grammar is None or state is None:
             return int(logits.argmax())
-        if grammar.is_final(states[0]):
-            return sorted(grammar.eos_ids)[0]
-        allowed = grammar.allowed(states[0])
-        return allowed[0] if len(allowed) == 1 else allowed[int(logits[grammar.allowed_index(states[0])].argmax())]
+        allowed = grammar.allowed(state)
+        return allowed[0] if len(allowed) == 1 else allowed[int(logits[grammar.allowed_index(state)].argmax())]
 
     @staticmethod
     def _choose(
@@ -516,9 +514,7 @@ class Qwen2Decoder:
         """The next token of ``row`` (greedy, within the grammar) and, at batch 1, the forced run after it."""
         if grammar is None:
             return [int(logits.argmax())]
-        allowed = grammar.allowed(states[row])
-        choices = grammar.allowed_index(states[row])
-        token = allowed[0] if len(allowed) == 1 else allowed[int(logits[choices].argmax())]
+        token = Qwen2Decoder._greedy(logits, states[row], grammar)
         run = [token]
         state = grammar.advance(states[row], token) if not grammar.is_final(states[row]) else states[row]
         if fast_forward:

@@ -154,7 +154,7 @@ def induction_circuit(model: Any, seed: int = 0, match: float = 4.0, sharpness: 
         return False
     # The slow pairs, split between the two matches.
     split = len(slow) // 2
-    match_dims = [[f for f in part] + [f + half for f in part] for part in (slow[:split], slow[split:])]
+    match_dims = [part + [f + half for f in part] for part in (slow[:split], slow[split:])]
     tokens = width - head_dim  # the token embedding's dimensions; the rest carry the two predecessors
     written = half  # dimensions each predecessor gets
     if max(len(dims) for dims in match_dims) > written:
