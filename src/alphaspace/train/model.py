@@ -220,13 +220,32 @@ def induction_circuit(model: Any, seed: int = 0, match: float = 4.0, sharpness: 
     return True
 
 
+def number_features(value: int, width: int, scale: float) -> Any:
+    """The embedding a whole number starts with: sines and cosines of ``value`` over ``width // 2``
+    periods, exactly 4 and 2 (a cell's local index is a coordinate mod 4) then 3 to 500 on a log scale."""
+    import math
+
+    import torch
+
+    half = width // 2
+    periods = torch.cat([torch.tensor([4.0, 2.0]), torch.logspace(math.log10(3.0), math.log10(500.0), half - 2)])
+    angles = 2 * math.pi * value / periods
+    features = torch.zeros(width)
+    features[: 2 * half] = torch.cat([angles.sin(), angles.cos()]) * scale * math.sqrt(2.0)
+    return features
+
+
 def structure_embeddings(model: Any, tokenizer: Any, seed: int = 0) -> int:
     """Give a random model's semantic tokens embeddings that reflect what they name; returns the rows set.
 
-    A coarse cell ``<|r-c|>`` starts as a row vector plus a column vector, a local cell likewise, and a
-    whole number (the offline tokenizer's ``0``-``120``) as sinusoids of its value. Cells that share a
-    row then look alike, so what the model learns about one transfers to its neighbours, and numbers
-    start on a line the model can add along. (Pretrained models keep mean-initialised rows.)
+    A whole number (the offline tokenizer's ``0``-``120``) starts as sinusoids of its value
+    (:func:`number_features`), so numbers lie on a curve the model can count and add along. A coarse
+    cell ``<|r-c|>`` starts as ``(N(r) A + N(c) B) / sqrt(2)``: the features of its row and column
+    numbers under two fixed random rotations ``A`` and ``B`` (a second pair for local cells). Cells
+    that share a row then look alike, and a cell is a linear function of the two numbers it is
+    written from, which the move reasoning (``[x, y] = [4 * r + i, 4 * c + j]``, then the cells) needs:
+    composing ``<|r-c|>`` from ``r`` and ``c`` is one linear map to learn, not 625 separate facts.
+    Pretrained models keep mean-initialised rows.
     """
     import math
 
@@ -239,30 +258,30 @@ def structure_embeddings(model: Any, tokenizer: Any, seed: int = 0) -> int:
     width = weight.shape[1]
     scale = float(getattr(model.config, "initializer_range", 0.02))
     generator = torch.Generator().manual_seed(seed)
+    features = [number_features(n, width, scale) for n in range(max(COARSE_SIZE, 121))]
     rows_set = 0
+
+    def rotation() -> Any:
+        q, _ = torch.linalg.qr(torch.randn(width, width, generator=generator))
+        return q
 
     def grid(size: int, name: str) -> None:
         nonlocal rows_set
-        rows = torch.randn(size, width, generator=generator) * scale
-        cols = torch.randn(size, width, generator=generator) * scale
+        row_map, column_map = rotation(), rotation()
         for r in range(size):
             for c in range(size):
                 token_id = vocab.get(name.format(r=r, c=c))
                 if token_id is not None and token_id < weight.shape[0]:
-                    weight[token_id] = (rows[r] + cols[c]) / math.sqrt(2.0)
+                    weight[token_id] = (features[r] @ row_map + features[c] @ column_map) / math.sqrt(2.0)
                     rows_set += 1
 
-    numbers = [(n, vocab[str(n)]) for n in range(121) if str(n) in vocab]
     with torch.no_grad():
         grid(COARSE_SIZE, "<|{r}-{c}|>")
         grid(LOCAL_SIZE, "<|local-{r}-{c}|>")
-        if numbers:
-            half = width // 2
-            periods = torch.logspace(math.log10(3.0), math.log10(500.0), half)
-            for value, token_id in numbers:
-                angles = 2 * math.pi * value / periods
-                features = torch.cat([angles.sin(), angles.cos()]) * scale * math.sqrt(2.0)
-                weight[token_id, : 2 * half] = features
+        for value in range(121):
+            token_id = vocab.get(str(value))
+            if token_id is not None and token_id < weight.shape[0]:
+                weight[token_id] = features[value]
                 rows_set += 1
     return rows_set
 
