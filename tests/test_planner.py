@@ -41,8 +41,8 @@ def test_heights_are_computed_from_the_scene():
     assert result.actions[4].x == 60 and result.actions[4].y == 60
     # the reasoning states the values it used, the objects as the compact prompt lists them
     for text in (
-        "Source: <|red|><|cube|><|5-5|><|local-0-0|> 8\n",
-        "Tallest other: <|green|><|star|><|20-5|><|local-0-0|> 25\n",
+        "Source: <|cube|><|red|><|5-5|><|local-0-0|> 8\n",
+        "Tallest other: <|star|><|green|><|20-5|><|local-0-0|> 25\n",
         f"Safe Z = 3 + 25 + {CLEARANCE} = {safe}\n",
         f"Release Z = top 12 + 3 + 1 = {12 + grasp + 1}",
     ):

@@ -158,8 +158,8 @@ def test_bad_prompts():
     with pytest.raises(ParseError, match="lacks a <scene>"):
         tokens.decode_compact("Task: hi")
     with pytest.raises(ParseError, match="line 1: malformed scene line"):
-        tokens.decode_compact("<scene>\n<|pink|><|cube|><|1-1|><|local-0-0|> 3\n</scene>")
+        tokens.decode_compact("<scene>\n<|cube|><|pink|><|1-1|><|local-0-0|> 3\n</scene>")
     with pytest.raises(ParseError, match="height"):
-        tokens.decode_compact("<scene>\n<|red|><|cube|><|1-1|><|local-0-0|> 31\n</scene>")
+        tokens.decode_compact("<scene>\n<|cube|><|red|><|1-1|><|local-0-0|> 31\n</scene>")
     with pytest.raises(ValueError, match="unknown encoding"):
         tokens.encode_prompt(Scene((SceneObject("red", "cube", 1, 1, 1),)), "x", "json")

@@ -14,7 +14,7 @@ gripper tip's height above the table):
 
 The reasoning is six short lines, each one step a small model can take from what is above it: the
 source, the target and the tallest other object written exactly as the compact prompt lists them
-(``<|color|><|shape|><|r-c|><|local-i-j|> height``, so finding an object is copying its line), a move's
+(``<|shape|><|color|><|r-c|><|local-i-j|> height``, so finding an object is copying its line), a move's
 target cell as ``4 * coarse + local`` per coordinate before its cell tokens, then each height as its
 sum. The steps copy the cells and heights from the reasoning.
 """

@@ -3,10 +3,14 @@
 * ``desk``: the published format token for token: a description of the grid, the objects' heights
   as a JSON map, the task, then ``<desk>``, 25 lines of 25 coarse cells, ``</desk>``. A cell is
   ``<|r-c|><|empty|>`` or ``<|r-c|>`` followed by ``<|local-i-j|><|color|><|shape|>`` per object in it.
-* ``compact``: one line per object, tallest first: ``<|color|><|shape|><|r-c|><|local-i-j|> height``,
+* ``compact``: one line per object, tallest first: ``<|shape|><|color|><|r-c|><|local-i-j|> height``,
   then the task. The object's name comes first so that a model finds an object named in the task by
-  the tokens that name it and reads its cell and height right after (the reasoning repeats the line);
-  the tallest object, which sets the safe height, is the first line.
+  the tokens that name it and reads its cell and height right after (the reasoning repeats the line).
+  The shape leads because a task always names the shape and names the colour only when the shape is
+  not unique: the model writes the shape from the task, then copies what follows it in the scene.
+  (Colour first, a shape-only task made the model recall the token *before* the shape, and it chose
+  the wrong object for ~70% of such tasks.) The tallest object, which sets the safe height, is the
+  first line.
 
 An answer is ``<think>`` reasoning ``</think>``, a blank line, then one line per step:
 ``Step k: ["<|r-c|>", "<|local-i-j|>", Z, Roll, Pitch, Yaw, Gripper]``.
@@ -55,7 +59,7 @@ DESK_SYSTEM = (
     "height, rotations in 0-120 (3 degrees each) and gripper 1 open, 0 closed."
 )
 COMPACT_SYSTEM = (
-    "Objects, tallest first, as colour, shape, cell, local cell, height. Answer with <think></think> and 7 steps."
+    "Objects, tallest first, as shape, colour, cell, local cell, height. Answer with <think></think> and 7 steps."
 )
 
 # Lookup tables by fine coordinate: encoding a desk is the generator's hot loop.
@@ -84,8 +88,8 @@ def encode_desk(scene: Scene, instruction: str) -> str:
 
 
 def compact_line(obj: SceneObject) -> str:
-    """An object as the compact encoding writes it: ``<|color|><|shape|><|r-c|><|local-i-j|> height``."""
-    return f"<|{obj.color}|><|{obj.shape}|>{_COARSE_OF[obj.x][obj.y]}{_LOCAL_OF[obj.x][obj.y]} {obj.height}"
+    """An object as the compact encoding writes it: ``<|shape|><|color|><|r-c|><|local-i-j|> height``."""
+    return f"<|{obj.shape}|><|{obj.color}|>{_COARSE_OF[obj.x][obj.y]}{_LOCAL_OF[obj.x][obj.y]} {obj.height}"
 
 
 def compact_order(scene: Scene) -> list[int]:
@@ -110,7 +114,7 @@ _COLOR_ALT = "|".join(COLORS)
 _SHAPE_ALT = "|".join(sorted(SHAPES, key=len, reverse=True))
 _OBJECT_RE = re.compile(rf"<\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|>")
 _COMPACT_LINE_RE = re.compile(
-    rf"<\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|><\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s+(\d+)"
+    rf"<\|({_SHAPE_ALT})\|><\|({_COLOR_ALT})\|><\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s+(\d+)"
 )
 _DESK_CELL_RE = re.compile(r"<\|(\d+)-(\d+)\|>((?:(?!<\|\d+-\d+\|>).)*)")
 
@@ -134,7 +138,7 @@ def decode_compact(prompt: str, profile: str = "default") -> tuple[Scene, str]:
             raise ParseError("malformed scene line", number, line)
         r, c, i, j = (int(v) for v in match.group(3, 4, 5, 6))
         x, y = _cell_to_fine(r, c, i, j, number)
-        objects.append(_make_object(match[1], match[2], x, y, int(match[7]), number))
+        objects.append(_make_object(match[2], match[1], x, y, int(match[7]), number))
     return Scene(tuple(objects), profile), instruction
 
 

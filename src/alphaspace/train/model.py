@@ -130,7 +130,7 @@ def induction_circuit(model: Any, seed: int = 0, match: float = 4.0, sharpness: 
     * layer 1, head 0 scores a position by two matches: the current token against the token one
       before it, and the current token's predecessor against the token two before it, each on slowly
       turning rotary pairs (so the match holds at any distance). The position that follows the same
-      *pair* of tokens wins (``<|red|><|cube|>`` finds the red cube's cell, not any cube's), and the
+      *pair* of tokens wins (``<|cube|><|red|>`` finds the red cube's cell, not any cube's), and the
       head copies its token to the output (tied embeddings turn it into that token's logit).
 
     At initialisation the model predicts ~95% of a repeated random sequence (a plain random one: 0%).
