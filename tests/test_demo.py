@@ -18,12 +18,14 @@ def test_scene_picture(tmp_path):
 def test_demo_runs_end_to_end(tmp_path, capsys):
     """The main job at toy scale: a few hundred samples, seconds of training, two episodes per suite."""
     out = tmp_path / "run"
+    (out / "model" / "checkpoint-5").mkdir(parents=True)  # a previous run's: replaced, not resumed
     code = main(
         ["demo", "--out", str(out), "--samples", "300", "--train-minutes", "0.05", "--episodes", "2", "--workers", "1"]
     )
     assert code == 0
     printed = capsys.readouterr().out
     assert "wrote 300 samples" in printed and "no violations" in printed
+    assert "replacing the previous run's model" in printed and not (out / "model" / "checkpoint-5").exists()
     assert "| standard-900 | tiny (trained here) | physics |" in printed
     assert "| eb-subset-24 | oracle | physics | 2/2 (100.0%) |" in printed
     runs = json.loads((out / "results.json").read_text())["runs"]

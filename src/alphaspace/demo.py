@@ -14,6 +14,7 @@ EB-Manipulation.
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,6 +76,10 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     print(f"scenes: {save_scenes(episodes, out / 'scenes.png')}")
 
     _stage(2, f"training the tiny model for up to {settings.train_minutes:g} minutes", started)
+    if (out / "model").exists():
+        # A previous demo's model was trained on the dataset just replaced: start over.
+        print(f"replacing the previous run's model in {out / 'model'}")
+        shutil.rmtree(out / "model")
     train_config = load_config(
         settings.config or default_config(),
         # The demo promises wall time: count the training budget on the wall clock, whatever the preset says.
