@@ -32,6 +32,9 @@ from alphaspace.world import Scene
 @dataclass(frozen=True)
 class DemoSettings:
     samples: int = 62_000
+    # Equal thirds, as in standard-900: the paper's mix gives moves 15% of the samples, and moves are
+    # what the tiny model learns last (with the paper's mix: place 300/300, stack 297/300, move 89/300).
+    mix: tuple[tuple[str, int], ...] = (("place", 1), ("stack", 1), ("move", 1))
     train_minutes: float = 15.0
     config: Path | None = None  # default: configs/cpu-tiny.yaml beside the package
     suites: tuple[str, ...] = ("standard-900", "eb-subset-24")
@@ -66,7 +69,7 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     out = Path(out)
     data = out / "dataset"
     _stage(1, f"generating {settings.samples} compact samples into {data}", started)
-    config = GenerateConfig(samples=settings.samples, encoding="compact", seed=settings.seed)
+    config = GenerateConfig(samples=settings.samples, mix=dict(settings.mix), encoding="compact", seed=settings.seed)
     print(generate(config, data, workers=settings.workers, overwrite=True).describe())
     report = validate_path(data, workers=settings.workers)
     print(report.describe(examples=2))
