@@ -1,5 +1,5 @@
 # The CPU preset: a random Qwen2 `tiny` model learning the compact encoding on 2 cores in ~15 minutes.
-#   alphaspace generate --out data/compact --samples 120000 --encoding compact --profile default
+#   alphaspace generate --out data/compact --samples 120000 --encoding compact --mix place=1,stack=1,move=1
 #   alphaspace train --config configs/cpu-tiny.yaml
 model: tiny
 dataset: data/compact
