@@ -1,6 +1,7 @@
 """A seconds-long SFT run on a handful of samples, resume, and the checks that run before training."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -111,6 +112,27 @@ def test_dataset_in_another_encoding_is_refused_before_training(dataset, tmp_pat
     with pytest.raises(CheckpointError, match="trained on the 'desk' encoding"):
         train(_config(dataset, tmp_path / "run2", f"model={checkpoint}"))
     assert not (tmp_path / "run2" / "checkpoint-1").exists()
+
+
+def test_an_older_prompt_format_is_refused(dataset, trained, tmp_path):
+    """A dataset or checkpoint from the colour-first compact format (1) would train or plan silently wrong."""
+    import shutil
+
+    from alphaspace.policies import ModelPolicy
+    from alphaspace.train.sft import train
+
+    old_data = Path(shutil.copytree(dataset, tmp_path / "old-data"))
+    info = json.loads((old_data / "dataset_info.json").read_text())
+    (old_data / "dataset_info.json").write_text(json.dumps({**info, "format_version": 1}))
+    with pytest.raises(ConfigError, match="prompt format 1; this version writes format 2"):
+        train(_config(old_data, tmp_path / "run"))
+    assert not (tmp_path / "run").exists()
+    old_model = Path(shutil.copytree(trained.run_dir, tmp_path / "old-model"))
+    metadata = json.loads((old_model / "alphaspace.json").read_text())
+    assert metadata["format_version"] == 2
+    (old_model / "alphaspace.json").write_text(json.dumps({**metadata, "format_version": 1}))
+    with pytest.raises(CheckpointError, match="trained on prompt format 1"):
+        ModelPolicy(old_model)
 
 
 def test_checkpoint_without_the_semantic_tokens_is_refused(dataset, tmp_path):

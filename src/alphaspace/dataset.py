@@ -365,7 +365,7 @@ def generate(
         bar.close()
         seconds = time.perf_counter() - started
         (temporary / "README.md").write_text(dataset_card(config, stats))
-        info = {"config": asdict(config), "stats": stats.to_dict(), "format_version": 1}
+        info = {"config": asdict(config), "stats": stats.to_dict(), "format_version": tokens.FORMAT_VERSION}
         (temporary / "dataset_info.json").write_text(json.dumps(info, indent=2))
         if out.exists():
             trash = out.parent / f".{out.name}.old-{os.getpid()}"

@@ -38,6 +38,9 @@ from alphaspace.world import (
 )
 
 ENCODINGS = ("desk", "compact")
+# Version of the prompt and answer text, recorded in datasets and checkpoints. 2: compact lines put
+# the shape before the colour (1: colour first). A model only plans well with the version it learned.
+FORMAT_VERSION = 2
 STEP_COUNT = 7
 
 COARSE_TOKENS = [f"<|{r}-{c}|>" for r in range(COARSE_SIZE) for c in range(COARSE_SIZE)]

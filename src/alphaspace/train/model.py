@@ -17,7 +17,6 @@ from alphaspace.errors import AlphaSpaceError
 from alphaspace.tokens import SEMANTIC_TOKENS
 
 METADATA_FILE = "alphaspace.json"
-FORMAT_VERSION = 1
 
 
 class CheckpointError(AlphaSpaceError, ValueError):
@@ -294,6 +293,8 @@ def read_metadata(checkpoint: Path | str) -> dict[str, Any]:
 
 
 def write_metadata(checkpoint: Path | str, encoding: str, model: str, extra: dict[str, Any] | None = None) -> None:
+    from alphaspace.tokens import FORMAT_VERSION
+
     data = {"format_version": FORMAT_VERSION, "encoding": encoding, "model": model, **(extra or {})}
     (Path(checkpoint) / METADATA_FILE).write_text(json.dumps(data, indent=2))
 
