@@ -67,6 +67,9 @@ def test_random_models_start_with_structured_semantic_embeddings():
     assert similarity("<|3-4|>", "<|3-9|>") > 0.3 > abs(similarity("<|3-4|>", "<|10-11|>"))
     assert similarity("<|local-1-2|>", "<|local-1-0|>") > 0.3
     assert similarity("57", "58") > similarity("57", "90")
+    # a cell is built from its row and column numbers: rows 3 and 4 are closer than rows 3 and 20
+    # (random row vectors: ~0.5 for any two cells of a column)
+    assert similarity("<|3-4|>", "<|4-4|>") > max(0.7, similarity("<|3-4|>", "<|20-4|>") + 0.2)
     assert model.lm_head.weight.data_ptr() == weight.data_ptr()  # tied: the output side shares the structure
 
 
