@@ -118,15 +118,19 @@ def test_an_older_prompt_format_is_refused(dataset, trained, tmp_path):
     """A dataset or checkpoint from the colour-first compact format (1) would train or plan silently wrong."""
     import shutil
 
+    from alphaspace.errors import DatasetError
     from alphaspace.policies import ModelPolicy
     from alphaspace.train.sft import train
+    from alphaspace.validate import validate_path
 
     old_data = Path(shutil.copytree(dataset, tmp_path / "old-data"))
     info = json.loads((old_data / "dataset_info.json").read_text())
     (old_data / "dataset_info.json").write_text(json.dumps({**info, "format_version": 1}))
-    with pytest.raises(ConfigError, match="prompt format 1; this version writes format 2"):
+    with pytest.raises(DatasetError, match="prompt format 1; this version writes format 2"):
         train(_config(old_data, tmp_path / "run"))
     assert not (tmp_path / "run").exists()
+    with pytest.raises(DatasetError, match="generate it again"):
+        validate_path(old_data)  # not a flood of per-row parse errors
     old_model = Path(shutil.copytree(trained.run_dir, tmp_path / "old-model"))
     metadata = json.loads((old_model / "alphaspace.json").read_text())
     assert metadata["format_version"] == 2

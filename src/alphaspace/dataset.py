@@ -467,9 +467,13 @@ def read_info(path: Path) -> dict[str, Any]:
     if not info_path.is_file():
         raise DatasetError(f"{path} is not a complete alphaspace dataset (no dataset_info.json)")
     try:
-        return json.loads(info_path.read_text())
+        info = json.loads(info_path.read_text())
     except json.JSONDecodeError as error:
         raise DatasetError(f"{info_path} is not valid JSON: {error}") from None
+    mismatch = tokens.format_mismatch(info.get("format_version"))
+    if mismatch:
+        raise DatasetError(f"{path} is in {mismatch}: generate it again")
+    return info
 
 
 def split_files(path: Path) -> dict[str, list[Path]]:

@@ -83,12 +83,9 @@ class ModelPolicy:
             raise CheckpointError(
                 f"{path} records no prompt encoding; pass encoding= one of {', '.join(tokens.ENCODINGS)}"
             )
-        trained_format = metadata.get("format_version", tokens.FORMAT_VERSION)
-        if trained_format != tokens.FORMAT_VERSION:
-            raise CheckpointError(
-                f"{path} was trained on prompt format {trained_format}; this version writes format "
-                f"{tokens.FORMAT_VERSION} (compact scene lines shape first): retrain it on a new dataset"
-            )
+        mismatch = tokens.format_mismatch(metadata.get("format_version"))
+        if mismatch:
+            raise CheckpointError(f"{path} was trained on {mismatch}: retrain it on a new dataset")
         if metadata.get("encoding") and encoding and encoding != metadata["encoding"]:
             raise CheckpointError(f"{path} was trained on the {metadata['encoding']!r} encoding, not {encoding!r}")
         self.model = AutoModelForCausalLM.from_pretrained(path).to(device).eval()

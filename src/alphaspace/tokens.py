@@ -41,6 +41,16 @@ ENCODINGS = ("desk", "compact")
 # Version of the prompt and answer text, recorded in datasets and checkpoints. 2: compact lines put
 # the shape before the colour (1: colour first). A model only plans well with the version it learned.
 FORMAT_VERSION = 2
+
+
+def format_mismatch(recorded: object) -> str | None:
+    """Why text of prompt format ``recorded`` (a dataset's or checkpoint's) cannot be used, or None.
+    A missing record counts as the current format."""
+    if recorded is None or recorded == FORMAT_VERSION:
+        return None
+    return f"prompt format {recorded}; this version writes format {FORMAT_VERSION} (compact scene lines shape first)"
+
+
 STEP_COUNT = 7
 
 COARSE_TOKENS = [f"<|{r}-{c}|>" for r in range(COARSE_SIZE) for c in range(COARSE_SIZE)]

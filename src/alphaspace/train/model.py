@@ -250,6 +250,7 @@ def structure_embeddings(model: Any, tokenizer: Any, seed: int = 0) -> int:
 
     import torch
 
+    from alphaspace.train.tokenizer import NUMBER_TOKENS
     from alphaspace.world import COARSE_SIZE, LOCAL_SIZE
 
     vocab = tokenizer.get_vocab()
@@ -257,7 +258,7 @@ def structure_embeddings(model: Any, tokenizer: Any, seed: int = 0) -> int:
     width = weight.shape[1]
     scale = float(getattr(model.config, "initializer_range", 0.02))
     generator = torch.Generator().manual_seed(seed)
-    features = [number_features(n, width, scale) for n in range(max(COARSE_SIZE, 121))]
+    features = [number_features(n, width, scale) for n in range(len(NUMBER_TOKENS))]  # 0-120, cells reuse 0-24
     rows_set = 0
 
     def rotation() -> Any:
@@ -277,8 +278,8 @@ def structure_embeddings(model: Any, tokenizer: Any, seed: int = 0) -> int:
     with torch.no_grad():
         grid(COARSE_SIZE, "<|{r}-{c}|>")
         grid(LOCAL_SIZE, "<|local-{r}-{c}|>")
-        for value in range(121):
-            token_id = vocab.get(str(value))
+        for value, number in enumerate(NUMBER_TOKENS):
+            token_id = vocab.get(number)
             if token_id is not None and token_id < weight.shape[0]:
                 weight[token_id] = features[value]
                 rows_set += 1

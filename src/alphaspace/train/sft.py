@@ -70,13 +70,6 @@ def load_conversations(config: TrainConfig) -> tuple[Any, Any, str]:
         raise ConfigError(
             f"dataset {path} is in the {encoding!r} encoding, but the config asks for {config.encoding!r}"
         )
-    from alphaspace.tokens import FORMAT_VERSION
-
-    if info.get("format_version", FORMAT_VERSION) != FORMAT_VERSION:
-        raise ConfigError(
-            f"dataset {path} is in prompt format {info.get('format_version')}; this version writes format "
-            f"{FORMAT_VERSION} (compact scene lines shape first): generate it again"
-        )
     splits = load(path)
     if "train" not in splits:
         raise ConfigError(f"dataset {path} has no train split")
