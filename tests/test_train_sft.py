@@ -5,6 +5,7 @@ from pathlib import Path
 
 import pytest
 
+from alphaspace.tokens import FORMAT_VERSION
 from alphaspace.train.config import ConfigError, load_config
 from alphaspace.train.model import CheckpointError
 from train_helpers import TINY_ARCHITECTURE, tiny_checkpoint, tiny_dataset
@@ -126,14 +127,14 @@ def test_an_older_prompt_format_is_refused(dataset, trained, tmp_path):
     old_data = Path(shutil.copytree(dataset, tmp_path / "old-data"))
     info = json.loads((old_data / "dataset_info.json").read_text())
     (old_data / "dataset_info.json").write_text(json.dumps({**info, "format_version": 1}))
-    with pytest.raises(DatasetError, match="prompt format 1; this version writes format 2"):
+    with pytest.raises(DatasetError, match=f"prompt format 1; this version writes format {FORMAT_VERSION}"):
         train(_config(old_data, tmp_path / "run"))
     assert not (tmp_path / "run").exists()
     with pytest.raises(DatasetError, match="generate it again"):
         validate_path(old_data)  # not a flood of per-row parse errors
     old_model = Path(shutil.copytree(trained.run_dir, tmp_path / "old-model"))
     metadata = json.loads((old_model / "alphaspace.json").read_text())
-    assert metadata["format_version"] == 2
+    assert metadata["format_version"] == FORMAT_VERSION
     (old_model / "alphaspace.json").write_text(json.dumps({**metadata, "format_version": 1}))
     with pytest.raises(CheckpointError, match="trained on prompt format 1"):
         ModelPolicy(old_model)

@@ -38,9 +38,10 @@ from alphaspace.world import (
 )
 
 ENCODINGS = ("desk", "compact")
-# Version of the prompt and answer text, recorded in datasets and checkpoints. 2: compact lines put
+# Version of the prompt and answer text, recorded in datasets and checkpoints. 3: the reasoning starts
+# with the tallest object, source included (2: "Tallest other" after the target); 2: compact lines put
 # the shape before the colour (1: colour first). A model only plans well with the version it learned.
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 
 
 def format_mismatch(recorded: object) -> str | None:
@@ -48,7 +49,10 @@ def format_mismatch(recorded: object) -> str | None:
     A missing record counts as the current format."""
     if recorded is None or recorded == FORMAT_VERSION:
         return None
-    return f"prompt format {recorded}; this version writes format {FORMAT_VERSION} (compact scene lines shape first)"
+    return (
+        f"prompt format {recorded}; this version writes format {FORMAT_VERSION} "
+        "(reasoning from the tallest object, scene lines shape first)"
+    )
 
 
 STEP_COUNT = 7
