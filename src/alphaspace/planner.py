@@ -17,8 +17,8 @@ gripper tip's height above the table):
 The reasoning is six short lines, each one step a small model can take from what is above it: the
 tallest object, the source and the target written exactly as the compact prompt lists them
 (``<|shape|><|color|><|r-c|><|local-i-j|> height``, so finding an object is copying its line), a move's
-target cell as ``4 * coarse + local`` per coordinate before its cell tokens, then each height as its
-sum. The steps copy the cells and heights from the reasoning. The tallest comes first so that the
+target point with its cell tokens as the compact prompt's ``Target:`` line gives them, then each
+height as its sum. The steps copy the cells and heights from the reasoning. The tallest comes first so that the
 source and target are the last two object lines before the heights, whichever object is the tallest:
 listed after them, a copy of the source's line (when the source is the tallest) made the model take
 the wrong cells for the steps.
@@ -96,12 +96,8 @@ def plan(scene: Scene, task: Task) -> Plan:
 
     lines = [f"Tallest: {compact_line(tallest)}", f"Source: {compact_line(source)}"]
     if task.kind == "move":
-        cell = fine_to_cell(dest_x, dest_y)
-        # Each coordinate as 4 * coarse + local first: the cell tokens are then read off those numbers.
-        lines.append(
-            f"Target: [{dest_x}, {dest_y}] = [4 * {cell.coarse_row} + {cell.local_row}, "
-            f"4 * {cell.coarse_col} + {cell.local_col}] {_cell_tokens(cell)}"
-        )
+        # The compact prompt's own target line (tokens.target_line), copied like an object's.
+        lines.append(f"Target: [{dest_x}, {dest_y}] {_cell_tokens(fine_to_cell(dest_x, dest_y))}")
     else:
         assert task.target is not None
         lines.append(f"Target: {compact_line(scene.objects[task.target])}")

@@ -39,7 +39,8 @@ from alphaspace.world import (
 
 ENCODINGS = ("desk", "compact")
 # Version of the prompt and answer text, recorded in datasets and checkpoints. 3: the reasoning starts
-# with the tallest object, source included (2: "Tallest other" after the target); 2: compact lines put
+# with the tallest object, source included (2: "Tallest other" after the target), and a move's target
+# point is in the compact prompt as cell tokens (2: the model computed them); 2: compact lines put
 # the shape before the colour (1: colour first). A model only plans well with the version it learned.
 FORMAT_VERSION = 3
 
@@ -51,7 +52,7 @@ def format_mismatch(recorded: object) -> str | None:
         return None
     return (
         f"prompt format {recorded}; this version writes format {FORMAT_VERSION} "
-        "(reasoning from the tallest object, scene lines shape first)"
+        "(reasoning from the tallest object, move targets as cells, scene lines shape first)"
     )
 
 
@@ -114,9 +115,28 @@ def compact_order(scene: Scene) -> list[int]:
     return sorted(range(len(scene.objects)), key=lambda i: -scene.objects[i].height)
 
 
+_COORDINATES_RE = re.compile(r"\[(\d+), ?(\d+)\]")
+
+
+def target_line(instruction: str) -> str | None:
+    """The compact prompt's line for a location the instruction names (``Move ... to [x, y]``):
+    ``Target: [x, y] <|r-c|><|local-i-j|>``, the point in the scene's own tokens; None without one."""
+    match = _COORDINATES_RE.search(instruction)
+    if match is None:
+        return None
+    x, y = int(match[1]), int(match[2])
+    if not (0 <= x < GRID_SIZE and 0 <= y < GRID_SIZE):
+        return None
+    return f"Target: [{x}, {y}] {_COARSE_OF[x][y]}{_LOCAL_OF[x][y]}"
+
+
 def encode_compact(scene: Scene, instruction: str) -> str:
+    """The compact prompt: one line per object (tallest first), the task, and for a task that names a
+    point of the table, that point as its cell tokens (so a model copies the cell like an object's)."""
     lines = [compact_line(scene.objects[i]) for i in compact_order(scene)]
-    return f"{COMPACT_SYSTEM}\n<scene>\n" + "\n".join(lines) + f"\n</scene>\nTask: {instruction}"
+    prompt = f"{COMPACT_SYSTEM}\n<scene>\n" + "\n".join(lines) + f"\n</scene>\nTask: {instruction}"
+    target = target_line(instruction)
+    return prompt if target is None else f"{prompt}\n{target}"
 
 
 def encode_prompt(scene: Scene, instruction: str, encoding: str = "compact") -> str:
