@@ -38,10 +38,9 @@ from alphaspace.world import (
 )
 
 ENCODINGS = ("desk", "compact")
-# Version of the prompt and answer text, recorded in datasets and checkpoints. 3: the reasoning starts
-# with the tallest object, source included (2: "Tallest other" after the target), and a move's target
-# point is in the compact prompt as cell tokens (2: the model computed them); 2: compact lines put
-# the shape before the colour (1: colour first). A model only plans well with the version it learned.
+# Version of the prompt and answer text, recorded in datasets and checkpoints. 3: a point the task
+# names (a move's target) is in the compact prompt as cell tokens too (2: coordinates only); 2:
+# compact lines put the shape before the colour (1: colour first). A model only plans well with the version it learned.
 FORMAT_VERSION = 3
 
 
@@ -52,7 +51,7 @@ def format_mismatch(recorded: object) -> str | None:
         return None
     return (
         f"prompt format {recorded}; this version writes format {FORMAT_VERSION} "
-        "(reasoning from the tallest object, move targets as cells, scene lines shape first)"
+        "(move targets as cells, scene lines shape first)"
     )
 
 
