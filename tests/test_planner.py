@@ -51,7 +51,7 @@ def test_heights_are_computed_from_the_scene():
     assert place.actions[5].z == 1 + grasp + 1  # container floor + grasp + gap
     move = plan(scene, Task("move", 0, target_cell=(50, 30)))
     assert (move.actions[6].x, move.actions[6].y, move.actions[6].z) == (50, 30, grasp + 1)
-    assert "\nTarget: [50, 30] <|12-7|><|local-2-2|>\n" in move.reasoning  # the compact prompt's target line
+    assert "\nTarget: [50, 30] <|12-7|><|local-2-2|> 0\n" in move.reasoning  # the compact prompt's target line
 
 
 def test_grasp_height_reaches_short_objects():

@@ -168,7 +168,7 @@ def test_bad_prompts():
 def test_a_named_point_is_also_written_as_cells():
     scene = Scene((SceneObject("red", "cube", 20, 20, 8),))
     prompt = tokens.encode_compact(scene, "Move the red cube to [76, 65]")
-    assert prompt.endswith("\nTask: Move the red cube to [76, 65]\nTarget: [76, 65] <|19-16|><|local-0-1|>")
+    assert prompt.endswith("\nTask: Move the red cube to [76, 65]\nTarget: [76, 65] <|19-16|><|local-0-1|> 0")
     assert tokens.decode_compact(prompt) == (scene, "Move the red cube to [76, 65]")
     assert "Target:" not in tokens.encode_compact(scene, "Stack the red cube on top of the blue star")
     assert tokens.target_line("Move the red cube to [100, 3]") is None  # off the table: no cells

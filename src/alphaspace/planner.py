@@ -24,7 +24,7 @@ from __future__ import annotations
 import random
 
 from alphaspace.tasks import Task
-from alphaspace.tokens import compact_line
+from alphaspace.tokens import compact_line, point_line
 from alphaspace.world import (
     CLOSED,
     CONTAINER_FLOOR,
@@ -33,10 +33,8 @@ from alphaspace.world import (
     MAX_Z,
     OPEN,
     Action,
-    Cell,
     Plan,
     Scene,
-    fine_to_cell,
     grasp_height,
 )
 
@@ -73,10 +71,6 @@ def rest_height(scene: Scene, task: Task) -> int:
     return 0
 
 
-def _cell_tokens(cell: Cell) -> str:
-    return f"<|{cell.coarse_row}-{cell.coarse_col}|><|local-{cell.local_row}-{cell.local_col}|>"
-
-
 def plan(scene: Scene, task: Task) -> Plan:
     """The oracle's plan for ``task`` in ``scene``, with a reasoning that states every value it uses."""
     task.check(scene)
@@ -93,7 +87,7 @@ def plan(scene: Scene, task: Task) -> Plan:
     lines = [f"Source: {compact_line(source)}"]
     if task.kind == "move":
         # The compact prompt's own target line (tokens.target_line), copied like an object's.
-        lines.append(f"Target: [{dest_x}, {dest_y}] {_cell_tokens(fine_to_cell(dest_x, dest_y))}")
+        lines.append(f"Target: {point_line(dest_x, dest_y)}")
     else:
         assert task.target is not None
         lines.append(f"Target: {compact_line(scene.objects[task.target])}")

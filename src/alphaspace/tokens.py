@@ -117,16 +117,22 @@ def compact_order(scene: Scene) -> list[int]:
 _COORDINATES_RE = re.compile(r"\[(\d+), ?(\d+)\]")
 
 
+def point_line(x: int, y: int) -> str:
+    """A point of the table as the compact encoding writes it: ``[x, y] <|r-c|><|local-i-j|> 0``, its
+    cells then its height (the table's, 0), so that it reads like an object's line."""
+    return f"[{x}, {y}] {_COARSE_OF[x][y]}{_LOCAL_OF[x][y]} 0"
+
+
 def target_line(instruction: str) -> str | None:
     """The compact prompt's line for a location the instruction names (``Move ... to [x, y]``):
-    ``Target: [x, y] <|r-c|><|local-i-j|>``, the point in the scene's own tokens; None without one."""
+    ``Target:`` and its :func:`point_line`; None without one (or off the table)."""
     match = _COORDINATES_RE.search(instruction)
     if match is None:
         return None
     x, y = int(match[1]), int(match[2])
     if not (0 <= x < GRID_SIZE and 0 <= y < GRID_SIZE):
         return None
-    return f"Target: [{x}, {y}] {_COARSE_OF[x][y]}{_LOCAL_OF[x][y]}"
+    return f"Target: {point_line(x, y)}"
 
 
 def encode_compact(scene: Scene, instruction: str) -> str:
