@@ -241,9 +241,10 @@ def structure_embeddings(model: Any, tokenizer: Any, seed: int = 0) -> int:
     (:func:`number_features`), so numbers lie on a curve the model can count and add along. A coarse
     cell ``<|r-c|>`` starts as ``(N(r) A + N(c) B) / sqrt(2)``: the features of its row and column
     numbers under two fixed random rotations ``A`` and ``B`` (a second pair for local cells). Cells
-    that share a row then look alike (measured: with random cell rows, the model copied cells far
-    less reliably), and a cell is a linear function of the two numbers it is written from: composing
-    ``<|r-c|>`` from ``r`` and ``c`` (a desk prompt's move target) is one linear map, not 625 facts.
+    that share a row then look alike, and a cell is a linear function of the two numbers it is
+    written from: composing ``<|r-c|>`` from ``r`` and ``c`` (a move target given as coordinates only,
+    as in the desk prompt) is one linear map, not 625 facts (measured with prompt format 2, whose move
+    reasoning composed cells: 159 against 54 of 300 moves in physics).
     Pretrained models keep mean-initialised rows.
     """
     import math
