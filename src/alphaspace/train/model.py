@@ -243,7 +243,7 @@ def structure_embeddings(model: Any, tokenizer: Any, seed: int = 0) -> int:
     numbers under two fixed random rotations ``A`` and ``B`` (a second pair for local cells). Cells
     that share a row then look alike, and a cell is a linear function of the two numbers it is
     written from: composing ``<|r-c|>`` from ``r`` and ``c`` (a move target given as coordinates only,
-    as in the desk prompt) is one linear map, not 625 facts (measured with prompt format 2, whose move
+    as in the desk prompt) is one linear map, not 625 facts (measured with prompt format 1, whose move
     reasoning composed cells: 159 against 54 of 300 moves in physics).
     Pretrained models keep mean-initialised rows.
     """
