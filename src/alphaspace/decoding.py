@@ -6,6 +6,13 @@ blank line, then seven lines ``Step k: ["<|r-c|>", "<|local-i-j|>", Z, Roll, Pit
 with Z in 0-100, rotations in 0-120 and the gripper 0 or 1. It works on *symbols*: a semantic token
 (an added token of the tokenizer) is one symbol, any other token is its characters, so it fits any
 tokenizer that holds the semantic vocabulary. Masks are computed lazily per grammar state and cached.
+
+``AnswerGrammar.grounded(lines, point)`` narrows the grammar to one scene: the reasoning's first three
+lines (``Source:``, ``Target:``, ``Tallest other:``) must each quote one of the scene's lines exactly
+as the compact prompt writes it (``<|shape|><|color|><|r-c|><|local-i-j|> height``), the target and
+the tallest other object an object other than the source, the target also the named point's line. The
+model still picks which object each line names; it can no longer cite an object that is not there or
+an object's line with another object's height.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from alphaspace.world import MAX_ROTATION, MAX_Z
 
 THINK_OPEN, THINK_CLOSE = "<think>", "</think>"
 _SEMANTIC = set(SEMANTIC_TOKENS)
+_COARSE, _LOCAL = set(COARSE_TOKENS), set(LOCAL_TOKENS)
 _SEMANTIC_SPLIT = re.compile("(" + "|".join(re.escape(t) for t in sorted(SEMANTIC_TOKENS, key=len, reverse=True)) + ")")
 
 
@@ -34,8 +42,8 @@ def symbols(text: str) -> tuple[str, ...]:
     return tuple(out)
 
 
-# Pieces of the grammar: a literal run of symbols, a choice of one symbol, a bounded number, the
-# free reasoning, the end.
+# Pieces of the grammar: a literal run of symbols, a choice of one symbol, a bounded number, a quote of
+# one of several runs, a run cited from what the answer wrote before, the reasoning, the end.
 @dataclass(frozen=True)
 class Literal:
     symbols: tuple[str, ...]
@@ -52,8 +60,31 @@ class Number:
 
 
 @dataclass(frozen=True)
+class Quote:
+    """One of ``options`` (symbol runs), copied whole. ``records``: later quotes with ``excludes`` may
+    not repeat the option chosen; ``cites``: the option's cell tokens become a cell the steps may use."""
+
+    options: tuple[tuple[str, ...], ...]
+    records: bool = False
+    excludes: bool = False
+    cites: bool = False
+
+
+@dataclass(frozen=True)
+class Cited:
+    """A run the answer wrote before: ``cells`` (a cited cell: ``<|r-c|>", "<|local-i-j|>``) or
+    ``values`` (a value the reasoning computed); ``fallback`` when there is none."""
+
+    kind: str
+    fallback: Any = None
+
+
+@dataclass(frozen=True)
 class Reasoning:
-    pass
+    """Free reasoning up to ``</think>``. ``calculates``: a line's chain ``... = expression = value``
+    must give the expression's value (:func:`evaluate`), and the values are remembered."""
+
+    calculates: bool = False
 
 
 @dataclass(frozen=True)
@@ -61,21 +92,148 @@ class End:
     pass
 
 
-def answer_pieces(steps: int = STEP_COUNT) -> list[Any]:
+_CELL_SEPARATOR = symbols('", "')
+
+
+def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
+    """The answer's pieces; ``grounded``: each step's cell is one the reasoning cited and its Z one
+    the reasoning computed."""
     coarse, local = Choice(frozenset(COARSE_TOKENS)), Choice(frozenset(LOCAL_TOKENS))
     pieces: list[Any] = [Literal((THINK_OPEN,)), Reasoning(), Literal(symbols("\n\n"))]  # Reasoning ends at </think>
     for k in range(1, steps + 1):
-        pieces += [Literal(symbols(f'Step {k}: ["')), coarse, Literal(symbols('", "')), local, Literal(symbols('", '))]
-        for high in (MAX_Z, MAX_ROTATION, MAX_ROTATION, MAX_ROTATION):
-            pieces += [Number(high), Literal(symbols(", "))]
+        pieces.append(Literal(symbols(f'Step {k}: ["')))
+        pieces += [Cited("cells")] if grounded else [coarse, Literal(_CELL_SEPARATOR), local]
+        pieces.append(Literal(symbols('", ')))
+        for position, high in enumerate((MAX_Z, MAX_ROTATION, MAX_ROTATION, MAX_ROTATION)):
+            number = Number(high)
+            pieces += [Cited("values", number) if grounded and position == 0 else number, Literal(symbols(", "))]
         pieces += [Number(1), Literal(symbols("]\n" if k < steps else "]"))]
     pieces.append(End())
     return pieces
 
 
-# A state is (piece index, progress): symbols matched of a Literal, digits so far of a Number,
-# tokens spent in the Reasoning, 0 otherwise.
-State = tuple[int, Any]
+def grounded_pieces(lines: Sequence[str], point: str | None = None, steps: int = STEP_COUNT) -> list[Any]:
+    """The pieces of an answer grounded in one scene (see ``AnswerGrammar.grounded``)."""
+    if not lines:
+        raise ValueError("a grounded grammar needs the scene's lines")
+    objects = tuple(symbols(line) for line in lines)
+    targets = objects + ((symbols(point),) if point else ())
+    quotes = [
+        Literal(symbols("\nSource: ")),
+        Quote(objects, records=True, cites=True),
+        Literal(symbols("\nTarget: ")),
+        Quote(targets, excludes=True, cites=True),
+        Literal(symbols("\nTallest other: ")),
+        Quote(objects, excludes=len(objects) > 1),
+        Literal(("\n",)),  # then the heights' sums
+    ]
+    free = answer_pieces(steps, grounded=True)
+    return free[:1] + quotes + [Reasoning(calculates=True)] + free[2:]
+
+
+_EXPRESSION_TOKEN = re.compile(r"\s*(?:(\d+)|(max|min)|([a-z]+)|([-+(),]))")
+
+
+def evaluate(text: str) -> int | None:
+    """The value of a reasoning line's expression (whole numbers, ``+``, ``-``, ``max(...)``,
+    ``min(...)``, parentheses; lower-case words such as ``top`` are labels and are skipped), or None
+    when ``text`` is not one."""
+    parts: list[str] = []
+    position = 0
+    text = text.rstrip()
+    while position < len(text):
+        match = _EXPRESSION_TOKEN.match(text, position)
+        if match is None:
+            return None
+        position = match.end()
+        if match[3] is None:
+            parts.append(match[0].strip())
+    if not any(part.isdigit() for part in parts):
+        return None
+    at = 0
+
+    def peek() -> str:
+        return parts[at] if at < len(parts) else ""
+
+    def term() -> int | None:
+        nonlocal at
+        part = peek()
+        at += 1
+        if part.isdigit():
+            return int(part)
+        if part in ("max", "min") and peek() == "(":
+            at += 1
+            values = [expression()]
+            while peek() == ",":
+                at += 1
+                values.append(expression())
+            if peek() != ")" or None in values:
+                return None
+            at += 1
+            return (max if part == "max" else min)(values)  # type: ignore[type-var]
+        if part == "(":
+            value = expression()
+            if peek() != ")":
+                return None
+            at += 1
+            return value
+        if part == "-":
+            value = term()
+            return None if value is None else -value
+        return None
+
+    def expression() -> int | None:
+        nonlocal at
+        value = term()
+        while value is not None and peek() in ("+", "-"):
+            sign = 1 if peek() == "+" else -1
+            at += 1
+            right = term()
+            value = None if right is None else value + sign * right
+        return value
+
+    try:
+        value = expression()
+    except RecursionError:
+        return None
+    return value if at == len(parts) else None
+
+
+def pending_value(line: str) -> str | None:
+    """What the reasoning line ``line`` must go on with: the rest of its value once it reads
+    ``... = expression = `` (``""``: the value is complete, so no further digit), else None."""
+    last = line.rfind("=")
+    previous = line.rfind("=", 0, last) if last > 0 else -1
+    if previous < 0:
+        return None
+    value = evaluate(line[previous + 1 : last])
+    if value is None:
+        return None
+    wanted, written = f" {value}", line[last + 1 :]
+    return wanted[len(written) :] if wanted.startswith(written) else None
+
+
+def _line_value(line: str) -> int | None:
+    """The value a finished reasoning line computed (``... = expression = value``), else None."""
+    if pending_value(line) != "":
+        return None
+    return int(line[line.rfind("=") + 1 :])
+
+
+def _cell_run(option: tuple[str, ...]) -> tuple[str, ...]:
+    """A quoted line's cell as a step writes it: ``<|r-c|>", "<|local-i-j|>``."""
+    coarse = next(s for s in option if s in _COARSE)
+    local = next(s for s in option if s in _LOCAL)
+    return (coarse, *_CELL_SEPARATOR, local)
+
+
+# A state is (piece index, progress, memory). Progress: the symbols matched of a Literal, the digits so
+# far of a Number, the symbols so far of a Quote or Cited run, the tokens spent in the Reasoning (with
+# the current line, when it calculates), 0 otherwise. Memory: (the option a recording quote chose or
+# -1, the cells cited, the values computed); it stays empty in a grammar that is not grounded.
+Memory = tuple[int, tuple[tuple[str, ...], ...], tuple[int, ...]]
+State = tuple[int, Any, Memory]
+NO_MEMORY: Memory = (-1, (), ())
 
 
 class AnswerGrammar:
@@ -88,6 +246,8 @@ class AnswerGrammar:
 
     def __init__(self, tokenizer: Any, prefill: str = "", reasoning_budget: int = 384, steps: int = STEP_COUNT) -> None:
         self.pieces = answer_pieces(steps)
+        self.steps = steps
+        self.prefill = prefill
         self.reasoning_budget = reasoning_budget
         self.eos_ids = _eos_ids(tokenizer)
         special = set(tokenizer.all_special_ids)
@@ -113,51 +273,165 @@ class AnswerGrammar:
             elif not any(s in (THINK_OPEN, THINK_CLOSE, "<") for s in syms):
                 reasoning_ids.append(token_id)
         self.reasoning_ids = sorted(reasoning_ids + self.close_ids)
-        self._allowed: dict[State, list[int]] = {}
-        self._next: dict[tuple[State, int], State] = {}
-        self._index: dict[int, Any] = {}
-        start: State | None = (0, 0)
-        for symbol in symbols(prefill):
+        # Masks, next states and mask tensors: this grammar's, and (``shared``) those of the pieces from
+        # ``shared_from`` on, which every grounded copy has alike.
+        self._local: tuple[dict, dict, dict] = ({}, {}, {})
+        self._shared = self._local
+        self.shared_from = len(self.pieces)
+        self._grounded_shared: tuple[dict, dict, dict] = ({}, {}, {})
+        self._values: dict[str, list[int]] = {}  # a calculating reasoning's masks, by the value's rest
+        self._resolved: dict[tuple[Any, Memory], Any] = {}
+        self.start = self._start()
+
+    def _start(self) -> State:
+        start: State | None = (0, 0, NO_MEMORY)
+        for symbol in symbols(self.prefill):
             start = self._advance_symbol(start, symbol) if start is not None else None
         if start is None:
-            raise ValueError(f"the generation prompt's prefill {prefill!r} does not start an answer")
-        self.start = start
+            raise ValueError(f"the generation prompt's prefill {self.prefill!r} does not start an answer")
+        return start
+
+    def grounded(self, lines: Sequence[str], point: str | None = None) -> AnswerGrammar:
+        """This grammar narrowed to one scene; ``lines`` are its objects' compact lines
+        (``tokens.compact_line``), ``point`` the line of the point a task names (``tokens.point_line``).
+
+        * ``Source:``, ``Target:`` and ``Tallest other:`` each quote one of the lines whole (the target
+          may also be the point), the target and the tallest other one not the source's;
+        * in the reasoning's sums (``Safe Z = 7 + 25 + 3 = 35``) the value is the sum of what the model
+          wrote before it;
+        * each step's cell is the source's or the target's, and its Z a value the reasoning computed.
+
+        The model still chooses each object, each operand and which cell and value each step takes.
+        The copy shares the tokenizer tables, and the masks past the quotes, with every other copy.
+        """
+        copy = object.__new__(AnswerGrammar)
+        copy.__dict__.update(self.__dict__)
+        copy.pieces = grounded_pieces(lines, point, self.steps)
+        copy._local = ({}, {}, {})
+        copy._shared = self._grounded_shared
+        copy.shared_from = next(i for i, piece in enumerate(copy.pieces) if isinstance(piece, Reasoning))
+        copy.start = copy._start()
+        return copy
+
+    def _key(self, state: State) -> tuple[tuple[dict, dict, dict], Any, bool]:
+        """The caches for ``state``, its key in them, and whether the key leaves the memory out (it
+        does where no piece near ``state`` reads the memory, so that every answer shares the masks)."""
+        index = state[0]
+        if index < self.shared_from:
+            return self._local, state, False
+        near = self.pieces[index : index + 2]
+        if any(isinstance(piece, Cited) for piece in near):
+            return self._shared, state, False
+        return self._shared, (index, state[1]), True
 
     # -- symbol level
+    def _following(self, index: int, memory: Memory) -> State:
+        """The start of the piece after ``index``; the quotes' exclusion is forgotten past them."""
+        if index + 1 >= self.shared_from and memory[0] >= 0:
+            memory = (-1, memory[1], memory[2])
+        return (index + 1, 0, memory)
+
+    def _resolve(self, piece: Any, memory: Memory) -> Any:
+        """A Cited piece as the Quote (or fallback) it stands for under ``memory``; other pieces as they are."""
+        if not isinstance(piece, Cited):
+            return piece
+        key = (piece, memory)
+        resolved = self._resolved.get(key)
+        if resolved is None:
+            if piece.kind == "cells":
+                options = tuple(dict.fromkeys(memory[1]))
+            else:
+                options = tuple(tuple(str(v)) for v in dict.fromkeys(memory[2]) if 0 <= v <= MAX_Z)
+            resolved = Quote(options) if options or piece.fallback is None else piece.fallback
+            self._resolved[key] = resolved
+        return resolved
+
+    @staticmethod
+    def _quote_options(piece: Quote, memory: Memory, prefix: tuple[str, ...]) -> list[int]:
+        """Indices of ``piece``'s options that start with ``prefix`` and are allowed."""
+        return [
+            k
+            for k, option in enumerate(piece.options)
+            if option[: len(prefix)] == prefix and not (piece.excludes and k == memory[0])
+        ]
+
+    @staticmethod
+    def _chosen(piece: Quote, k: int, memory: Memory) -> Memory:
+        """``memory`` after ``piece`` completed with option ``k``."""
+        excluded = k if piece.records else memory[0]
+        cells = (*memory[1], _cell_run(piece.options[k])) if piece.cites else memory[1]
+        return (excluded, cells, memory[2])
+
     def _advance_symbol(self, state: State, symbol: str) -> State | None:
-        index, progress = state
-        piece = self.pieces[index]
+        index, progress, memory = state
+        piece = self._resolve(self.pieces[index], memory)
         if isinstance(piece, Literal):
             if piece.symbols[progress] != symbol:
                 return None
-            return (index + 1, 0) if progress + 1 == len(piece.symbols) else (index, progress + 1)
+            if progress + 1 < len(piece.symbols):
+                return (index, progress + 1, memory)
+            return self._following(index, memory)
         if isinstance(piece, Choice):
-            return (index + 1, 0) if symbol in piece.options else None
+            return self._following(index, memory) if symbol in piece.options else None
         if isinstance(piece, Number):
             digits = progress or ""
             if symbol.isdigit() and len(symbol) == 1:
                 grown = digits + symbol
                 if digits == "0" or int(grown) > piece.high:
                     return None
-                return (index, grown)
+                return (index, grown, memory)
             if not digits:
                 return None
-            return self._advance_symbol((index + 1, 0), symbol)
+            return self._advance_symbol(self._following(index, memory), symbol)
+        if isinstance(piece, Quote):
+            prefix = progress or ()
+            options = self._quote_options(piece, memory, prefix)
+            if any(len(piece.options[k]) > len(prefix) and piece.options[k][len(prefix)] == symbol for k in options):
+                return (index, (*prefix, symbol), memory)
+            done = [k for k in options if len(piece.options[k]) == len(prefix)]
+            if not done:
+                return None
+            return self._advance_symbol(self._following(index, self._chosen(piece, done[0], memory)), symbol)
         if isinstance(piece, Reasoning):
-            return (index + 1, 0) if symbol == THINK_CLOSE else state
+            if symbol in (THINK_OPEN, "<"):  # as in reasoning_ids
+                return None
+            if not piece.calculates:
+                return self._following(index, memory) if symbol == THINK_CLOSE else state
+            spent, line = progress or (0, "")
+            rest = pending_value(line)
+            if rest is not None and (symbol != rest[0] if rest else symbol.isdigit()):
+                return None
+            if symbol in ("\n", THINK_CLOSE):
+                value = _line_value(line)
+                if value is not None:
+                    memory = (memory[0], memory[1], (*memory[2], value))
+                if symbol == THINK_CLOSE:
+                    return self._following(index, memory)
+                return (index, (spent, ""), memory)
+            return (index, (spent, line + symbol), memory)
         return None  # End takes no symbol
 
-    def _first_symbols(self, state: State) -> list[str] | None:
-        """The symbols a token may start with in ``state`` (None: look at every token)."""
-        index, progress = state
-        piece = self.pieces[index]
+    def _first_symbols(self, state: State) -> list[str]:
+        """The symbols a token may start with in ``state``."""
+        index, progress, memory = state
+        piece = self._resolve(self.pieces[index], memory)
         if isinstance(piece, Literal):
             return [piece.symbols[progress]]
         if isinstance(piece, Choice):
             return sorted(piece.options)
         if isinstance(piece, Number):
             digits = [str(d) for d in range(10)]
-            return digits + self._first_symbols((index + 1, 0)) if progress else digits  # type: ignore[operator]
+            return digits + self._first_symbols(self._following(index, memory)) if progress else digits
+        if isinstance(piece, Quote):
+            prefix = progress or ()
+            firsts: set[str] = set()
+            for k in self._quote_options(piece, memory, prefix):
+                option = piece.options[k]
+                if len(option) > len(prefix):
+                    firsts.add(option[len(prefix)])
+                else:
+                    firsts.update(self._first_symbols(self._following(index, self._chosen(piece, k, memory))))
+            return sorted(firsts)
         return []
 
     # -- token level
@@ -165,17 +439,33 @@ class AnswerGrammar:
         """The state after ``token_id`` (which must be allowed in ``state``)."""
         piece = self.pieces[state[0]]
         if isinstance(piece, Reasoning):
-            return (state[0] + 1, 0) if token_id in self.close_ids else (state[0], state[1] + 1)
-        key = (state, token_id)
-        cached = self._next.get(key)
+            if not piece.calculates:
+                return (
+                    self._following(state[0], state[2])
+                    if token_id in self.close_ids
+                    else (state[0], state[1] + 1, state[2])
+                )
+            if token_id in self.close_ids:  # also where the budget cut a value short
+                value = _line_value(state[1][1]) if state[1] else None
+                memory = state[2] if value is None else (state[2][0], state[2][1], (*state[2][2], value))
+                return self._following(state[0], memory)
+            result = self._advance_token(state, token_id)
+            if result is None:
+                raise ValueError(f"token {token_id} is not allowed in grammar state {state}")
+            if result[0] == state[0]:
+                result = (result[0], (result[1][0] + 1, result[1][1]), result[2])
+            return result
+        caches, key, stripped = self._key(state)
+        following = caches[1]
+        cached = following.get((key, token_id))
         if cached is not None:
-            return cached
+            return (*cached, state[2]) if stripped else cached
         if token_id in self.eos_ids and self.is_final(state):
             return state
         result = self._advance_token(state, token_id)
         if result is None:
             raise ValueError(f"token {token_id} is not allowed in grammar state {state}")
-        self._next[key] = result
+        following[(key, token_id)] = result[:2] if stripped else result
         return result
 
     def _advance_token(self, state: State, token_id: int) -> State | None:
@@ -194,10 +484,11 @@ class AnswerGrammar:
         import torch
 
         allowed = self.allowed(state)
+        cache = self._key(state)[0][2]
         key = id(allowed)
-        index = self._index.get(key)
+        index = cache.get(key)
         if index is None or len(index) != len(allowed):
-            index = self._index[key] = torch.tensor(allowed, dtype=torch.long)
+            index = cache[key] = torch.tensor(allowed, dtype=torch.long)
         return index
 
     def is_final(self, state: State) -> bool:
@@ -207,21 +498,47 @@ class AnswerGrammar:
         """Token ids allowed in ``state``, in increasing order."""
         piece = self.pieces[state[0]]
         if isinstance(piece, Reasoning):
-            return self.close_ids if state[1] >= self.reasoning_budget else self.reasoning_ids
-        cached = self._allowed.get(state)
+            if not piece.calculates:
+                return self.close_ids if state[1] >= self.reasoning_budget else self.reasoning_ids
+            spent, line = state[1] or (0, "")
+            if spent >= self.reasoning_budget:
+                return self.close_ids
+            rest = pending_value(line)
+            return self.reasoning_ids if rest is None else self._value_ids(rest)
+        caches, key, stripped = self._key(state)
+        allowed_cache, next_cache, _ = caches
+        cached = allowed_cache.get(key)
         if cached is not None:
             return cached
         if isinstance(piece, End):
             allowed = sorted(self.eos_ids)
         else:
-            candidates = {t for s in self._first_symbols(state) or [] for t in self.by_first.get(s, [])}
+            candidates = {t for s in self._first_symbols(state) for t in self.by_first.get(s, [])}
             allowed = []
             for token_id in sorted(candidates):
                 result = self._advance_token(state, token_id)
                 if result is not None:
                     allowed.append(token_id)
-                    self._next[(state, token_id)] = result
-        self._allowed[state] = allowed
+                    next_cache[(key, token_id)] = result[:2] if stripped else result
+        allowed_cache[key] = allowed
+        return allowed
+
+    def _value_ids(self, rest: str) -> list[int]:
+        """Reasoning tokens that go on with a value's remaining characters ``rest`` (``""``: any
+        token that does not start with a digit)."""
+        cached = self._values.get(rest)
+        if cached is not None:
+            return cached
+        allowed = []
+        for token_id in self.reasoning_ids:
+            text = "".join(self.token_symbols[token_id] or ())
+            if not rest:
+                ok = not text[:1].isdigit()
+            else:
+                ok = rest.startswith(text) or (text.startswith(rest) and not text[len(rest) : len(rest) + 1].isdigit())
+            if ok:
+                allowed.append(token_id)
+        self._values[rest] = allowed
         return allowed
 
 
@@ -236,10 +553,11 @@ class GrammarLogitsProcessor:
     """A ``transformers`` logits processor that masks every token the answer grammar forbids.
 
     It follows each row from ``prompt_length`` on, so it works with ``generate`` for any model and
-    any search (greedy, sampling, beams in lock-step).
+    any search (greedy, sampling). ``grammar`` is one grammar for every row or one per row (grounded
+    grammars, one per scene).
     """
 
-    def __init__(self, grammar: AnswerGrammar, prompt_length: int) -> None:
+    def __init__(self, grammar: AnswerGrammar | Sequence[AnswerGrammar], prompt_length: int) -> None:
         self.grammar = grammar
         self.prompt_length = prompt_length
         self.states: list[State] = []
@@ -249,17 +567,28 @@ class GrammarLogitsProcessor:
         import torch
 
         rows = input_ids.shape[0]
+        grammars = _per_row(self.grammar, rows)
         if not self.states:
-            self.states = [self.grammar.start] * rows
+            self.states = [g.start for g in grammars]
             self.seen = [self.prompt_length] * rows
         mask = torch.full_like(scores, float("-inf"))
-        for row in range(rows):
+        for row, grammar in enumerate(grammars):
             state = self.states[row]
             for token_id in input_ids[row, self.seen[row] :].tolist():
-                state = self.grammar.advance(state, token_id) if not self.grammar.is_final(state) else state
+                state = grammar.advance(state, token_id) if not grammar.is_final(state) else state
             self.states[row], self.seen[row] = state, input_ids.shape[1]
-            mask[row, self.grammar.allowed_index(state)] = 0.0
+            mask[row, grammar.allowed_index(state)] = 0.0
         return scores + mask
+
+
+def _per_row(grammar: Any, rows: int) -> list[Any]:
+    """``grammar`` (one, one per row, or None) as a list of ``rows`` grammars."""
+    if grammar is None or isinstance(grammar, AnswerGrammar):
+        return [grammar] * rows
+    grammars = list(grammar)
+    if len(grammars) != rows:
+        raise ValueError(f"{len(grammars)} grammars for {rows} rows")
+    return grammars
 
 
 # ---------------------------------------------------------------------------------------------
@@ -386,14 +715,16 @@ class Qwen2Decoder:
         max_new_tokens: int,
         eos_ids: set[int],
         pad_id: int,
-        grammar: AnswerGrammar | None = None,
+        grammar: AnswerGrammar | Sequence[AnswerGrammar] | None = None,
     ) -> list[list[int]]:
         """Greedy continuations of ``prompts`` (token ids, left-padded together), at most
-        ``max_new_tokens`` each, ending at an end token (not included)."""
+        ``max_new_tokens`` each, ending at an end token (not included). ``grammar``: one for every
+        prompt, one per prompt, or None (unconstrained)."""
         import torch
 
+        grammars = _per_row(grammar, len(prompts))
         if len(prompts) == 1 and self.lookahead:
-            return [self._generate_one(list(prompts[0]), max_new_tokens, eos_ids, grammar)]
+            return [self._generate_one(list(prompts[0]), max_new_tokens, eos_ids, grammars[0])]
         batch = len(prompts)
         longest = max(len(p) for p in prompts)
         total = longest + max_new_tokens + 1
@@ -415,7 +746,7 @@ class Qwen2Decoder:
         ]
         outputs: list[list[int]] = [[] for _ in range(batch)]
         done = [False] * batch
-        states = [grammar.start] * batch if grammar is not None else []
+        states = [g.start for g in grammars] if grammar is not None else []
         with torch.inference_mode():
             positions = (torch.arange(longest).unsqueeze(0) - offsets).clamp(min=0)
             logits = self._forward(ids, positions, 0, key_valid, caches)
@@ -426,7 +757,7 @@ class Qwen2Decoder:
                     if done[row]:
                         chosen.append([pad_id])
                         continue
-                    run = self._choose(logits[row], states, row, grammar, batch == 1)
+                    run = self._choose(logits[row], states, row, grammars[row], batch == 1)
                     budget = max_new_tokens - len(outputs[row])
                     run = run[:budget]
                     for position, token in enumerate(run):

@@ -4,7 +4,10 @@
 * ``ModelPolicy``: a trained checkpoint. The prompt comes from the same encoder as in training (the
   checkpoint records its encoding), the model answers greedily, ``tokens.parse_answer`` reads the
   plan. With ``constrained=True`` (the default) decoding follows the answer grammar, so every answer
-  parses; ``constrained=False`` measures the raw rate.
+  parses; ``constrained=False`` measures the raw rate. With ``grounded=True`` (the default, with the
+  grammar) the grammar is narrowed to each scene: the reasoning's source, target and tallest-other
+  lines quote the scene's own lines (``decoding.AnswerGrammar.grounded``); ``grounded=False`` keeps
+  the reasoning free, to measure what the model writes on its own.
 """
 
 from __future__ import annotations
@@ -59,6 +62,7 @@ class ModelPolicy:
         backend: str = "auto",
         threads: int | None = None,
         device: str = "cpu",
+        grounded: bool = True,
     ) -> None:
         import torch
         from transformers import AutoModelForCausalLM
@@ -94,6 +98,7 @@ class ModelPolicy:
             raise CheckpointError(f"{path}: the model has {rows} embedding rows for {len(self.tokenizer)} tokens")
         self.device = device
         self.constrained = constrained
+        self.grounded = grounded
         self.max_new_tokens = max_new_tokens
         self.batch_size = batch_size
         self.pad_id = (
@@ -146,18 +151,30 @@ class ModelPolicy:
         text = self._render(tokens.encode_prompt(scene, task.instruction, self.encoding))
         return list(self.tokenizer(text, add_special_tokens=False)["input_ids"])
 
+    def grammar_for(self, scene: Scene, task: Task) -> Any:
+        """The grammar one episode is decoded with: None (unconstrained), the answer grammar, or the
+        answer grammar grounded in the scene (its objects' lines, and the point the task names)."""
+        if not self.constrained:
+            return None
+        if not self.grounded:
+            return self.grammar
+        point = tokens.target_line(task.instruction)
+        lines = [tokens.compact_line(obj) for obj in scene.objects]
+        return self.grammar.grounded(lines, point.removeprefix("Target: ") if point else None)
+
     def answer_batch(self, episodes: Sequence[Episode]) -> list[str]:
         """The raw answer texts (prefill included), in batches of ``batch_size``."""
         answers: list[str] = []
         for start in range(0, len(episodes), self.batch_size):
-            prompts = [self.prompt_ids(scene, task) for scene, task in episodes[start : start + self.batch_size]]
-            for ids in self._generate(prompts):
+            batch = episodes[start : start + self.batch_size]
+            prompts = [self.prompt_ids(scene, task) for scene, task in batch]
+            grammars = [self.grammar_for(scene, task) for scene, task in batch]
+            for ids in self._generate(prompts, None if not self.constrained else grammars):
                 text = self.tokenizer.decode(ids, skip_special_tokens=True, clean_up_tokenization_spaces=False)
                 answers.append(self.prefill + text)
         return answers
 
-    def _generate(self, prompts: list[list[int]]) -> list[list[int]]:
-        grammar = self.grammar if self.constrained else None
+    def _generate(self, prompts: list[list[int]], grammar: Any) -> list[list[int]]:
         if self.decoder is not None:
             return self.decoder.generate(prompts, self.max_new_tokens, self.eos_ids, self.pad_id, grammar)
         return self._hf_generate(prompts, grammar)
