@@ -1,5 +1,6 @@
 """Planning with a trained checkpoint: latency at batch 1, plans/s at batch 32, accuracy on held-out
-samples, and the raw parse rate without constrained decoding.
+samples (grounded decoding, and the plain grammar: what the model writes on its own), and the raw
+parse rate without constrained decoding.
 
     .venv/bin/python bench/bench_plan.py --checkpoint runs/cpu-tiny --dataset data/compact \
         [--latency 50] [--throughput 256] [--accuracy 1000] [--raw 200] [--runs 3]
@@ -87,6 +88,9 @@ def main() -> None:
     if args.accuracy:
         accuracy = plan_accuracy(fast, samples[: args.accuracy])
         results["accuracy"] = accuracy.to_dict()
+        fast.grounded = False
+        results["accuracy_ungrounded"] = plan_accuracy(fast, samples[: args.accuracy]).to_dict()
+        fast.grounded = True
     if args.raw:
         raw = ModelPolicy(args.checkpoint, constrained=False, batch_size=32)
         answers = raw.answer_batch(episodes[: args.raw])
@@ -112,12 +116,14 @@ def main() -> None:
         f"| plans/s, batch 32, constrained | {pps['fast']:.1f} | {pps['generate']:.1f} | "
         f"{pps['fast'] / pps['generate']:.1f}x |"
     )
-    if "accuracy" in results:
-        acc = results["accuracy"]
+    for key, label in (("accuracy", "grounded decoding"), ("accuracy_ungrounded", "the grammar only")):
+        if key not in results:
+            continue
+        acc = results[key]
         fields = ", ".join(f"{k} {v:.1%}" for k, v in acc["fields"].items())
         kinds = ", ".join(f"{k} {v:.1%}" for k, v in acc["exact_by_kind"].items())
         print(
-            f"\nAccuracy on {acc['samples']} held-out samples (constrained): exact plans {acc['exact_plan']:.1%} "
+            f"\nAccuracy on {acc['samples']} held-out samples ({label}): exact plans {acc['exact_plan']:.1%} "
             f"({kinds}); per field: {fields}"
         )
     if "raw_parse_rate" in results:

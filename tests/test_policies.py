@@ -1,14 +1,17 @@
 """Policies, the answer grammar, constrained decoding and the fast decoder (random tiny models)."""
 
+import re
+
 import pytest
 import torch
 
 from alphaspace import planner, tokens
-from alphaspace.decoding import AnswerGrammar, Qwen2Decoder
+from alphaspace.decoding import AnswerGrammar, Qwen2Decoder, evaluate, pending_value
 from alphaspace.errors import ParseError
 from alphaspace.policies import ModelPolicy, OraclePolicy, Policy
 from alphaspace.train.model import CheckpointError
 from alphaspace.train.tokenizer import build_offline_tokenizer
+from alphaspace.world import COLORS
 from train_helpers import corpus, episodes, tiny_checkpoint
 
 
@@ -65,6 +68,76 @@ def test_grammar_rejects_what_the_parser_would(grammar, tokenizer, bad):
     assert _walk(grammar, tokenizer, "<think>\nx\n</think>\n\n" + bad) is None
 
 
+def _grounded(grammar, scene, task):
+    point = tokens.target_line(task.instruction)
+    lines = [tokens.compact_line(obj) for obj in scene.objects]
+    return grammar.grounded(lines, point.removeprefix("Target: ") if point else None)
+
+
+def test_grounded_grammar_accepts_every_oracle_answer(grammar, tokenizer):
+    for scene, task in episodes(30, seed=3):
+        grounded = _grounded(grammar, scene, task)
+        state = _walk(grounded, tokenizer, tokens.encode_answer(planner.plan(scene, task)))
+        assert state is not None and grounded.is_final(state)
+        assert grounded.allowed(state) == [tokenizer.eos_token_id]
+    # The ungrounded grammar's masks are untouched by the grounded copies.
+    scene, task = episodes(1, seed=3)[0]
+    assert grammar.is_final(_walk(grammar, tokenizer, tokens.encode_answer(planner.plan(scene, task))))
+
+
+def _lines(answer: str) -> list[str]:
+    return answer.split("\n")
+
+
+def _edits(scene, task):
+    """Answers that break one grounding rule each, by the rule."""
+    answer = tokens.encode_answer(planner.plan(scene, task))
+    lines = _lines(answer)
+    source_line = lines[1].removeprefix("Source: ")
+    height = source_line.rsplit(" ", 1)[1]
+    wrong_height = source_line.rsplit(" ", 1)[0] + f" {int(height) % 30 + 1}"
+    safe = lines[5].rsplit(" = ", 1)
+    step1 = lines[9]
+    z = step1.split(", ")[2]
+    free_z = next(v for v in range(101) if str(v) not in lines[4] + lines[5] + lines[6])
+    color = scene.objects[task.source].color
+    absent = "<|" + next(c for c in COLORS if all(o.color != c for o in scene.objects)) + "|>"
+    return {
+        "a height copied from another line": answer.replace(source_line, wrong_height, 1),
+        "an object that is not in the scene": answer.replace(
+            source_line, source_line.replace(f"<|{color}|>", absent), 1
+        ),
+        "the source as the tallest other object": "\n".join([*lines[:3], "Tallest other: " + source_line, *lines[4:]]),
+        "the source as the target": "\n".join([*lines[:2], "Target: " + source_line, *lines[3:]]),
+        "a sum with the wrong value": answer.replace(lines[5], f"{safe[0]} = {int(safe[1]) + 1}"),
+        "a step Z the reasoning did not compute": answer.replace(step1, step1.replace(f", {z}, ", f", {free_z}, ", 1)),
+        "a step cell no line cited": answer.replace(step1, step1.replace(step1.split('"')[1], "<|24-24|>", 1))
+        if "<|24-24|>" not in answer
+        else answer.replace(step1, step1.replace(step1.split('"')[1], "<|0-0|>", 1)),
+    }
+
+
+def test_grounded_grammar_rejects_answers_that_contradict_the_scene_or_themselves(grammar, tokenizer):
+    for scene, task in episodes(9, seed=21):
+        grounded = _grounded(grammar, scene, task)
+        for rule, bad in _edits(scene, task).items():
+            assert _walk(grounded, tokenizer, bad) is None, rule
+            assert _walk(grammar, tokenizer, bad) is not None, rule  # the plain grammar takes it
+
+
+def test_evaluate_and_pending_value():
+    assert evaluate("max(12 - 5, 1)") == 7
+    assert evaluate(" top 25 + 7 + 1 ") == 33
+    assert evaluate("min(3, (4 - 6))") == -2
+    for text in ("Grasp Z", "", "3 +", "max(1", "7 * 2"):
+        assert evaluate(text) is None
+    assert pending_value("Safe Z = 7 + 25 + 3 = ") == "35"
+    assert pending_value("Safe Z = 7 + 25 + 3 = 3") == "5"
+    assert pending_value("Safe Z = 7 + 25 + 3 = 35") == ""
+    assert pending_value("Safe Z = 7 + 25 + 3") is None
+    assert pending_value("Grasp Z = ") is None
+
+
 def test_reasoning_budget_forces_the_closing_tag(tokenizer):
     grammar = AnswerGrammar(tokenizer, reasoning_budget=3)
     state = grammar.advance(grammar.start, tokenizer.convert_tokens_to_ids("<think>"))
@@ -92,10 +165,11 @@ def test_fast_decoder_logits_match_transformers(checkpoint):
         assert torch.allclose(got, expected[:, 16], atol=1e-4)
 
 
-@pytest.mark.parametrize("constrained", [True, False])
-def test_fast_decoder_and_generate_agree(checkpoint, constrained):
-    fast = ModelPolicy(checkpoint, constrained=constrained, max_new_tokens=120, backend="fast")
-    slow = ModelPolicy(checkpoint, constrained=constrained, max_new_tokens=120, backend="generate")
+@pytest.mark.parametrize(("constrained", "grounded"), [(True, True), (True, False), (False, False)])
+def test_fast_decoder_and_generate_agree(checkpoint, constrained, grounded):
+    options = {"constrained": constrained, "grounded": grounded, "max_new_tokens": 120}
+    fast = ModelPolicy(checkpoint, backend="fast", **options)
+    slow = ModelPolicy(checkpoint, backend="generate", **options)
     batch = episodes(3, seed=5)  # prompts of different lengths: left padding in a batch
     assert fast.answer_batch(batch) == slow.answer_batch(batch)
     assert fast.answer_batch(batch[:1]) == slow.answer_batch(batch[:1])
@@ -127,6 +201,33 @@ def test_constrained_answers_always_parse_and_unconstrained_ones_are_raw(checkpo
     raw = ModelPolicy(checkpoint, constrained=False, max_new_tokens=60)
     with pytest.raises(ParseError):
         raw.plan_batch(batch)
+
+
+def test_grounded_answers_of_an_untrained_model_quote_the_scene_and_add_up(checkpoint):
+    policy = ModelPolicy(checkpoint, max_new_tokens=300)
+    batch = episodes(6, seed=17)
+    for (scene, task), answer in zip(batch, policy.answer_batch(batch), strict=True):
+        lines = _lines(answer)
+        scene_lines = {tokens.compact_line(obj) for obj in scene.objects}
+        point = tokens.target_line(task.instruction)
+        source = lines[1].removeprefix("Source: ")
+        target = lines[2].removeprefix("Target: ")
+        tallest = lines[3].removeprefix("Tallest other: ")
+        assert source in scene_lines
+        assert target in scene_lines | ({point.removeprefix("Target: ")} if point else set())
+        assert tallest in scene_lines and source not in (target, tallest)
+        plan = tokens.parse_answer(answer)
+        values = set()
+        for line in plan.reasoning.splitlines():
+            parts = line.split("=")
+            if len(parts) >= 3 and evaluate(parts[-2]) is not None:
+                assert int(parts[-1]) == evaluate(parts[-2]), line
+                values.add(int(parts[-1]))
+        steps = [tokens.encode_step(action).split('"') for action in plan.actions]
+        cited = {re.search(r"<\|\d+-\d+\|><\|local-\d-\d\|>", line)[0] for line in (source, target)}
+        assert {step[1] + step[3] for step in steps} <= cited
+        if values:
+            assert {a.z for a in plan.actions} <= values
 
 
 def test_prefilled_think_tag_is_part_of_the_answer(checkpoint, tmp_path):

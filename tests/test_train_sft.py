@@ -5,6 +5,7 @@ from pathlib import Path
 
 import pytest
 
+from alphaspace import tokens
 from alphaspace.tokens import FORMAT_VERSION
 from alphaspace.train.config import ConfigError, load_config
 from alphaspace.train.model import CheckpointError
@@ -168,6 +169,12 @@ def test_plan_command_prints_the_reasoning_and_the_plan(trained, tmp_path, capsy
     out = capsys.readouterr().out
     assert code == 0
     assert "Reasoning:" in out and out.count("[") >= 7 and "  7. [" in out
+    # Grounded (the default): the source line is one of the scene's; --ungrounded decodes too.
+    source = next(line for line in out.splitlines() if line.startswith("Source: "))
+    assert source.removeprefix("Source: ") in {tokens.compact_line(obj) for obj in scene.objects}
+    arguments = ["plan", "--checkpoint", str(trained.run_dir), "--scene", str(tmp_path / "scene.json")]
+    assert main([*arguments, "--instruction", task.instruction, "--ungrounded"]) == 0
+    assert "  7. [" in capsys.readouterr().out
 
 
 def test_train_command_reports_bad_config_before_training(tmp_path, capsys):

@@ -141,6 +141,9 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--scene", type=Path, required=True, help="a scene JSON file (Scene.to_json)")
     parser.add_argument("--instruction", required=True, help='e.g. "Stack the red cube on top of the blue cylinder"')
     parser.add_argument("--unconstrained", action="store_true", help="decode without the answer grammar")
+    parser.add_argument(
+        "--ungrounded", action="store_true", help="the grammar only: do not tie the reasoning and steps to the scene"
+    )
     parser.add_argument("--raw", action="store_true", help="also print the model's raw answer text")
 
     def run(args: argparse.Namespace) -> int:
@@ -154,7 +157,7 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
             raise SceneError(f"scene file {args.scene} does not exist")
         scene = Scene.from_json(args.scene.read_text())
         task = parse_instruction(scene, args.instruction)
-        policy = ModelPolicy(args.checkpoint, constrained=not args.unconstrained)
+        policy = ModelPolicy(args.checkpoint, constrained=not args.unconstrained, grounded=not args.ungrounded)
         answer = policy.answer_batch([(scene, task)])[0]
         if args.raw:
             print(answer, end="\n\n")
@@ -173,6 +176,7 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--policy", choices=("oracle", "random", "model", "api"), required=True)
     parser.add_argument("--checkpoint", type=Path, help="model checkpoint folder (--policy model)")
     parser.add_argument("--unconstrained", action="store_true", help="model: decode without the answer grammar")
+    parser.add_argument("--ungrounded", action="store_true", help="model: the grammar only, not tied to each scene")
     parser.add_argument("--model", help="model name at the API (--policy api)")
     parser.add_argument("--api-base", help="OpenAI-compatible base URL, e.g. http://localhost:8000/v1")
     parser.add_argument("--api-key-env", default="OPENAI_API_KEY", help="environment variable holding the key")
@@ -196,6 +200,7 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
             encoding=args.encoding,
             timeout=args.timeout,
             constrained=not args.unconstrained,
+            grounded=not args.ungrounded,
         )
         results = [evaluate(suite, policy, args.judge, workers=args.workers or None) for suite in suites]
         path = write_results(results, args.out)

@@ -281,6 +281,7 @@ class AnswerGrammar:
         self._grounded_shared: tuple[dict, dict, dict] = ({}, {}, {})
         self._values: dict[str, list[int]] = {}  # a calculating reasoning's masks, by the value's rest
         self._resolved: dict[tuple[Any, Memory], Any] = {}
+        self._symbol_steps: dict[tuple[State, str], State | None] = {}
         self.start = self._start()
 
     def _start(self) -> State:
@@ -308,20 +309,21 @@ class AnswerGrammar:
         copy.__dict__.update(self.__dict__)
         copy.pieces = grounded_pieces(lines, point, self.steps)
         copy._local = ({}, {}, {})
+        copy._symbol_steps, copy._resolved = {}, {}  # keyed by states with this answer's memory
         copy._shared = self._grounded_shared
         copy.shared_from = next(i for i, piece in enumerate(copy.pieces) if isinstance(piece, Reasoning))
         copy.start = copy._start()
         return copy
 
     def _key(self, state: State) -> tuple[tuple[dict, dict, dict], Any, bool]:
-        """The caches for ``state``, its key in them, and whether the key leaves the memory out (it
-        does where no piece near ``state`` reads the memory, so that every answer shares the masks)."""
+        """The caches for ``state``, its key in them, and whether the key leaves the memory out.
+
+        Past the quotes, where no piece near ``state`` reads the memory, the key is (piece, progress)
+        in the caches every grounded copy shares; elsewhere it is the whole state, in this copy's own.
+        """
         index = state[0]
-        if index < self.shared_from:
+        if index < self.shared_from or any(isinstance(piece, Cited) for piece in self.pieces[index : index + 2]):
             return self._local, state, False
-        near = self.pieces[index : index + 2]
-        if any(isinstance(piece, Cited) for piece in near):
-            return self._shared, state, False
         return self._shared, (index, state[1]), True
 
     # -- symbol level
@@ -363,8 +365,19 @@ class AnswerGrammar:
         return (excluded, cells, memory[2])
 
     def _advance_symbol(self, state: State, symbol: str) -> State | None:
+        index, _, memory = state
+        piece = self.pieces[index]
+        if isinstance(piece, (Quote, Cited)):  # many candidate tokens start alike: keep each symbol's step
+            key = (state, symbol)
+            if key in self._symbol_steps:
+                return self._symbol_steps[key]
+            result = self._piece_symbol(state, self._resolve(piece, memory), symbol)
+            self._symbol_steps[key] = result
+            return result
+        return self._piece_symbol(state, piece, symbol)
+
+    def _piece_symbol(self, state: State, piece: Any, symbol: str) -> State | None:
         index, progress, memory = state
-        piece = self._resolve(self.pieces[index], memory)
         if isinstance(piece, Literal):
             if piece.symbols[progress] != symbol:
                 return None

@@ -179,6 +179,7 @@ def make_policy(
     encoding: str = "desk",
     timeout: float = 60.0,
     constrained: bool = True,
+    grounded: bool = True,
 ) -> Any:
     """A policy by name, with a clear error for what it lacks."""
     from alphaspace.errors import DatasetError
@@ -196,7 +197,7 @@ def make_policy(
             raise DatasetError(f"--policy model needs --checkpoint DIR that exists, got {checkpoint}")
         from alphaspace.policies import ModelPolicy
 
-        return ModelPolicy(checkpoint, constrained=constrained)
+        return ModelPolicy(checkpoint, constrained=constrained, grounded=grounded)
     if kind == "api":
         if not model:
             raise DatasetError("--policy api needs --model NAME (and --api-base URL for a non-OpenAI server)")
