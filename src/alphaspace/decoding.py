@@ -273,6 +273,14 @@ class AnswerGrammar:
             elif not any(s in (THINK_OPEN, THINK_CLOSE, "<") for s in syms):
                 reasoning_ids.append(token_id)
         self.reasoning_ids = sorted(reasoning_ids + self.close_ids)
+        # Whether every token that holds a digit holds none of the steps' punctuation (see _key).
+        punctuation = {s for piece in self.pieces[3:] if isinstance(piece, Literal) for s in piece.symbols}
+        punctuation -= {str(d) for d in range(10)}
+        self.digits_alone = not any(
+            any(s.isdigit() for s in syms) and any(s in punctuation for s in syms)
+            for syms in self.token_symbols
+            if syms
+        )
         # Masks, next states and mask tensors: this grammar's, and (``shared``) those of the pieces from
         # ``shared_from`` on, which every grounded copy has alike.
         self._local: tuple[dict, dict, dict] = ({}, {}, {})
@@ -315,16 +323,25 @@ class AnswerGrammar:
         copy.start = copy._start()
         return copy
 
-    def _key(self, state: State) -> tuple[tuple[dict, dict, dict], Any, bool]:
-        """The caches for ``state``, its key in them, and whether the key leaves the memory out.
+    def _key(self, state: State) -> tuple[tuple[dict, dict, dict], Any, str]:
+        """The caches for ``state``, its key in them, and what the key is:
 
-        Past the quotes, where no piece near ``state`` reads the memory, the key is (piece, progress)
-        in the caches every grounded copy shares; elsewhere it is the whole state, in this copy's own.
+        * ``stripped``: past the quotes, where no piece near ``state`` reads the memory, (piece,
+          progress), in the caches every grounded copy shares;
+        * ``content``: a cited run, by what it may be and the two pieces after it (the seven steps
+          cite the same runs), in this copy's caches, for the mask only. Where no token holds a digit
+          beside other characters (ours; Qwen2's tokenizer splits digits too), no token reaches past
+          those pieces, whose ends are followed by a number;
+        * ``state``: the whole state, in this copy's caches.
         """
         index = state[0]
-        if index < self.shared_from or any(isinstance(piece, Cited) for piece in self.pieces[index : index + 2]):
-            return self._local, state, False
-        return self._shared, (index, state[1]), True
+        piece = self.pieces[index]
+        if isinstance(piece, Cited) and self.digits_alone:
+            resolved = self._resolve(piece, state[2])
+            return self._local, (resolved, state[1], *self.pieces[index + 1 : index + 3]), "content"
+        if index < self.shared_from or any(isinstance(p, Cited) for p in self.pieces[index : index + 2]):
+            return self._local, state, "state"
+        return self._shared, (index, state[1]), "stripped"
 
     # -- symbol level
     def _following(self, index: int, memory: Memory) -> State:
@@ -468,17 +485,19 @@ class AnswerGrammar:
             if result[0] == state[0]:
                 result = (result[0], (result[1][0] + 1, result[1][1]), result[2])
             return result
-        caches, key, stripped = self._key(state)
+        caches, key, kind = self._key(state)
         following = caches[1]
+        if kind == "content":
+            key = state
         cached = following.get((key, token_id))
         if cached is not None:
-            return (*cached, state[2]) if stripped else cached
+            return (*cached, state[2]) if kind == "stripped" else cached
         if token_id in self.eos_ids and self.is_final(state):
             return state
         result = self._advance_token(state, token_id)
         if result is None:
             raise ValueError(f"token {token_id} is not allowed in grammar state {state}")
-        following[(key, token_id)] = result[:2] if stripped else result
+        following[(key, token_id)] = result[:2] if kind == "stripped" else result
         return result
 
     def _advance_token(self, state: State, token_id: int) -> State | None:
@@ -518,11 +537,12 @@ class AnswerGrammar:
                 return self.close_ids
             rest = pending_value(line)
             return self.reasoning_ids if rest is None else self._value_ids(rest)
-        caches, key, stripped = self._key(state)
+        caches, key, kind = self._key(state)
         allowed_cache, next_cache, _ = caches
         cached = allowed_cache.get(key)
         if cached is not None:
             return cached
+        next_key = state if kind == "content" else key
         if isinstance(piece, End):
             allowed = sorted(self.eos_ids)
         else:
@@ -532,7 +552,7 @@ class AnswerGrammar:
                 result = self._advance_token(state, token_id)
                 if result is not None:
                     allowed.append(token_id)
-                    next_cache[(key, token_id)] = result[:2] if stripped else result
+                    next_cache[(next_key, token_id)] = result[:2] if kind == "stripped" else result
         allowed_cache[key] = allowed
         return allowed
 
