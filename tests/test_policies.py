@@ -85,6 +85,22 @@ def test_grounded_grammar_accepts_every_oracle_answer(grammar, tokenizer):
     assert grammar.is_final(_walk(grammar, tokenizer, tokens.encode_answer(planner.plan(scene, task))))
 
 
+def test_grounded_masks_shared_between_steps_equal_the_per_state_ones(tokenizer):
+    shared = AnswerGrammar(tokenizer, reasoning_budget=4000)
+    per_state = AnswerGrammar(tokenizer, reasoning_budget=4000)
+    assert shared.digits_alone
+    per_state.digits_alone = False  # what a tokenizer with tokens like ", 1" gets
+    for scene, task in episodes(6, seed=8):
+        one, other = _grounded(shared, scene, task), _grounded(per_state, scene, task)
+        state_one, state_other = one.start, other.start
+        for token_id in tokenizer(tokens.encode_answer(planner.plan(scene, task)), add_special_tokens=False)[
+            "input_ids"
+        ]:
+            assert one.allowed(state_one) == other.allowed(state_other)
+            state_one, state_other = one.advance(state_one, token_id), other.advance(state_other, token_id)
+        assert one.is_final(state_one) and other.is_final(state_other)
+
+
 def _lines(answer: str) -> list[str]:
     return answer.split("\n")
 
