@@ -36,19 +36,25 @@ def test_heights_are_computed_from_the_scene():
     result = plan(scene, Task("stack", 0, 1))
     grasp = grasp_height(8)
     assert grasp == 3
-    safe = grasp + 25 + CLEARANCE  # the green star is the tallest other object
+    safe = grasp + 25 + CLEARANCE  # the green star is the tallest object
     assert [a.z for a in result.actions] == [safe, grasp, grasp, safe, safe, 12 + grasp + 1, 12 + grasp + 1]
     assert result.actions[4].x == 60 and result.actions[4].y == 60
     # the reasoning states the values it used, the objects as the compact prompt lists them
+    assert result.reasoning.startswith(
+        "Tallest: <|star|><|green|><|20-5|><|local-0-0|> 25\n"
+        "Source: <|cube|><|red|><|5-5|><|local-0-0|> 8\n"
+        "Target: <|cylinder|><|blue|><|15-15|><|local-0-0|> 12\n"
+    )
     for text in (
-        "Source: <|cube|><|red|><|5-5|><|local-0-0|> 8\n",
-        "Tallest other: <|star|><|green|><|20-5|><|local-0-0|> 25\n",
         f"Safe Z = 3 + 25 + {CLEARANCE} = {safe}\n",
         f"Release Z = top 12 + 3 + 1 = {12 + grasp + 1}",
     ):
         assert text in result.reasoning
     place = plan(scene, Task("place", 0, 3))
     assert place.actions[5].z == 1 + grasp + 1  # container floor + grasp + gap
+    tallest_source = plan(scene, Task("stack", 2, 1))  # the star itself is the tallest: it still counts
+    assert tallest_source.actions[0].z == grasp_height(25) + 25 + CLEARANCE
+    assert tallest_source.reasoning.startswith("Tallest: <|star|><|green|>")
     move = plan(scene, Task("move", 0, target_cell=(50, 30)))
     assert (move.actions[6].x, move.actions[6].y, move.actions[6].z) == (50, 30, grasp + 1)
     assert "\nTarget: [50, 30] <|12-7|><|local-2-2|> 0\n" in move.reasoning  # the compact prompt's target line

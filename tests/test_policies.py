@@ -109,23 +109,23 @@ def _edits(scene, task):
     """Answers that break one grounding rule each, by the rule."""
     answer = tokens.encode_answer(planner.plan(scene, task))
     lines = _lines(answer)
-    source_line = lines[1].removeprefix("Source: ")
+    at = {line.split(":")[0].split(" =")[0]: k for k, line in enumerate(lines)}
+    source_line = lines[at["Source"]].removeprefix("Source: ")
     height = source_line.rsplit(" ", 1)[1]
     wrong_height = source_line.rsplit(" ", 1)[0] + f" {int(height) % 30 + 1}"
-    safe = lines[5].rsplit(" = ", 1)
-    step1 = lines[9]
+    safe = lines[at["Safe Z"]].rsplit(" = ", 1)
+    step1 = lines[at["Step 1"]]
     z = step1.split(", ")[2]
-    free_z = next(v for v in range(101) if str(v) not in lines[4] + lines[5] + lines[6])
+    sums = lines[at["Grasp Z"]] + lines[at["Safe Z"]] + lines[at["Release Z"]]
+    free_z = next(v for v in range(101) if str(v) not in sums)
     color = scene.objects[task.source].color
     absent = "<|" + next(c for c in COLORS if all(o.color != c for o in scene.objects)) + "|>"
+    target = at["Target"]
     return {
-        "a height copied from another line": answer.replace(source_line, wrong_height, 1),
-        "an object that is not in the scene": answer.replace(
-            source_line, source_line.replace(f"<|{color}|>", absent), 1
-        ),
-        "the source as the tallest other object": "\n".join([*lines[:3], "Tallest other: " + source_line, *lines[4:]]),
-        "the source as the target": "\n".join([*lines[:2], "Target: " + source_line, *lines[3:]]),
-        "a sum with the wrong value": answer.replace(lines[5], f"{safe[0]} = {int(safe[1]) + 1}"),
+        "a height copied from another line": answer.replace(source_line, wrong_height),
+        "an object that is not in the scene": answer.replace(source_line, source_line.replace(f"<|{color}|>", absent)),
+        "the source as the target": "\n".join([*lines[:target], "Target: " + source_line, *lines[target + 1 :]]),
+        "a sum with the wrong value": answer.replace(lines[at["Safe Z"]], f"{safe[0]} = {int(safe[1]) + 1}"),
         "a step Z the reasoning did not compute": answer.replace(step1, step1.replace(f", {z}, ", f", {free_z}, ", 1)),
         "a step cell no line cited": answer.replace(step1, step1.replace(step1.split('"')[1], "<|24-24|>", 1))
         if "<|24-24|>" not in answer
@@ -223,15 +223,15 @@ def test_grounded_answers_of_an_untrained_model_quote_the_scene_and_add_up(check
     policy = ModelPolicy(checkpoint, max_new_tokens=300)
     batch = episodes(6, seed=17)
     for (scene, task), answer in zip(batch, policy.answer_batch(batch), strict=True):
-        lines = _lines(answer)
+        lines: dict[str, str] = {}
+        for line in _lines(answer):
+            lines.setdefault(line.split(": ")[0], line.split(": ", 1)[-1])
         scene_lines = {tokens.compact_line(obj) for obj in scene.objects}
         point = tokens.target_line(task.instruction)
-        source = lines[1].removeprefix("Source: ")
-        target = lines[2].removeprefix("Target: ")
-        tallest = lines[3].removeprefix("Tallest other: ")
-        assert source in scene_lines
+        source, target, tallest = lines["Source"], lines["Target"], lines["Tallest"]
+        assert source in scene_lines and tallest in scene_lines
         assert target in scene_lines | ({point.removeprefix("Target: ")} if point else set())
-        assert tallest in scene_lines and source not in (target, tallest)
+        assert target != source
         plan = tokens.parse_answer(answer)
         values = set()
         for line in plan.reasoning.splitlines():

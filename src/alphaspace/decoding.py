@@ -8,11 +8,11 @@ with Z in 0-100, rotations in 0-120 and the gripper 0 or 1. It works on *symbols
 tokenizer that holds the semantic vocabulary. Masks are computed lazily per grammar state and cached.
 
 ``AnswerGrammar.grounded(lines, point)`` narrows the grammar to one scene: the reasoning's first three
-lines (``Source:``, ``Target:``, ``Tallest other:``) must each quote one of the scene's lines exactly
-as the compact prompt writes it (``<|shape|><|color|><|r-c|><|local-i-j|> height``), the target and
-the tallest other object an object other than the source, the target also the named point's line. The
-model still picks which object each line names; it can no longer cite an object that is not there or
-an object's line with another object's height.
+lines (``Tallest:``, ``Source:``, ``Target:``) must each quote one of the scene's lines exactly as the
+compact prompt writes it (``<|shape|><|color|><|r-c|><|local-i-j|> height``), the target an object
+other than the source or the named point's line; the sums must add up and the steps use the cells
+and heights the reasoning named. The model still picks which object each line names; it can no longer
+cite an object that is not there or an object's line with another object's height.
 """
 
 from __future__ import annotations
@@ -119,12 +119,12 @@ def grounded_pieces(lines: Sequence[str], point: str | None = None, steps: int =
     objects = tuple(symbols(line) for line in lines)
     targets = objects + ((symbols(point),) if point else ())
     quotes = [
+        Literal(symbols("\nTallest: ")),
+        Quote(objects),
         Literal(symbols("\nSource: ")),
         Quote(objects, records=True, cites=True),
         Literal(symbols("\nTarget: ")),
         Quote(targets, excludes=True, cites=True),
-        Literal(symbols("\nTallest other: ")),
-        Quote(objects, excludes=len(objects) > 1),
         Literal(("\n",)),  # then the heights' sums
     ]
     free = answer_pieces(steps, grounded=True)
@@ -304,8 +304,8 @@ class AnswerGrammar:
         """This grammar narrowed to one scene; ``lines`` are its objects' compact lines
         (``tokens.compact_line``), ``point`` the line of the point a task names (``tokens.point_line``).
 
-        * ``Source:``, ``Target:`` and ``Tallest other:`` each quote one of the lines whole (the target
-          may also be the point), the target and the tallest other one not the source's;
+        * ``Tallest:``, ``Source:`` and ``Target:`` each quote one of the lines whole (the target may
+          also be the point), the target not the source's;
         * in the reasoning's sums (``Safe Z = 7 + 25 + 3 = 35``) the value is the sum of what the model
           wrote before it;
         * each step's cell is the source's or the target's, and its Z a value the reasoning computed.

@@ -7,16 +7,20 @@ gripper tip's height above the table):
   top ``GRASP_DEPTH`` units of the object, their tips 1 unit above the table for short objects.
   While held, the object's bottom hangs ``grasp_z`` below the tip.
 * safe height (approach, lift and transport): ``grasp_z + tallest + CLEARANCE``, where ``tallest`` is
-  the tallest object other than the source, target included; the carried object's bottom then clears
-  every object on the table.
+  the tallest object on the table, source and target included (the compact prompt's first line); the
+  carried object's bottom then clears every object on the table. Leaving the source out would save a
+  few units of lift when it is the tallest, but a small model then has to skip the first scene line
+  exactly when it names the source, and it often picked a lower object instead.
 * release: the object's bottom ``RELEASE_GAP`` above where it will rest: the target's top (stack),
   the container's floor (place) or the table (move).
 
 The reasoning is six short lines, each one step a small model can take from what is above it: the
-source, the target and the tallest other object written exactly as the compact prompt lists them
+tallest object, the source and the target written exactly as the compact prompt lists them
 (``<|shape|><|color|><|r-c|><|local-i-j|> height``, so finding an object is copying its line), a move's
 target point with its cell tokens as the compact prompt's ``Target:`` line gives them, then each
-height as its sum. The steps copy the cells and heights from the reasoning.
+height as its sum. The steps copy the cells and heights from the reasoning. The tallest comes first
+so that the source and the target are the last two object lines before the heights, whichever object
+is the tallest.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from __future__ import annotations
 import random
 
 from alphaspace.tasks import Task
-from alphaspace.tokens import compact_line, point_line
+from alphaspace.tokens import compact_line, compact_order, point_line
 from alphaspace.world import (
     CLOSED,
     CONTAINER_FLOOR,
@@ -75,8 +79,7 @@ def plan(scene: Scene, task: Task) -> Plan:
     """The oracle's plan for ``task`` in ``scene``, with a reasoning that states every value it uses."""
     task.check(scene)
     source = scene.objects[task.source]
-    others = [(i, o) for i, o in enumerate(scene.objects) if i != task.source]
-    _, tallest = max(others, key=lambda item: item[1].height)
+    tallest = scene.objects[compact_order(scene)[0]]
     grasp_z = grasp_height(source.height)
     safe_z = min(MAX_Z, grasp_z + tallest.height + CLEARANCE)
     rest = rest_height(scene, task)
@@ -84,14 +87,13 @@ def plan(scene: Scene, task: Task) -> Plan:
     dest_x, dest_y = destination(scene, task)
     roll, pitch, yaw = DEFAULT_ORIENTATION
 
-    lines = [f"Source: {compact_line(source)}"]
+    lines = [f"Tallest: {compact_line(tallest)}", f"Source: {compact_line(source)}"]
     if task.kind == "move":
         # The compact prompt's own target line (tokens.target_line), copied like an object's.
         lines.append(f"Target: {point_line(dest_x, dest_y)}")
     else:
         assert task.target is not None
         lines.append(f"Target: {compact_line(scene.objects[task.target])}")
-    lines.append(f"Tallest other: {compact_line(tallest)}")
     lines.append(f"Grasp Z = max({source.height} - {GRASP_DEPTH}, {min(1, source.height - 1)}) = {grasp_z}")
     lines.append(f"Safe Z = {grasp_z} + {tallest.height} + {CLEARANCE} = {safe_z}")
     where = {"stack": "top", "place": "floor", "move": "table"}

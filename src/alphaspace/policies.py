@@ -5,7 +5,7 @@
   checkpoint records its encoding), the model answers greedily, ``tokens.parse_answer`` reads the
   plan. With ``constrained=True`` (the default) decoding follows the answer grammar, so every answer
   parses; ``constrained=False`` measures the raw rate. With ``grounded=True`` (the default, with the
-  grammar) the grammar is narrowed to each scene: the reasoning's source, target and tallest-other
+  grammar) the grammar is narrowed to each scene: the reasoning's tallest, source and target
   lines quote the scene's own lines (``decoding.AnswerGrammar.grounded``); ``grounded=False`` keeps
   the reasoning free, to measure what the model writes on its own.
 """

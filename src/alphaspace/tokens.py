@@ -38,10 +38,12 @@ from alphaspace.world import (
 )
 
 ENCODINGS = ("desk", "compact")
-# Version of the prompt and answer text, recorded in datasets and checkpoints. 3: a point the task
+# Version of the prompt and answer text, recorded in datasets and checkpoints. 4: the reasoning starts
+# with the tallest object, source included (3: "Tallest other" after the target); 3: a point the task
 # names (a move's target) is in the compact prompt as cell tokens too (2: coordinates only); 2:
-# compact lines put the shape before the colour (1: colour first). A model only plans well with the version it learned.
-FORMAT_VERSION = 3
+# compact lines put the shape before the colour (1: colour first). A model only plans well with the
+# version it learned.
+FORMAT_VERSION = 4
 
 
 def format_mismatch(recorded: object) -> str | None:
@@ -51,7 +53,7 @@ def format_mismatch(recorded: object) -> str | None:
         return None
     return (
         f"prompt format {recorded}; this version writes format {FORMAT_VERSION} "
-        "(move targets as cells, scene lines shape first)"
+        "(reasoning from the tallest object, move targets as cells, scene lines shape first)"
     )
 
 

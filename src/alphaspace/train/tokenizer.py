@@ -70,7 +70,7 @@ def build_offline_tokenizer(texts: Iterable[str], vocab_size: int = 1024) -> Pre
     """A byte-level BPE tokenizer trained on ``texts``, with the semantic vocabulary, whole numbers
     0-120 as added tokens and a chat template that marks the assistant span.
 
-    Text is not split at spaces, so the corpus' fixed phrases ("Tallest other: ") become a few tokens
+    Text is not split at spaces, so the corpus' fixed phrases ("Release Z = ") become a few tokens
     each; digit runs and colour and shape words (with their leading space) are cut out, so that numbers
     never merge with words and "the red cube" in any instruction names red and cube by the same
     two tokens.
