@@ -10,7 +10,8 @@ gripper tip's height above the table):
   the tallest object on the table, source and target included (the compact prompt's first line); the
   carried object's bottom then clears every object on the table. Leaving the source out would save a
   few units of lift when it is the tallest, but a small model then has to skip the first scene line
-  exactly when it names the source, and it often picked a lower object instead.
+  exactly when it names the source, and the tiny model picked a lower object instead in 4-8% of
+  held-out samples (docs/benchmarks.md).
 * release: the object's bottom ``RELEASE_GAP`` above where it will rest: the target's top (stack),
   the container's floor (place) or the table (move).
 
