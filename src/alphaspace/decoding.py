@@ -330,8 +330,8 @@ class AnswerGrammar:
           progress), in the caches every grounded copy shares;
         * ``content``: a cited run, by what it may be and the two pieces after it (the seven steps
           cite the same runs), in this copy's caches, for the mask only. Where no token holds a digit
-          beside other characters (ours; Qwen2's tokenizer splits digits too), no token reaches past
-          those pieces, whose ends are followed by a number;
+          and the steps' punctuation together (``digits_alone``: ours; Qwen2's tokenizer splits
+          digits too), no token reaches past those pieces, whose ends are followed by a number;
         * ``state``: the whole state, in this copy's caches.
         """
         index = state[0]
