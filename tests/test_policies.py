@@ -69,9 +69,8 @@ def test_grammar_rejects_what_the_parser_would(grammar, tokenizer, bad):
 
 
 def _grounded(grammar, scene, task):
-    point = tokens.target_line(task.instruction)
     lines = [tokens.compact_line(obj) for obj in scene.objects]
-    return grammar.grounded(lines, point.removeprefix("Target: ") if point else None)
+    return grammar.grounded(lines, tokens.named_point_line(task.instruction))
 
 
 def test_grounded_grammar_accepts_every_oracle_answer(grammar, tokenizer):
@@ -219,7 +218,7 @@ def test_constrained_answers_always_parse_and_unconstrained_ones_are_raw(checkpo
         raw.plan_batch(batch)
 
 
-def test_grounded_answers_of_an_untrained_model_quote_the_scene_and_add_up(checkpoint):
+def test_grounded_answers_of_an_untrained_model_quote_the_scene(checkpoint):
     policy = ModelPolicy(checkpoint, max_new_tokens=300)
     batch = episodes(6, seed=17)
     for (scene, task), answer in zip(batch, policy.answer_batch(batch), strict=True):
@@ -227,23 +226,45 @@ def test_grounded_answers_of_an_untrained_model_quote_the_scene_and_add_up(check
         for line in _lines(answer):
             lines.setdefault(line.split(": ")[0], line.split(": ", 1)[-1])
         scene_lines = {tokens.compact_line(obj) for obj in scene.objects}
-        point = tokens.target_line(task.instruction)
+        point = tokens.named_point_line(task.instruction)
         source, target, tallest = lines["Source"], lines["Target"], lines["Tallest"]
         assert source in scene_lines and tallest in scene_lines
-        assert target in scene_lines | ({point.removeprefix("Target: ")} if point else set())
-        assert target != source
-        plan = tokens.parse_answer(answer)
-        values = set()
-        for line in plan.reasoning.splitlines():
-            parts = line.split("=")
-            if len(parts) >= 3 and evaluate(parts[-2]) is not None:
-                assert int(parts[-1]) == evaluate(parts[-2]), line
-                values.add(int(parts[-1]))
-        steps = [tokens.encode_step(action).split('"') for action in plan.actions]
+        assert target in scene_lines | {point} and target != source
+        steps = [tokens.encode_step(action).split('"') for action in tokens.parse_answer(answer).actions]
         cited = {re.search(r"<\|\d+-\d+\|><\|local-\d-\d\|>", line)[0] for line in (source, target)}
         assert {step[1] + step[3] for step in steps} <= cited
-        if values:
-            assert {a.z for a in plan.actions} <= values
+
+
+def _state_after(grammar, tokenizer, text):
+    state = grammar.start
+    for token_id in tokenizer(text, add_special_tokens=False)["input_ids"]:
+        state = grammar.advance(state, token_id)
+    return state
+
+
+def _texts(grammar, tokenizer, state):
+    return {tokenizer.decode([t]) for t in grammar.allowed(state)}
+
+
+def test_grounded_sums_are_forced_and_steps_take_only_the_computed_values(grammar, tokenizer):
+    for scene, task in episodes(6, seed=4):
+        grounded = _grounded(grammar, scene, task)
+        answer = tokens.encode_answer(planner.plan(scene, task))
+        lines = _lines(answer)
+        safe_line = next(line for line in lines if line.startswith("Safe Z"))
+        before_value, value = safe_line.rsplit(" = ", 1)
+        head = answer[: answer.index(safe_line)] + before_value + " = "
+        # After "... = " only the sum's own digits may come; the plain grammar takes any reasoning token.
+        forced = _texts(grounded, tokenizer, _state_after(grounded, tokenizer, head))
+        assert forced and all(text and value.startswith(text) for text in forced)
+        assert len(_texts(grammar, tokenizer, _state_after(grammar, tokenizer, head))) > 100
+        # Step 1's Z: only the numbers the reasoning computed (grasp, safe and release heights).
+        computed = {line.rsplit(" = ", 1)[1] for line in lines if line.count("=") >= 2}
+        step = next(line for line in lines if line.startswith("Step 1: "))
+        step_head = answer[: answer.index(step)] + step[: step.index('", ', step.index("<|local")) + 3]
+        firsts = _texts(grounded, tokenizer, _state_after(grounded, tokenizer, step_head))
+        assert firsts and all(any(v.startswith(text) for v in computed) for text in firsts)
+        assert len(_texts(grammar, tokenizer, _state_after(grammar, tokenizer, step_head))) > len(firsts)
 
 
 def test_prefilled_think_tag_is_part_of_the_answer(checkpoint, tmp_path):

@@ -158,9 +158,8 @@ class ModelPolicy:
             return None
         if not self.grounded:
             return self.grammar
-        point = tokens.target_line(task.instruction)
         lines = [tokens.compact_line(obj) for obj in scene.objects]
-        return self.grammar.grounded(lines, point.removeprefix("Target: ") if point else None)
+        return self.grammar.grounded(lines, tokens.named_point_line(task.instruction))
 
     def answer_batch(self, episodes: Sequence[Episode]) -> list[str]:
         """The raw answer texts (prefill included), in batches of ``batch_size``."""

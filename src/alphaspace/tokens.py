@@ -125,16 +125,22 @@ def point_line(x: int, y: int) -> str:
     return f"[{x}, {y}] {_COARSE_OF[x][y]}{_LOCAL_OF[x][y]} 0"
 
 
-def target_line(instruction: str) -> str | None:
-    """The compact prompt's line for a location the instruction names (``Move ... to [x, y]``):
-    ``Target:`` and its :func:`point_line`; None without one (or off the table)."""
+def named_point_line(instruction: str) -> str | None:
+    """The :func:`point_line` of the location the instruction names (``Move ... to [x, y]``); None
+    without one (or off the table)."""
     match = _COORDINATES_RE.search(instruction)
     if match is None:
         return None
     x, y = int(match[1]), int(match[2])
     if not (0 <= x < GRID_SIZE and 0 <= y < GRID_SIZE):
         return None
-    return f"Target: {point_line(x, y)}"
+    return point_line(x, y)
+
+
+def target_line(instruction: str) -> str | None:
+    """The compact prompt's ``Target:`` line for the location the instruction names, or None."""
+    point = named_point_line(instruction)
+    return None if point is None else f"Target: {point}"
 
 
 def encode_compact(scene: Scene, instruction: str) -> str:
