@@ -161,6 +161,20 @@ def test_reasoning_budget_forces_the_closing_tag(tokenizer):
     assert grammar.allowed(state) == [tokenizer.convert_tokens_to_ids("</think>")]
 
 
+def test_grounded_reasoning_budget_may_cut_a_sum_short(tokenizer):
+    scene, task = episodes(1, seed=2)[0]
+    answer = tokens.encode_answer(planner.plan(scene, task))
+    safe_line = next(line for line in _lines(answer) if line.startswith("Safe Z"))
+    head = answer[: answer.index(safe_line)] + safe_line.rsplit(" = ", 1)[0] + " = "  # a value is due
+    spent = _state_after(_grounded(AnswerGrammar(tokenizer), scene, task), tokenizer, head)[1][0]
+    grounded = _grounded(AnswerGrammar(tokenizer, reasoning_budget=spent), scene, task)
+    state = _state_after(grounded, tokenizer, head)
+    close = tokenizer.convert_tokens_to_ids("</think>")
+    assert grounded.allowed(state) == [close]
+    state = grounded.advance(state, close)
+    assert not grounded.is_final(state) and grounded.allowed(state)
+
+
 def test_fast_decoder_logits_match_transformers(checkpoint):
     from transformers import AutoModelForCausalLM
 

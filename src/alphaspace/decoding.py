@@ -17,6 +17,7 @@ cite an object that is not there or an object's line with another object's heigh
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -199,6 +200,7 @@ def evaluate(text: str) -> int | None:
     return value if at == len(parts) else None
 
 
+@functools.lru_cache(maxsize=4096)  # asked for every token of every answer; the lines repeat
 def pending_value(line: str) -> str | None:
     """What the reasoning line ``line`` must go on with: the rest of its value once it reads
     ``... = expression = `` (``""``: the value is complete, so no further digit), else None."""
@@ -348,7 +350,8 @@ class AnswerGrammar:
         """The start of the piece after ``index``; the quotes' exclusion is forgotten past them."""
         if index + 1 >= self.shared_from and memory[0] >= 0:
             memory = (-1, memory[1], memory[2])
-        return (index + 1, 0, memory)
+        after = self.pieces[index + 1]
+        return (index + 1, (0, "") if isinstance(after, Reasoning) and after.calculates else 0, memory)
 
     def _resolve(self, piece: Any, memory: Memory) -> Any:
         """A Cited piece as the Quote (or fallback) it stands for under ``memory``; other pieces as they are."""
@@ -427,9 +430,10 @@ class AnswerGrammar:
                 return None
             if not piece.calculates:
                 return self._following(index, memory) if symbol == THINK_CLOSE else state
-            spent, line = progress or (0, "")
+            spent, line = progress
             rest = pending_value(line)
-            if rest is not None and (symbol != rest[0] if rest else symbol.isdigit()):
+            # </think> may cut a value short (allowed() offers it then only once the budget is spent).
+            if symbol != THINK_CLOSE and rest is not None and (symbol != rest[0] if rest else symbol.isdigit()):
                 return None
             if symbol in ("\n", THINK_CLOSE):
                 value = _line_value(line)
@@ -475,10 +479,6 @@ class AnswerGrammar:
                     if token_id in self.close_ids
                     else (state[0], state[1] + 1, state[2])
                 )
-            if token_id in self.close_ids:  # also where the budget cut a value short
-                value = _line_value(state[1][1]) if state[1] else None
-                memory = state[2] if value is None else (state[2][0], state[2][1], (*state[2][2], value))
-                return self._following(state[0], memory)
             result = self._advance_token(state, token_id)
             if result is None:
                 raise ValueError(f"token {token_id} is not allowed in grammar state {state}")
@@ -532,7 +532,7 @@ class AnswerGrammar:
         if isinstance(piece, Reasoning):
             if not piece.calculates:
                 return self.close_ids if state[1] >= self.reasoning_budget else self.reasoning_ids
-            spent, line = state[1] or (0, "")
+            spent, line = state[1]
             if spent >= self.reasoning_budget:
                 return self.close_ids
             rest = pending_value(line)
