@@ -196,7 +196,7 @@ def test_fast_decoder_logits_match_transformers(checkpoint):
 
 @pytest.mark.parametrize(("constrained", "grounded"), [(True, True), (True, False), (False, False)])
 def test_fast_decoder_and_generate_agree(checkpoint, constrained, grounded):
-    options = {"constrained": constrained, "grounded": grounded, "max_new_tokens": 120}
+    options = {"constrained": constrained, "grounded": grounded, "max_new_tokens": 600}
     fast = ModelPolicy(checkpoint, backend="fast", **options)
     slow = ModelPolicy(checkpoint, backend="generate", **options)
     batch = episodes(3, seed=5)  # prompts of different lengths: left padding in a batch
@@ -209,7 +209,7 @@ def test_speculation_keeps_the_greedy_output(checkpoint):
 
     assert _lookup([1, 2, 3, 9, 1, 2, 3], 2) == [9, 1]
     assert _lookup([5, 6, 7], 3) == []
-    policy = ModelPolicy(checkpoint, max_new_tokens=300)
+    policy = ModelPolicy(checkpoint, max_new_tokens=600)
     batch = episodes(3, seed=13)
     policy.decoder.lookahead = 0
     plain = [policy.answer_batch([episode])[0] for episode in batch]
@@ -223,7 +223,7 @@ def test_speculation_keeps_the_greedy_output(checkpoint):
 
 def test_constrained_answers_always_parse_and_unconstrained_ones_are_raw(checkpoint):
     batch = episodes(4, seed=11)
-    policy = ModelPolicy(checkpoint, max_new_tokens=300)
+    policy = ModelPolicy(checkpoint, max_new_tokens=600)
     plans = policy.plan_batch(batch)  # an untrained model, yet every answer parses
     assert all(len(plan.actions) == 7 for plan in plans)
     assert policy.plan(*batch[0]) == plans[0]
@@ -233,7 +233,7 @@ def test_constrained_answers_always_parse_and_unconstrained_ones_are_raw(checkpo
 
 
 def test_grounded_answers_of_an_untrained_model_quote_the_scene(checkpoint):
-    policy = ModelPolicy(checkpoint, max_new_tokens=300)
+    policy = ModelPolicy(checkpoint, max_new_tokens=600)
     batch = episodes(6, seed=17)
     for (scene, task), answer in zip(batch, policy.answer_batch(batch), strict=True):
         lines: dict[str, str] = {}
@@ -282,7 +282,7 @@ def test_grounded_sums_are_forced_and_steps_take_only_the_computed_values(gramma
 
 
 def test_prefilled_think_tag_is_part_of_the_answer(checkpoint, tmp_path):
-    policy = ModelPolicy(checkpoint, max_new_tokens=300)
+    policy = ModelPolicy(checkpoint, max_new_tokens=600)
     template = policy.tokenizer.chat_template.replace(
         "<|assistant|>{%- endif -%}", "<|assistant|>{{ '<think>\\n' }}{%- endif -%}"
     )

@@ -1,9 +1,12 @@
 import random
+import re
 
 import pytest
 
 from alphaspace.errors import TaskError
-from alphaspace.tasks import PHRASINGS, Task, object_name, parse_instruction, sample_episode
+from alphaspace.planner import plan
+from alphaspace.tasks import Task, parse_instruction, phrase, sample_episode
+from alphaspace.tasks.language import FRAMES, HELD_OUT, REQUESTS
 from alphaspace.world import Scene, SceneObject, get_profile
 
 
@@ -41,14 +44,29 @@ def test_instructions_round_trip_through_the_parser(episodes):
         )
 
 
-def test_all_phrasings_appear():
+def test_every_training_frame_and_request_appears():
     rng = random.Random(0)
     seen = set()
-    for _ in range(400):
-        kind = rng.choice(list(PHRASINGS))
+    for _ in range(1500):
+        kind = rng.choice(list(FRAMES))
         _, task = sample_episode(rng, kind, get_profile("paper"))
-        seen.add(task.instruction.split(" the ")[0])
-    assert {"Pick up", "Stack", "Move", "Put", "Place"} <= seen
+        seen.update(task.family.split("/")[1:3])
+    training = {name for table in (*FRAMES.values(), REQUESTS) for name in table if name not in HELD_OUT}
+    assert training <= seen and not seen & HELD_OUT
+
+
+def test_stack_in_sequence_names_the_base_first():
+    scene = Scene((SceneObject("red", "cube", 10, 10, 5), SceneObject("blue", "star", 60, 60, 5)))
+    task = parse_instruction(scene, "Stack the red cube and the blue star in sequence.")
+    assert (task.kind, task.source, task.target) == ("stack", 1, 0)  # the star goes on the cube
+    rng = random.Random(0)
+    for _ in range(20):
+        phrasing = phrase(scene, Task("stack", 1, 0), rng, frame="in-sequence", request="plain")
+        assert re.fullmatch(
+            r"Stack the (red cube|cube|red one) and the (blue star|star|blue one) in sequence\.", phrasing.text
+        )
+    actions = plan(scene, task).actions  # the oracle carries the star onto the cube
+    assert (actions[0].x, actions[0].y) == (60, 60) and (actions[4].x, actions[4].y) == (10, 10)
 
 
 def test_shape_alone_only_when_unique():
@@ -59,11 +77,10 @@ def test_shape_alone_only_when_unique():
             SceneObject("red", "star", 70, 70, 5),
         )
     )
-    assert object_name(scene, 0, shape_only=True) == "red cube"
-    assert object_name(scene, 2, shape_only=True) == "star"
-    with pytest.raises(TaskError, match="2 objects in the scene match 'cube'"):
+    with pytest.raises(TaskError, match="2 objects in the scene match 'the cube'"):
         parse_instruction(scene, "Stack the cube on top of the star")
-    assert parse_instruction(scene, "Stack the red cube and the star in sequence").target == 2
+    assert parse_instruction(scene, "Stack the star and the red cube in sequence").target == 2
+    assert parse_instruction(scene, "Put the blue one on the star").source == 1
 
 
 def test_task_errors():
@@ -76,8 +93,10 @@ def test_task_errors():
         Task("place", 1, 0).check(scene)
     with pytest.raises(TaskError, match="target cell"):
         Task("move", 0, target_cell=(100, 3)).check(scene)
-    with pytest.raises(TaskError, match="not understood"):
+    with pytest.raises(TaskError, match="'Juggle the red cube' matches none of our phrasings"):
         parse_instruction(scene, "Juggle the red cube")
+    with pytest.raises(TaskError, match="no object in the scene match 'the purple cube'"):
+        parse_instruction(scene, "Put the purple cube into the blue container")
     assert Task.from_dict(Task("move", 0, target_cell=(4, 5), instruction="x").to_dict()) == Task(
         "move", 0, target_cell=(4, 5), instruction="x"
     )

@@ -66,7 +66,7 @@ def test_the_trained_checkpoint_plans_with_constrained_decoding(trained):
     from alphaspace.policies import ModelPolicy
     from train_helpers import episodes
 
-    policy = ModelPolicy(trained.run_dir, max_new_tokens=300)
+    policy = ModelPolicy(trained.run_dir, max_new_tokens=600)
     plans = policy.plan_batch(episodes(2, seed=9))
     assert all(len(plan.actions) == 7 for plan in plans)
 

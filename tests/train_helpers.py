@@ -6,7 +6,7 @@ import random
 from pathlib import Path
 
 from alphaspace import planner, tokens
-from alphaspace.tasks import sample_episode
+from alphaspace.tasks import sample_episode, sample_spatial_episode
 from alphaspace.world import get_profile
 
 TINY_ARCHITECTURE = {
@@ -19,9 +19,18 @@ TINY_ARCHITECTURE = {
 }
 
 
-def episodes(count: int, seed: int = 0):
+def episodes(count: int, seed: int = 0, references: float = 0.5):
+    """Episodes of every kind; every fourth built like EB-Manipulation's spatial ones, and of the
+    rest about ``references`` with relative references."""
     rng = random.Random(seed)
-    return [sample_episode(rng, ("place", "stack", "move")[i % 3], get_profile("default")) for i in range(count)]
+    out = []
+    for i in range(count):
+        kind = ("place", "stack", "move")[i % 3]
+        if i % 4 == 3 and references:
+            out.append(sample_spatial_episode(rng, kind, get_profile("default")))
+        else:
+            out.append(sample_episode(rng, kind, get_profile("default"), references=references))
+    return out
 
 
 def corpus(count: int = 30, seed: int = 0) -> list[str]:

@@ -62,13 +62,28 @@ class Number:
 
 @dataclass(frozen=True)
 class Quote:
-    """One of ``options`` (symbol runs), copied whole. ``records``: later quotes with ``excludes`` may
-    not repeat the option chosen; ``cites``: the option's cell tokens become a cell the steps may use."""
+    """One of ``options`` (symbol runs), copied whole."""
 
     options: tuple[tuple[str, ...], ...]
-    records: bool = False
-    excludes: bool = False
-    cites: bool = False
+
+
+@dataclass(frozen=True)
+class Header:
+    """The grounded reasoning's object lines, one whole line at a time (``header_options``):
+
+    * ``Tallest: <line>``;
+    * for the source, then the target: either ``Role: <line>`` directly, or a resolution first:
+      ``Role by <measure>, <min|max>:``, two or more candidates ``<line> <measure> <value>`` (each
+      value the line's own x, y, height, or ``|dx| + |dy|`` to the anchor line of ``distance to
+      <line>``), then ``<min|max> <best>``, and ``Role: <line>`` of the candidate with the best value.
+
+    The target is never the source (nor one of its candidates); a move's target may be ``point``.
+    ``values``: (x, y, height) of each line.
+    """
+
+    lines: tuple[tuple[str, ...], ...]
+    point: tuple[str, ...] | None
+    values: tuple[tuple[int, int, int], ...]
 
 
 @dataclass(frozen=True)
@@ -113,23 +128,111 @@ def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
     return pieces
 
 
+_LINE_VALUES = re.compile(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s*(\d+)$")
+
+
 def grounded_pieces(lines: Sequence[str], point: str | None = None, steps: int = STEP_COUNT) -> list[Any]:
     """The pieces of an answer grounded in one scene (see ``AnswerGrammar.grounded``)."""
     if not lines:
         raise ValueError("a grounded grammar needs the scene's lines")
-    objects = tuple(symbols(line) for line in lines)
-    targets = objects + ((symbols(point),) if point else ())
-    quotes = [
-        Literal(symbols("\nTallest: ")),
-        Quote(objects),
-        Literal(symbols("\nSource: ")),
-        Quote(objects, records=True, cites=True),
-        Literal(symbols("\nTarget: ")),
-        Quote(targets, excludes=True, cites=True),
-        Literal(("\n",)),  # then the heights' sums
-    ]
+    values = []
+    for line in lines:
+        match = _LINE_VALUES.search(line)
+        if match is None:
+            raise ValueError(f"not a compact scene line: {line!r}")
+        r, c, i, j, height = (int(v) for v in match.groups())
+        values.append((4 * r + i, 4 * c + j, height))
+    header = Header(tuple(symbols(line) for line in lines), symbols(point) if point else None, tuple(values))
     free = answer_pieces(steps, grounded=True)
-    return free[:1] + quotes + [Reasoning(calculates=True)] + free[2:]
+    return [*free[:1], header, Reasoning(calculates=True), *free[2:]]  # the header ends with its "\n"
+
+
+# A header's context: (stage, source line or -1, block). Stage 0 expects the Tallest line, 1 the
+# source, 2 the target; a block is None or (measure, direction, anchor line or -1, candidates, done).
+HeaderContext = tuple[int, int, Any]
+HEADER_START: HeaderContext = (0, -1, None)
+_ROLES = {1: "Source", 2: "Target"}
+
+
+def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[str, ...], Any], ...]:
+    """The whole lines (each ending in a newline) the header allows next, each with the context after
+    it, or ``("end", source, target)`` (target -1: the point) once the target line is written."""
+    stage, source, block = context
+    count = len(header.lines)
+
+    def line(k: int) -> str:
+        return "".join(header.lines[k])
+
+    if stage == 0:
+        return tuple((symbols(f"\nTallest: {line(k)}\n"), (1, -1, None)) for k in range(count))
+    role = _ROLES[stage]
+
+    def chosen(k: int) -> Any:
+        return (2, k, None) if stage == 1 else ("end", source, k)
+
+    if block is None:
+        direct = [k for k in range(count) if k != source]
+        options = [(symbols(f"{role}: {line(k)}\n"), chosen(k)) for k in direct]
+        if stage == 2 and header.point is not None:
+            options.append((symbols(f"Target: {''.join(header.point)}\n"), ("end", source, -1)))
+        measures = [("x", -1), ("y", -1), ("height", -1)] + [("distance", k) for k in range(count)]
+        for measure, anchor in measures:
+            if sum(k not in (source, anchor) for k in range(count)) < 2:
+                continue  # fewer than two candidates: nothing to compare
+            words = measure if anchor < 0 else f"distance to {line(anchor)}"
+            for direction in ("min", "max"):
+                options.append(
+                    (
+                        symbols(f"{role} by {words}, {direction}:\n"),
+                        (stage, source, (measure, direction, anchor, (), False)),
+                    )
+                )
+        return tuple(options)
+    measure, direction, anchor, candidates, done = block
+    values = {k: _measure(header, measure, anchor, k) for k in candidates}
+    if done:
+        best = (min if direction == "min" else max)(values.values())
+        return tuple((symbols(f"{role}: {line(k)}\n"), chosen(k)) for k in candidates if values[k] == best)
+    options = [
+        (
+            symbols(f"{line(k)} {measure} {_measure(header, measure, anchor, k)}\n"),
+            (stage, source, (measure, direction, anchor, (*candidates, k), False)),
+        )
+        for k in range(count)
+        if k not in candidates and k not in (source, anchor)
+    ]
+    if len(candidates) >= 2:
+        best = (min if direction == "min" else max)(values.values())
+        options.append(
+            (symbols(f"{direction} {best}\n"), (stage, source, (measure, direction, anchor, candidates, True)))
+        )
+    return tuple(options)
+
+
+def shortest_lines(options: Sequence[tuple[tuple[str, ...], Any]], context: HeaderContext) -> list[Any]:
+    """Of ``options``, those that end the header soonest: a role line rather than a resolution, and
+    in a resolution the best value as soon as two candidates are listed."""
+    block = context[2]
+    if context[0] == 0 or (block is not None and (block[4] or len(block[3]) < 2)):
+        return list(options)  # the Tallest line, a chosen line, or a second candidate: all needed
+    if block is not None:
+        return [o for o in options if o[1][2] is not None and o[1][2][4]]  # the best value
+    return [o for o in options if o[1][0] == "end" or o[1][2] is None]  # the role's line itself
+
+
+# The most symbols the header may still write once the budget is spent: the line under way, a second
+# candidate, the best value, the source's line, the target's line (the longest header line each).
+HEADER_OVERRUN = 5 * len(
+    symbols("Target by distance to <|triangular prism|><|maroon|><|24-24|><|local-3-3|> 30, max:\n")
+)
+
+
+def _measure(header: Header, measure: str, anchor: int, k: int) -> int:
+    x, y, height = header.values[k]
+    if measure == "distance":
+        ax, ay, _ = header.values[anchor]
+        return abs(x - ax) + abs(y - ay)
+    return {"x": x, "y": y, "height": height}[measure]
 
 
 _EXPRESSION_TOKEN = re.compile(r"\s*(?:(\d+)|(max|min)|([a-z]+)|([-+(),]))")
@@ -230,12 +333,13 @@ def _cell_run(option: tuple[str, ...]) -> tuple[str, ...]:
 
 
 # A state is (piece index, progress, memory). Progress: the symbols matched of a Literal, the digits so
-# far of a Number, the symbols so far of a Quote or Cited run, the tokens spent in the Reasoning (with
-# the current line, when it calculates), 0 otherwise. Memory: (the option a recording quote chose or
-# -1, the cells cited, the values computed); it stays empty in a grammar that is not grounded.
-Memory = tuple[int, tuple[tuple[str, ...], ...], tuple[int, ...]]
+# far of a Number, the symbols so far of a Quote or Cited run, (context, the current line's symbols)
+# in a Header, the tokens spent in the Reasoning (with the current line, when it calculates), 0
+# otherwise. Memory: (the cells the header cited, the values the reasoning computed); it stays empty
+# in a grammar that is not grounded.
+Memory = tuple[tuple[tuple[str, ...], ...], tuple[int, ...]]
 State = tuple[int, Any, Memory]
-NO_MEMORY: Memory = (-1, (), ())
+NO_MEMORY: Memory = ((), ())
 
 
 class AnswerGrammar:
@@ -292,6 +396,7 @@ class AnswerGrammar:
         self._values: dict[str, list[int]] = {}  # a calculating reasoning's masks, by the value's rest
         self._resolved: dict[tuple[Any, Memory], Any] = {}
         self._symbol_steps: dict[tuple[State, str], State | None] = {}
+        self._header_steps: dict[tuple[HeaderContext, tuple[str, ...]], dict[str, Any]] = {}
         self.start = self._start()
 
     def _start(self) -> State:
@@ -320,6 +425,7 @@ class AnswerGrammar:
         copy.pieces = grounded_pieces(lines, point, self.steps)
         copy._local = ({}, {}, {})
         copy._symbol_steps, copy._resolved = {}, {}  # keyed by states with this answer's memory
+        copy._header_steps = {}
         copy._shared = self._grounded_shared
         copy.shared_from = next(i for i, piece in enumerate(copy.pieces) if isinstance(piece, Reasoning))
         copy.start = copy._start()
@@ -347,10 +453,10 @@ class AnswerGrammar:
 
     # -- symbol level
     def _following(self, index: int, memory: Memory) -> State:
-        """The start of the piece after ``index``; the quotes' exclusion is forgotten past them."""
-        if index + 1 >= self.shared_from and memory[0] >= 0:
-            memory = (-1, memory[1], memory[2])
+        """The start of the piece after ``index``."""
         after = self.pieces[index + 1]
+        if isinstance(after, Header):
+            return (index + 1, (HEADER_START, (), 0), memory)
         return (index + 1, (0, "") if isinstance(after, Reasoning) and after.calculates else 0, memory)
 
     def _resolve(self, piece: Any, memory: Memory) -> Any:
@@ -361,33 +467,49 @@ class AnswerGrammar:
         resolved = self._resolved.get(key)
         if resolved is None:
             if piece.kind == "cells":
-                options = tuple(dict.fromkeys(memory[1]))
+                options = tuple(dict.fromkeys(memory[0]))
             else:
-                options = tuple(tuple(str(v)) for v in dict.fromkeys(memory[2]) if 0 <= v <= MAX_Z)
+                options = tuple(tuple(str(v)) for v in dict.fromkeys(memory[1]) if 0 <= v <= MAX_Z)
             resolved = Quote(options) if options or piece.fallback is None else piece.fallback
             self._resolved[key] = resolved
         return resolved
 
     @staticmethod
-    def _quote_options(piece: Quote, memory: Memory, prefix: tuple[str, ...]) -> list[int]:
-        """Indices of ``piece``'s options that start with ``prefix`` and are allowed."""
-        return [
-            k
-            for k, option in enumerate(piece.options)
-            if option[: len(prefix)] == prefix and not (piece.excludes and k == memory[0])
-        ]
+    def _quote_options(piece: Quote, prefix: tuple[str, ...]) -> list[int]:
+        """Indices of ``piece``'s options that start with ``prefix``."""
+        return [k for k, option in enumerate(piece.options) if option[: len(prefix)] == prefix]
 
-    @staticmethod
-    def _chosen(piece: Quote, k: int, memory: Memory) -> Memory:
-        """``memory`` after ``piece`` completed with option ``k``."""
-        excluded = k if piece.records else memory[0]
-        cells = (*memory[1], _cell_run(piece.options[k])) if piece.cites else memory[1]
-        return (excluded, cells, memory[2])
+    def _header_next(
+        self, piece: Header, context: HeaderContext, prefix: tuple[str, ...], spent: int
+    ) -> dict[str, Any]:
+        """For each symbol that may follow ``prefix`` in the header's current line: the context after
+        the line when the symbol completes it, else None. Once ``spent`` reaches the reasoning budget,
+        only the lines that end the header soonest (``shortest_lines``)."""
+        over = spent >= self.reasoning_budget
+        key = (context, prefix, over)
+        cached = self._header_steps.get(key)
+        if cached is None:
+            cached = {}
+            at = len(prefix)
+            options = header_options(piece, context)
+            for option, after in shortest_lines(options, context) if over else options:
+                if len(option) > at and option[:at] == prefix:
+                    cached[option[at]] = after if len(option) == at + 1 else cached.get(option[at])
+            self._header_steps[key] = cached
+        return cached
+
+    def _header_end(self, index: int, piece: Header, ending: Any, memory: Memory) -> State:
+        """The state after the header's target line: the source's and target's cells cited."""
+        _, source, target = ending
+        target_line = piece.lines[target] if target >= 0 else piece.point
+        assert target_line is not None
+        cells = (*memory[0], _cell_run(piece.lines[source]), _cell_run(target_line))
+        return self._following(index, (cells, memory[1]))
 
     def _advance_symbol(self, state: State, symbol: str) -> State | None:
         index, _, memory = state
         piece = self.pieces[index]
-        if isinstance(piece, (Quote, Cited)):  # many candidate tokens start alike: keep each symbol's step
+        if isinstance(piece, (Quote, Cited, Header)):  # many candidate tokens start alike: keep each symbol's step
             key = (state, symbol)
             if key in self._symbol_steps:
                 return self._symbol_steps[key]
@@ -418,13 +540,23 @@ class AnswerGrammar:
             return self._advance_symbol(self._following(index, memory), symbol)
         if isinstance(piece, Quote):
             prefix = progress or ()
-            options = self._quote_options(piece, memory, prefix)
+            options = self._quote_options(piece, prefix)
             if any(len(piece.options[k]) > len(prefix) and piece.options[k][len(prefix)] == symbol for k in options):
                 return (index, (*prefix, symbol), memory)
-            done = [k for k in options if len(piece.options[k]) == len(prefix)]
-            if not done:
+            if not any(len(piece.options[k]) == len(prefix) for k in options):
                 return None
-            return self._advance_symbol(self._following(index, self._chosen(piece, done[0], memory)), symbol)
+            return self._advance_symbol(self._following(index, memory), symbol)
+        if isinstance(piece, Header):
+            context, prefix, spent = progress
+            following = self._header_next(piece, context, prefix, spent)
+            if symbol not in following:
+                return None
+            after = following[symbol]
+            if after is None:
+                return (index, (context, (*prefix, symbol), spent), memory)
+            if after[0] == "end":
+                return self._header_end(index, piece, after, memory)
+            return (index, (after, (), spent), memory)
         if isinstance(piece, Reasoning):
             if symbol in (THINK_OPEN, "<"):  # as in reasoning_ids
                 return None
@@ -438,7 +570,7 @@ class AnswerGrammar:
             if symbol in ("\n", THINK_CLOSE):
                 value = _line_value(line)
                 if value is not None:
-                    memory = (memory[0], memory[1], (*memory[2], value))
+                    memory = (memory[0], (*memory[1], value))
                 if symbol == THINK_CLOSE:
                     return self._following(index, memory)
                 return (index, (spent, ""), memory)
@@ -459,19 +591,32 @@ class AnswerGrammar:
         if isinstance(piece, Quote):
             prefix = progress or ()
             firsts: set[str] = set()
-            for k in self._quote_options(piece, memory, prefix):
+            for k in self._quote_options(piece, prefix):
                 option = piece.options[k]
                 if len(option) > len(prefix):
                     firsts.add(option[len(prefix)])
                 else:
-                    firsts.update(self._first_symbols(self._following(index, self._chosen(piece, k, memory))))
+                    firsts.update(self._first_symbols(self._following(index, memory)))
             return sorted(firsts)
+        if isinstance(piece, Header):
+            return sorted(self._header_next(piece, *progress))
         return []
 
     # -- token level
     def advance(self, state: State, token_id: int) -> State:
         """The state after ``token_id`` (which must be allowed in ``state``)."""
         piece = self.pieces[state[0]]
+        if isinstance(piece, Header):
+            # The header's tokens count toward the reasoning budget, so the steps always fit.
+            result = self._advance_token(state, token_id)
+            if result is None:
+                raise ValueError(f"token {token_id} is not allowed in grammar state {state}")
+            spent = state[1][2] + 1
+            if result[0] == state[0]:
+                return (result[0], (*result[1][:2], spent), result[2])
+            if isinstance(self.pieces[result[0]], Reasoning):
+                return (result[0], (result[1][0] + spent, result[1][1]), result[2])
+            return result
         if isinstance(piece, Reasoning):
             if not piece.calculates:
                 return (

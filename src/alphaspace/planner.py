@@ -16,7 +16,9 @@ gripper tip's height above the table):
   the container's floor (place) or the table (move).
 
 The reasoning is six short lines, each one step a small model can take from what is above it: the
-tallest object, the source and the target written exactly as the compact prompt lists them
+tallest object, the source and the target written exactly as the compact prompt lists them (an
+object the instruction names by a relative reference is first resolved from the numbers: its
+candidates' lines with the compared value, then the best value; ``resolution_lines``)
 (``<|shape|><|color|><|r-c|><|local-i-j|> height``, so finding an object is copying its line), a move's
 target point with its cell tokens as the compact prompt's ``Target:`` line gives them, then each
 height as its sum. The steps copy the cells and heights from the reasoning. The tallest comes first
@@ -29,6 +31,7 @@ from __future__ import annotations
 import random
 
 from alphaspace.tasks import Task
+from alphaspace.tasks.references import Reference
 from alphaspace.tokens import compact_line, compact_order, point_line
 from alphaspace.world import (
     CLOSED,
@@ -88,12 +91,17 @@ def plan(scene: Scene, task: Task) -> Plan:
     dest_x, dest_y = destination(scene, task)
     roll, pitch, yaw = DEFAULT_ORIENTATION
 
-    lines = [f"Tallest: {compact_line(tallest)}", f"Source: {compact_line(source)}"]
+    lines = [f"Tallest: {compact_line(tallest)}"]
+    if task.source_ref is not None:
+        lines += resolution_lines(scene, "Source", task.source_ref)
+    lines.append(f"Source: {compact_line(source)}")
     if task.kind == "move":
         # The compact prompt's own target line (tokens.target_line), copied like an object's.
         lines.append(f"Target: {point_line(dest_x, dest_y)}")
     else:
         assert task.target is not None
+        if task.target_ref is not None:
+            lines += resolution_lines(scene, "Target", task.target_ref, exclude=task.source)
         lines.append(f"Target: {compact_line(scene.objects[task.target])}")
     lines.append(f"Grasp Z = max({source.height} - {GRASP_DEPTH}, {min(1, source.height - 1)}) = {grasp_z}")
     lines.append(f"Safe Z = {grasp_z} + {tallest.height} + {CLEARANCE} = {safe_z}")
@@ -109,6 +117,33 @@ def plan(scene: Scene, task: Task) -> Plan:
         Action(dest_x, dest_y, release_z, roll, pitch, yaw, OPEN),
     )
     return Plan(actions, "\n".join(lines))
+
+
+def resolution_lines(scene: Scene, role: str, reference: Reference, exclude: int | None = None) -> list[str]:
+    """How the reasoning resolves a relative reference from the numbers: the measure and direction,
+    each candidate's line (in the prompt's order) with its value, then the best value; the role's
+    line that follows quotes the candidate that has it.
+
+    ``Source by y, min:`` / ``<|star|><|red|><|3-5|><|local-1-2|> 12 y 13`` / ... / ``min 13``; a
+    ``nearest`` reference measures ``distance to <anchor's line>`` (``|dx| + |dy|``).
+    """
+    measure = reference.measure
+    if measure == "distance":
+        assert reference.anchor is not None
+        measure_words = f"distance to {compact_line(scene.objects[reference.anchor])}"
+    else:
+        measure_words = measure
+    candidates = set(reference.candidates(scene, exclude))
+    lines = [f"{role} by {measure_words}, {reference.direction}:"]
+    values = []
+    for index in compact_order(scene):
+        if index in candidates:
+            value = reference.value(scene, index)
+            values.append(value)
+            lines.append(f"{compact_line(scene.objects[index])} {measure} {value}")
+    best = min(values) if reference.direction == "min" else max(values)
+    lines.append(f"{reference.direction} {best}")
+    return lines
 
 
 def published_plan(scene: Scene, task: Task, rng: random.Random) -> Plan:

@@ -67,7 +67,7 @@ class ModelPolicy:
         import torch
         from transformers import AutoModelForCausalLM
 
-        from alphaspace.decoding import AnswerGrammar, Qwen2Decoder, symbols
+        from alphaspace.decoding import HEADER_OVERRUN, AnswerGrammar, Qwen2Decoder, symbols
         from alphaspace.train.model import CheckpointError, check_semantic_tokens, read_metadata
         from alphaspace.train.tokenizer import load_tokenizer
 
@@ -106,8 +106,11 @@ class ModelPolicy:
         )
         self.eos_ids = {int(self.tokenizer.eos_token_id)}
         self.prefill = self._prefill()
-        # The steps may take one token per symbol: reserve that many, so that every answer completes.
-        steps_tokens = len(symbols(_LONGEST_STEPS)) + 1
+        # The steps may take one token per symbol: reserve that many, and what a grounded header may
+        # write once the budget is spent, so that every answer completes.
+        steps_tokens = len(symbols(_LONGEST_STEPS)) + 1 + (HEADER_OVERRUN if grounded else 0)
+        if constrained and max_new_tokens <= steps_tokens:
+            raise ValueError(f"max_new_tokens must exceed the {steps_tokens} tokens the steps may need")
         self.grammar = AnswerGrammar(
             self.tokenizer, self.prefill, reasoning_budget=max(1, max_new_tokens - steps_tokens)
         )

@@ -22,6 +22,7 @@ import json
 import re
 
 from alphaspace.errors import ParseError, SceneError
+from alphaspace.tasks.language import find_point
 from alphaspace.world import (
     COARSE_SIZE,
     COLORS,
@@ -38,12 +39,14 @@ from alphaspace.world import (
 )
 
 ENCODINGS = ("desk", "compact")
-# Version of the prompt and answer text, recorded in datasets and checkpoints. 4: the reasoning starts
+# Version of the prompt and answer text, recorded in datasets and checkpoints. 5: "Stack the A and
+# the B in sequence" puts B on A (4: A on B), instructions from many families, relative references
+# resolved in the reasoning, a named point found in any coordinate format; 4: the reasoning starts
 # with the tallest object, source included (3: "Tallest other" after the target); 3: a point the task
 # names (a move's target) is in the compact prompt as cell tokens too (2: coordinates only); 2:
 # compact lines put the shape before the colour (1: colour first). A model only plans well with the
 # version it learned.
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 
 
 def format_mismatch(recorded: object) -> str | None:
@@ -53,7 +56,8 @@ def format_mismatch(recorded: object) -> str | None:
         return None
     return (
         f"prompt format {recorded}; this version writes format {FORMAT_VERSION} "
-        "(reasoning from the tallest object, move targets as cells, scene lines shape first)"
+        "(stacks 'in sequence' base first, relative references resolved in the reasoning, reasoning from "
+        "the tallest object, move targets as cells, scene lines shape first)"
     )
 
 
@@ -116,9 +120,6 @@ def compact_order(scene: Scene) -> list[int]:
     return sorted(range(len(scene.objects)), key=lambda i: -scene.objects[i].height)
 
 
-_COORDINATES_RE = re.compile(r"\[(\d+), ?(\d+)\]")
-
-
 def point_line(x: int, y: int) -> str:
     """A point of the table as the compact encoding writes it: ``[x, y] <|r-c|><|local-i-j|> 0``, its
     cells then its height (the table's, 0), so that it reads like an object's line."""
@@ -126,15 +127,11 @@ def point_line(x: int, y: int) -> str:
 
 
 def named_point_line(instruction: str) -> str | None:
-    """The :func:`point_line` of the location the instruction names (``Move ... to [x, y]``); None
-    without one (or off the table)."""
-    match = _COORDINATES_RE.search(instruction)
-    if match is None:
-        return None
-    x, y = int(match[1]), int(match[2])
-    if not (0 <= x < GRID_SIZE and 0 <= y < GRID_SIZE):
-        return None
-    return point_line(x, y)
+    """The :func:`point_line` of the location the instruction names, in any coordinate format
+    (``[76, 65]``, ``(76, 65)``, ``x=76, y=65``, ...; ``tasks.language.find_point``); None without
+    one (or off the table)."""
+    point = find_point(instruction)
+    return None if point is None else point_line(*point)
 
 
 def target_line(instruction: str) -> str | None:

@@ -1,0 +1,311 @@
+"""Task kinds, the tasks themselves, and sampling of (scene, task) episodes.
+
+* place: put a graspable object into a container.
+* stack: put a graspable object on top of another graspable object. "Stack the A and the B in
+  sequence" (EB-Manipulation's wording, and the published generator's) names the base first: B goes
+  on top of A.
+* move: put a graspable object down at a free fine cell [x, y].
+
+Instructions are language over a task (``alphaspace.tasks.language``): many frames, request forms and
+coordinate formats, objects named directly or by relative references (``alphaspace.tasks.references``).
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass
+from typing import Any
+
+from alphaspace.errors import ConstraintError, TaskError
+from alphaspace.tasks import language
+from alphaspace.tasks.references import Reference
+from alphaspace.world import (
+    COLORS,
+    CONTAINER,
+    GRASPABLE_SHAPES,
+    GRID_SIZE,
+    SHAPES,
+    Scene,
+    SceneProfile,
+    place_objects,
+)
+
+TASK_KINDS = ("place", "stack", "move")
+MIN_MOVE_DISTANCE = 8  # a move target lies at least this far from where the object stands
+
+
+@dataclass(frozen=True)
+class Task:
+    """What to do in a scene. ``source`` and ``target`` index ``Scene.objects``; a move has a
+    ``target_cell`` (fine x, y) instead of a target object. ``source_ref`` / ``target_ref``: the
+    relative references the instruction names them by (None: named directly); ``family``: the
+    instruction's template family (``language.is_held_out``)."""
+
+    kind: str
+    source: int
+    target: int | None = None
+    target_cell: tuple[int, int] | None = None
+    instruction: str = ""
+    source_ref: Reference | None = None
+    target_ref: Reference | None = None
+    family: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in TASK_KINDS:
+            raise TaskError(f"unknown task kind {self.kind!r}; allowed: {', '.join(TASK_KINDS)}")
+        if self.target_cell is not None:
+            object.__setattr__(self, "target_cell", tuple(self.target_cell))
+
+    def check(self, scene: Scene) -> None:
+        """Raise ``TaskError`` unless this task makes sense in ``scene`` (its references included)."""
+        count = len(scene.objects)
+        if not 0 <= self.source < count:
+            raise TaskError(f"source index {self.source} out of range [0, {count - 1}]")
+        source = scene.objects[self.source]
+        if source.is_container:
+            raise TaskError(f"the source must be graspable, got the {source.name}")
+        if self.source_ref is not None and self.source_ref.resolve(scene) != self.source:
+            raise TaskError(f"'{self.source_ref.words(scene)}' names another object than the {source.name}")
+        if self.kind == "move":
+            cell = self.target_cell
+            if cell is None or len(cell) != 2 or not all(isinstance(v, int) and 0 <= v < GRID_SIZE for v in cell):
+                raise TaskError(f"a move needs a target cell [x, y] in [0, {GRID_SIZE - 1}], got {cell!r}")
+            if self.target_ref is not None:
+                raise TaskError("a move's target is a point, not a referenced object")
+            return
+        if self.target is None or not 0 <= self.target < count or self.target == self.source:
+            raise TaskError(f"target index {self.target!r} must be another object in [0, {count - 1}]")
+        target = scene.objects[self.target]
+        if self.kind == "place" and not target.is_container:
+            raise TaskError(f"a place target must be a container, got the {target.name}")
+        if self.kind == "stack" and target.is_container:
+            raise TaskError(f"a stack target must not be a container, got the {target.name}")
+        if self.target_ref is not None and self.target_ref.resolve(scene, exclude=self.source) != self.target:
+            raise TaskError(f"'{self.target_ref.words(scene)}' names another object than the {target.name}")
+
+    def with_instruction(self, phrasing: language.Phrasing) -> Task:
+        return Task(
+            self.kind,
+            self.source,
+            self.target,
+            self.target_cell,
+            phrasing.text,
+            self.source_ref,
+            self.target_ref,
+            phrasing.family,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        data: dict[str, Any] = {
+            "kind": self.kind,
+            "source": self.source,
+            "target": self.target,
+            "target_cell": list(self.target_cell) if self.target_cell else None,
+            "instruction": self.instruction,
+        }
+        for name, reference in (("source_ref", self.source_ref), ("target_ref", self.target_ref)):
+            if reference is not None:
+                data[name] = reference.to_dict()
+        if self.family:
+            data["family"] = self.family
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Task:
+        if not isinstance(data, dict) or "kind" not in data or "source" not in data:
+            raise TaskError("a task must be a mapping with at least 'kind' and 'source'")
+        cell = data.get("target_cell")
+        references = [Reference.from_dict(data[k]) if data.get(k) else None for k in ("source_ref", "target_ref")]
+        return cls(
+            data["kind"],
+            data["source"],
+            data.get("target"),
+            tuple(cell) if cell else None,
+            data.get("instruction", ""),
+            references[0],
+            references[1],
+            str(data.get("family", "")),
+        )
+
+
+def phrase(
+    scene: Scene,
+    task: Task,
+    rng: random.Random,
+    held_out: bool = False,
+    frame: str | None = None,
+    request: str | None = None,
+) -> language.Phrasing:
+    """A random instruction for ``task``: objects named by the task's references, or directly (colour
+    + shape, or the shape or colour alone where unique); ``held_out``: from a held-out frame;
+    ``frame``, ``request``: those parts fixed (``language.compose``)."""
+    source = language.reference_words(scene, task.source, task.source_ref, rng)
+    target = None
+    if task.target is not None:
+        target = language.reference_words(scene, task.target, task.target_ref, rng)
+    return language.compose(task.kind, source, target, task.target_cell, rng, held_out, frame, request)
+
+
+def parse_instruction(scene: Scene, instruction: str) -> Task:
+    """The task an instruction in one of our phrasings (``language``) asks for in ``scene``;
+    ``TaskError`` saying which part could not be read."""
+    kind, source, target, point, family = language.parse_instruction(scene, instruction)
+    task = Task(kind, source, target, point, instruction, family=family)
+    task.check(scene)
+    return task
+
+
+def with_references(rng: random.Random, scene: Scene, task: Task) -> Task:
+    """``task`` with relative references for its source, its target or both, where the scene offers
+    clear ones (``language.clear_references``); unchanged where it offers none."""
+    source_ref = language.pick_reference(rng, language.clear_references(scene, task.source))
+    target_ref = None
+    if task.target is not None:
+        target_ref = language.pick_reference(rng, language.clear_references(scene, task.target, exclude=task.source))
+    if source_ref is not None and target_ref is not None:
+        keep = rng.choice(("source", "target", "both"))
+        source_ref = source_ref if keep != "target" else None
+        target_ref = target_ref if keep != "source" else None
+    return Task(task.kind, task.source, task.target, task.target_cell, "", source_ref, target_ref)
+
+
+def _identities(rng: random.Random, kind: str, profile: SceneProfile, unique: bool) -> list[tuple[str, str, int]]:
+    count = rng.randint(profile.min_objects, profile.max_objects)
+    graspable = list(GRASPABLE_SHAPES)
+    rng.shuffle(graspable)
+    shapes = [graspable.pop()]  # the source
+    shapes.append(CONTAINER if kind == "place" else graspable.pop() if kind == "stack" else None)  # type: ignore[arg-type]
+    if shapes[-1] is None:
+        shapes.pop()
+    while len(shapes) < count:
+        if unique:
+            shapes.append(graspable.pop() if graspable and rng.random() < 5 / 6 else CONTAINER)
+        else:
+            shapes.append(rng.choice(SHAPES))
+    used: set[tuple[str, str]] = set()
+    identities = []
+    colors = list(COLORS)
+    for shape in shapes:
+        color = rng.choice(colors)
+        while (color, shape) in used:
+            color = rng.choice(colors)
+        used.add((color, shape))
+        low, high = profile.height_range(shape)
+        identities.append((color, shape, rng.randint(low, high)))
+    return identities
+
+
+def sample_episode(
+    rng: random.Random,
+    kind: str,
+    profile: SceneProfile,
+    unique: bool = False,
+    attempts: int = 20,
+    references: float = 0.0,
+    held_out: bool = False,
+) -> tuple[Scene, Task]:
+    """A random scene holding the task's objects plus distractors, and the task with its instruction.
+
+    With ``unique``, no two objects share a shape (containers aside). ``references``: the chance that
+    the instruction names the source or target by a relative reference (where the scene allows a
+    clear one); ``held_out``: the instruction comes from a held-out family.
+    """
+    if kind not in TASK_KINDS:
+        raise TaskError(f"unknown task kind {kind!r}; allowed: {', '.join(TASK_KINDS)}")
+    for _ in range(attempts):
+        identities = _identities(rng, kind, profile, unique)
+        order = list(range(len(identities)))
+        rng.shuffle(order)
+        try:
+            scene = place_objects(rng, [identities[i] for i in order], profile)
+        except ConstraintError:
+            continue  # these objects did not fit: draw another set
+        source = order.index(0)
+        if kind != "move":
+            task = Task(kind, source, order.index(1))
+        else:
+            cell = free_cell(rng, scene, source, profile)
+            if cell is None:
+                continue
+            task = Task(kind, source, target_cell=cell)
+        if references and rng.random() < references:
+            task = with_references(rng, scene, task)
+        return scene, task.with_instruction(phrase(scene, task, rng, held_out))
+    raise ConstraintError(f"no {kind} episode fits under profile {profile.name!r} in {attempts} attempts")
+
+
+def sample_spatial_episode(
+    rng: random.Random, kind: str, profile: SceneProfile, attempts: int = 200, eb_wording: bool = False
+) -> tuple[Scene, Task]:
+    """A scene built like EB-Manipulation's spatial episodes, its objects named only by where they are.
+
+    * place: two objects of one shape and two containers; "the left object" / "the rear container";
+    * stack: two objects each of two shapes; "the right star" on "the front cube";
+    * move (beyond EB): two objects of one shape and two other objects; "the left cube" to a point.
+
+    Colours are random, so colour cannot tell the candidates apart; every reference holds with the
+    margin. ``eb_wording``: EB's own sentences ("Pick up the left object and place it into the rear
+    container.", "Stack the front cube and the right star in sequence."), else any training family.
+    """
+    if kind not in TASK_KINDS:
+        raise TaskError(f"unknown task kind {kind!r}; allowed: {', '.join(TASK_KINDS)}")
+    for _ in range(attempts):
+        first, second, *others = rng.sample(list(GRASPABLE_SHAPES), len(GRASPABLE_SHAPES))
+        shapes = {"place": [first, first, CONTAINER, CONTAINER], "stack": [first, first, second, second]}.get(
+            kind, [first, first, *others[:2]]
+        )
+        identities = []
+        for shape in shapes:
+            color = rng.choice([c for c in COLORS if (c, shape) not in {(i[0], i[1]) for i in identities}])
+            low, high = profile.height_range(shape)
+            identities.append((color, shape, rng.randint(low, high)))
+        order = list(range(4))
+        rng.shuffle(order)  # scene order tells nothing (the desk prompt lists heights in it)
+        try:
+            scene = place_objects(rng, [identities[i] for i in order], profile)
+        except ConstraintError:
+            continue
+        source = order.index(rng.randrange(2))
+        group = "object" if kind == "place" and rng.random() < 0.7 else first
+        source_ref = _pair_reference(rng, scene, source, group)
+        if kind == "move":
+            cell = free_cell(rng, scene, source, profile)
+            if source_ref is None or cell is None:
+                continue
+            task = Task(kind, source, target_cell=cell, source_ref=source_ref)
+        else:
+            target = order.index(rng.randrange(2, 4))
+            target_ref = _pair_reference(rng, scene, target, CONTAINER if kind == "place" else second, source)
+            if source_ref is None or target_ref is None:
+                continue
+            task = Task(kind, source, target, source_ref=source_ref, target_ref=target_ref)
+        frame = {"place": "pick-place", "stack": "in-sequence"}.get(kind) if eb_wording else None
+        return scene, task.with_instruction(phrase(scene, task, rng, frame=frame, request="plain" if frame else None))
+    raise ConstraintError(f"no spatial {kind} episode with clear references in {attempts} attempts")
+
+
+def _pair_reference(
+    rng: random.Random, scene: Scene, index: int, group: str, exclude: int | None = None
+) -> Reference | None:
+    """A clear left / right / front / rear reference to ``index`` among ``group``, or None."""
+    options = [
+        reference
+        for reference in language.clear_references(scene, index, group, exclude)
+        if reference.relation in language.PAIR_RELATIONS
+    ]
+    return rng.choice(options) if options else None
+
+
+def free_cell(
+    rng: random.Random, scene: Scene, source: int, profile: SceneProfile, tries: int = 400
+) -> tuple[int, int] | None:
+    """A random cell where the source could stand, away from where it is; ``None`` if none is found."""
+    obj = scene.objects[source]
+    low, high = profile.position_range(obj.shape)
+    for _ in range(tries):
+        x, y = rng.randint(low, high), rng.randint(low, high)
+        if (x - obj.x) ** 2 + (y - obj.y) ** 2 >= MIN_MOVE_DISTANCE**2 and profile.is_free(
+            scene, x, y, obj.shape, source
+        ):
+            return x, y
+    return None

@@ -1,0 +1,406 @@
+"""Instructions as language: a compositional generator, its template families, and a reader for them.
+
+An instruction is composed from a *frame* (the sentence: verb, prepositions, word order, e.g.
+``stack {target} and {source} in sequence``), a *request form* (``Please ...``, ``Could you ...?``),
+the names of the objects (colour + shape, the shape or the colour alone where unique, or a relative
+``Reference``), a coordinate format for a move's point (``[x, y]``, ``(x, y)``, ``x=.., y=..``),
+final punctuation and letter case.
+
+Its *family* is ``kind/frame/request`` (``/coordinates`` for a move). Some frames, request forms and
+coordinate formats are held out (``HELD_OUT``): the dataset generator never uses them, only the
+``paraphrase-900`` suite does, so that suite measures wordings a model has never seen.
+``is_held_out(family)`` tells them apart; a test checks that no training split holds one.
+
+``parse_instruction`` reads every instruction this module writes (held-out families too) back into a
+``Task``; ``find_point`` finds a point of the table in any of the coordinate formats, in any text.
+"""
+
+from __future__ import annotations
+
+import random
+import re
+from dataclasses import dataclass
+
+from alphaspace.errors import TaskError
+from alphaspace.tasks.references import EXTREME_RELATIONS, PAIR_RELATIONS, RELATIONS, Reference, direct_name
+from alphaspace.world import COLORS, CONTAINER, GRID_SIZE, SHAPES, Scene
+
+# Frames by kind: {source}, {target}, {point}. Lower case; the request form capitalises.
+FRAMES: dict[str, dict[str, str]] = {
+    "place": {
+        "pick-place": "pick up {source} and place it into {target}",
+        "put-into": "put {source} into {target}",
+        "place-in": "place {source} in {target}",
+        "pick-drop": "pick up {source} and drop it into {target}",
+        "move-into": "move {source} into {target}",
+        "put-inside": "put {source} inside {target}",
+        "drop-in": "drop {source} in {target}",
+        "into-put": "into {target}, put {source}",
+        # held out
+        "grab-put": "grab {source} and put it in {target}",
+        "take-place": "take {source} and place it in {target}",
+        "get-into": "get {source} into {target}",
+        "deposit": "deposit {source} in {target}",
+    },
+    "stack": {
+        "stack-on-top": "stack {source} on top of {target}",
+        # EB-Manipulation's wording: the first-named object is the base.
+        "in-sequence": "stack {target} and {source} in sequence",
+        "put-on-top": "put {source} on top of {target}",
+        "place-onto": "place {source} onto {target}",
+        "set-on": "set {source} on {target}",
+        "stack-onto": "stack {source} onto {target}",
+        "put-on": "put {source} on {target}",
+        "onto-stack": "onto {target}, stack {source}",
+        # held out
+        "grab-put-on": "grab {source} and put it on top of {target}",
+        "pile": "pile {source} on {target}",
+        "take-set": "take {source} and set it on {target}",
+        "balance": "balance {source} on top of {target}",
+    },
+    "move": {
+        "move-to": "move {source} to {point}",
+        "put-down-at": "put {source} down at {point}",
+        "pick-set-down": "pick up {source} and set it down at {point}",
+        "place-at": "place {source} at {point}",
+        "slide": "slide {source} to {point}",
+        "bring": "bring {source} to {point}",
+        # held out
+        "relocate": "relocate {source} to {point}",
+        "grab-drop": "grab {source} and drop it at {point}",
+        "shift": "shift {source} over to {point}",
+        "take-leave": "take {source} and leave it at {point}",
+    },
+}
+OPENING_TARGET = ("into-put", "onto-stack")
+REQUESTS: dict[str, str] = {
+    "plain": "{Frame}",
+    "please": "Please {frame}",
+    "please-end": "{Frame}, please",
+    "could-you": "Could you {frame}?",
+    "can-you": "Can you {frame}?",
+    "need": "I need you to {frame}",
+    "want": "I want you to {frame}",
+    # held out
+    "would-you": "Would you {frame}?",
+    "like": "I'd like you to {frame}",
+    "kindly": "Kindly {frame}",
+    "go-ahead": "Go ahead and {frame}",
+}
+COORDINATES: dict[str, str] = {
+    "brackets": "[{x}, {y}]",
+    "parentheses": "({x}, {y})",
+    "equals": "x={x}, y={y}",
+    "words": "x {x} y {y}",
+    "tight": "[{x},{y}]",
+    # held out
+    "colon": "x: {x}, y: {y}",
+    "spelled": "x = {x} and y = {y}",
+}
+HELD_OUT = frozenset(
+    {
+        "grab-put",
+        "take-place",
+        "get-into",
+        "deposit",
+        "grab-put-on",
+        "pile",
+        "take-set",
+        "balance",
+        "relocate",
+        "grab-drop",
+        "shift",
+        "take-leave",
+        "would-you",
+        "like",
+        "kindly",
+        "go-ahead",
+        "colon",
+        "spelled",
+    }
+)
+TRAINING, HELD_OUT_ONLY = "training", "held-out"
+
+
+def is_held_out(family: str) -> bool:
+    """Whether an instruction family (``kind/frame/request[/coordinates]``) uses a held-out part."""
+    return any(part in HELD_OUT for part in family.split("/")[1:])
+
+
+def _parts(table: dict[str, str], held_out: bool | None) -> list[str]:
+    """Names in ``table``: training ones (False), held-out ones (True) or all (None)."""
+    return [name for name in table if held_out is None or (name in HELD_OUT) == held_out]
+
+
+@dataclass(frozen=True)
+class Phrasing:
+    text: str
+    family: str
+
+
+def name_words(scene: Scene, index: int, rng: random.Random) -> str:
+    """A direct name: colour + shape, or the shape alone or colour alone where that is unique."""
+    obj = scene.objects[index]
+    options = [f"the {obj.name}"]
+    if sum(o.shape == obj.shape for o in scene.objects) == 1:
+        options += [f"the {obj.shape}"] * 2
+    if sum(o.color == obj.color for o in scene.objects) == 1:
+        options.append(f"the {obj.color} one")
+    return rng.choice(options)
+
+
+def format_point(x: int, y: int, style: str) -> str:
+    return COORDINATES[style].format(x=x, y=y)
+
+
+def compose(
+    kind: str,
+    source: str,
+    target: str | None,
+    point: tuple[int, int] | None,
+    rng: random.Random,
+    held_out: bool = False,
+    frame: str | None = None,
+    request: str | None = None,
+) -> Phrasing:
+    """An instruction from its parts. ``held_out``: the frame is always a held-out one, the request
+    form and coordinate format any; otherwise every part is a training one. ``frame`` and
+    ``request`` fix those parts (then it ends with a full stop, in sentence case)."""
+    fixed = frame is not None or request is not None
+    frame = frame or rng.choice(_parts(FRAMES[kind], held_out))
+    # A frame that opens with the target's preposition ("into the box, put ...") only reads well alone.
+    requests = [
+        r
+        for r in _parts(REQUESTS, None if held_out else False)
+        if frame not in OPENING_TARGET or r in ("plain", "please-end")
+    ]
+    request = request or rng.choice(requests)
+    family = f"{kind}/{frame}/{request}"
+    values = {"source": source, "target": target or ""}
+    if kind == "move":
+        assert point is not None
+        style = rng.choice(_parts(COORDINATES, None if held_out else False))
+        values["point"] = format_point(*point, style)
+        family += f"/{style}"
+    body = FRAMES[kind][frame].format(**values)
+    text = REQUESTS[request].format(frame=body, Frame=body[0].upper() + body[1:])
+    if fixed:
+        return Phrasing(text if text.endswith("?") else text + ".", family)
+    if not text.endswith("?"):
+        text += rng.choice(("", ".", ".", "!"))
+    if rng.random() < 0.1:
+        text = text.lower()
+    return Phrasing(text, family)
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading instructions back
+
+
+_NUMBER = r"(\d{1,3})"
+_POINT_PATTERNS = (
+    # x=76, y=65 / x 76 y 65 / x: 76, y: 65 / x = 76 and y = 65
+    re.compile(rf"\bx\s*[=:]?\s*{_NUMBER}\s*(?:,|and)?\s*\by\s*[=:]?\s*{_NUMBER}\b", re.IGNORECASE),
+    # [76, 65] / (76, 65) / <76, 65> / [76, 65, 22] (the published moves add the target's height)
+    re.compile(rf"[\[(<]\s*{_NUMBER}\s*,\s*{_NUMBER}\s*(?:,\s*\d{{1,3}}\s*)?[\])>]"),
+)
+
+
+def find_point(text: str) -> tuple[int, int] | None:
+    """The first point of the table ``text`` names, in any of ``COORDINATES``' formats (and
+    ``[x, y, z]``); None without one or when it is off the table."""
+    found = [m for pattern in _POINT_PATTERNS for m in [pattern.search(text)] if m is not None]
+    if not found:
+        return None
+    match = min(found, key=lambda m: m.start())
+    x, y = int(match[1]), int(match[2])
+    return (x, y) if 0 <= x < GRID_SIZE and 0 <= y < GRID_SIZE else None
+
+
+_COLOR = "|".join(COLORS)
+_SHAPE = "|".join(sorted(SHAPES, key=len, reverse=True))
+_GROUP = rf"object|{_SHAPE}"
+_DIRECT = re.compile(rf"the (?:(?P<color>{_COLOR}) )?(?P<shape>{_SHAPE})|the (?P<alone>{_COLOR}) (?:one|object)")
+_RELATIVE = re.compile(rf"the (?P<relation>{'|'.join(r for r in RELATIONS if r != 'nearest')}) (?P<group>{_GROUP})")
+_NEAREST = re.compile(rf"the (?P<group>{_GROUP}) nearest to (?P<anchor>.+)")
+
+
+def read_direct(scene: Scene, words: str) -> int:
+    """The object a direct name ("the red cube", "the cube", "the red one") names."""
+    match = _DIRECT.fullmatch(words)
+    if match is None:
+        raise TaskError(f"{words!r} is not a name of an object")
+    if match["alone"]:
+        found = [i for i, o in enumerate(scene.objects) if o.color == match["alone"]]
+    else:
+        found = [
+            i for i, o in enumerate(scene.objects) if o.shape == match["shape"] and match["color"] in (None, o.color)
+        ]
+    if len(found) != 1:
+        what = "no object" if not found else f"{len(found)} objects"
+        raise TaskError(f"{what} in the scene match {words!r}")
+    return found[0]
+
+
+def read_name(scene: Scene, words: str, exclude: int | None = None) -> tuple[int, Reference | None]:
+    """(index, reference) of the object ``words`` names: directly, or by a relative reference
+    (resolved among the candidates, ``exclude`` left out); ``TaskError`` saying what failed."""
+    words = " ".join(words.lower().split())
+    relative = _RELATIVE.fullmatch(words)
+    nearest = _NEAREST.fullmatch(words)
+    if relative is None and nearest is None:
+        return read_direct(scene, words), None
+    if nearest is not None:
+        reference = Reference("nearest", nearest["group"], read_direct(scene, nearest["anchor"]))
+    else:
+        assert relative is not None
+        reference = Reference(relative["relation"], relative["group"])
+    return reference.resolve(scene, exclude), reference
+
+
+_DIRECT_NAME = rf"the (?:(?:{_COLOR}) )?(?:{_SHAPE})|the (?:{_COLOR}) (?:one|object)"
+_ANY_NAME = (
+    rf"{_DIRECT_NAME}|the (?:{'|'.join(r for r in RELATIONS if r != 'nearest')}) (?:{_GROUP})"
+    rf"|the (?:{_GROUP}) nearest to (?:the (?:(?:{_COLOR}) )?(?:{_SHAPE}))"
+)
+
+
+def _pattern(template: str) -> re.Pattern[str]:
+    text = re.escape(template)
+    for slot in ("source", "target"):
+        text = text.replace(re.escape("{" + slot + "}"), f"(?P<{slot}>{_ANY_NAME})")
+    return re.compile(text.replace(re.escape("{point}"), "(?P<point>.+)"), re.IGNORECASE)
+
+
+_REQUEST_PATTERNS = [
+    (
+        name,
+        re.compile(
+            re.escape(template.rstrip("?"))
+            .replace(re.escape("{Frame}"), "(?P<frame>.+)")
+            .replace(re.escape("{frame}"), "(?P<frame>.+)"),
+            re.IGNORECASE,
+        ),
+    )
+    for name, template in sorted(REQUESTS.items(), key=lambda item: item[0] == "plain")  # plain last
+]
+_FRAME_PATTERNS = [(kind, name, _pattern(t)) for kind, frames in FRAMES.items() for name, t in frames.items()]
+
+
+def parse_instruction(scene: Scene, instruction: str) -> tuple[str, int, int | None, tuple[int, int] | None, str]:
+    """(kind, source, target, point, family) of an instruction this module writes; ``TaskError``
+    saying which part could not be read."""
+    text = " ".join(instruction.split()).lower().rstrip(".!? ")
+    bodies = []
+    for request, pattern in _REQUEST_PATTERNS:
+        match = pattern.fullmatch(text)
+        if match is not None:
+            bodies.append((request, match["frame"].rstrip(".!? ")))
+    problems: list[str] = []
+    for request, body in bodies:
+        for kind, frame, pattern in _FRAME_PATTERNS:
+            match = pattern.fullmatch(body)
+            if match is None:
+                continue
+            try:
+                source, _ = read_name(scene, match["source"])
+                if kind == "move":
+                    point = find_point(match["point"])
+                    if point is None:
+                        raise TaskError(f"{match['point']!r} is not a point [x, y] on the table")
+                    style = next((s for s in COORDINATES if format_point(*point, s) == match["point"]), "other")
+                    return kind, source, None, point, f"{kind}/{frame}/{request}/{style}"
+                try:
+                    target, _ = read_name(scene, match["target"], exclude=source)
+                except TaskError:
+                    # "the right cube" of two cubes, the other being the source: compare all of them
+                    target, _ = read_name(scene, match["target"])
+                    if target == source:
+                        raise
+                return kind, source, target, None, f"{kind}/{frame}/{request}"
+            except TaskError as error:
+                problems.append(f"as {kind}/{frame}: {error}")
+    if not problems:
+        raise TaskError(f"instruction not understood: {instruction!r} matches none of our phrasings")
+    raise TaskError(f"instruction not understood: {instruction!r}; " + "; ".join(dict.fromkeys(problems)))
+
+
+def mentioned_objects(scene: Scene, text: str) -> set[int] | None:
+    """Every object some name in ``text`` could mean (colour + shape, a shape, a colour, a relative
+    reference's group); None when the text names no colour or shape at all."""
+    lowered = " ".join(text.lower().split())
+    found: set[int] = set()
+    named = False
+    for match in re.finditer(rf"\b(?:({_COLOR}) )?({_SHAPE}|object|one)\b", lowered):
+        color, noun = match[1], match[2]
+        if noun in ("object", "one") and color is None:
+            continue
+        named = True
+        for i, o in enumerate(scene.objects):
+            if (noun in ("object", "one") or o.shape == noun) and color in (None, o.color):
+                found.add(i)
+    return found if named else None
+
+
+# ---------------------------------------------------------------------------------------------
+# Choosing references
+
+
+def clear_references(scene: Scene, index: int, group: str | None = None, exclude: int | None = None) -> list[Reference]:
+    """Every relative reference that names object ``index`` with the generator's margin; ``group``
+    limits them to one group (default: ``object`` or ``container``, and the object's shape)."""
+    obj = scene.objects[index]
+    groups = [group] if group else ([CONTAINER] if obj.is_container else ["object", obj.shape])
+    found = []
+    for name in dict.fromkeys(groups):
+        relations = [*PAIR_RELATIONS, *EXTREME_RELATIONS, "tallest", "shortest"]
+        for relation in relations:
+            reference = Reference(relation, name)
+            if reference.is_clear(scene, exclude) and reference.resolve(scene, exclude) == index:
+                found.append(reference)
+        for anchor in range(len(scene.objects)):
+            if anchor in (index, exclude):
+                continue
+            reference = Reference("nearest", name, anchor)
+            if reference.is_clear(scene, exclude) and reference.resolve(scene, exclude) == index:
+                found.append(reference)
+    return found
+
+
+def pick_reference(rng: random.Random, references: list[Reference]) -> Reference | None:
+    """One reference, its kind (EB's pair words, -most, height, nearest) drawn evenly first."""
+    if not references:
+        return None
+    kinds: dict[str, list[Reference]] = {}
+    for reference in references:
+        kind = (
+            "pair"
+            if reference.relation in PAIR_RELATIONS
+            else "extreme"
+            if reference.relation in EXTREME_RELATIONS
+            else reference.measure
+        )
+        kinds.setdefault(kind, []).append(reference)
+    return rng.choice(kinds[rng.choice(sorted(kinds))])
+
+
+def reference_words(scene: Scene, index: int, reference: Reference | None, rng: random.Random) -> str:
+    return reference.words(scene) if reference is not None else name_words(scene, index, rng)
+
+
+__all__ = [
+    "COORDINATES",
+    "FRAMES",
+    "HELD_OUT",
+    "REQUESTS",
+    "Phrasing",
+    "clear_references",
+    "compose",
+    "direct_name",
+    "find_point",
+    "is_held_out",
+    "mentioned_objects",
+    "parse_instruction",
+    "pick_reference",
+    "read_name",
+]

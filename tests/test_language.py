@@ -1,0 +1,83 @@
+"""The instruction generator: families, the held-out split, coordinate formats and the reader."""
+
+import random
+
+import pytest
+
+from alphaspace.tasks import parse_instruction, sample_episode
+from alphaspace.tasks.language import COORDINATES, HELD_OUT, find_point, is_held_out, mentioned_objects
+from alphaspace.tokens import encode_prompt, named_point_line
+from alphaspace.world import Scene, SceneObject, get_profile
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "Move the red cube to [76, 65]",
+        "Move the red cube to (76, 65).",
+        "move the red cube to x=76, y=65",
+        "Move the red cube to x 76 y 65",
+        "Move the red cube to x: 76, y: 65!",
+        "Move the red cube to x = 76 and y = 65",
+        "Move the red cube to [76,65]",
+        "Please slide the red cube over to <76, 65>",
+        "Move the red cube to [76, 65, 22]",  # the published generator's moves add a height
+    ],
+)
+def test_points_are_found_in_any_coordinate_format(text):
+    assert find_point(text) == (76, 65)
+    assert named_point_line(text) == "[76, 65] <|19-16|><|local-0-1|> 0"
+
+
+def test_no_point_where_none_is_named():
+    assert find_point("Stack the red cube on the blue cube") is None
+    assert find_point("Move the red cube to [120, 5]") is None  # off the table
+    scene = Scene((SceneObject("red", "cube", 10, 10, 5),))
+    assert "Target:" not in encode_prompt(scene, "Put the red cube into the box")
+
+
+def test_every_coordinate_format_round_trips():
+    for style, template in COORDINATES.items():
+        assert find_point(template.format(x=3, y=98)) == (3, 98), style
+
+
+def test_held_out_families_never_reach_training_episodes():
+    rng = random.Random(11)
+    profile = get_profile("default")
+    for index in range(900):
+        kind = ("place", "stack", "move")[index % 3]
+        _, task = sample_episode(rng, kind, profile, references=0.3)
+        assert not is_held_out(task.family), task.family
+        words = task.instruction.lower()
+        assert not any(verb in words.split() for verb in ("grab", "deposit", "pile", "relocate", "kindly"))
+        _, held = sample_episode(rng, kind, profile, held_out=True)
+        assert is_held_out(held.family) and held.family.split("/")[1] in HELD_OUT
+
+
+def test_the_reader_reads_every_family_back():
+    rng = random.Random(5)
+    profile = get_profile("default")
+    for index in range(600):
+        kind = ("place", "stack", "move")[index % 3]
+        scene, task = sample_episode(rng, kind, profile, references=0.5, held_out=index % 2 == 1)
+        parsed = parse_instruction(scene, task.instruction)
+        assert (parsed.kind, parsed.source, parsed.target, parsed.target_cell) == (
+            task.kind,
+            task.source,
+            task.target,
+            task.target_cell,
+        ), task.instruction
+        assert parsed.family.split("/")[:3] == task.family.split("/")[:3]
+
+
+def test_mentioned_objects():
+    scene = Scene(
+        (
+            SceneObject("red", "cube", 10, 10, 5),
+            SceneObject("blue", "cube", 40, 40, 5),
+            SceneObject("red", "star", 70, 70, 5),
+        )
+    )
+    assert mentioned_objects(scene, "Throw the blue cube away") == {1}
+    assert mentioned_objects(scene, "Grab any cube, then the red one") == {0, 1, 2}
+    assert mentioned_objects(scene, "Do a little dance") is None
