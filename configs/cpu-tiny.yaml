@@ -16,10 +16,11 @@ lr_scheduler_type: cosine
 warmup_ratio: 0.05
 weight_decay: 0.0
 num_train_epochs: 1
-# 15 minutes of the 2 cores: counted in CPU time, so that a machine shared with other jobs trains the
-# same number of steps (it only takes longer); on an idle machine it is 15 minutes of wall time.
-max_minutes: 15
-budget_clock: cpu
+# A step budget, so that a seed gives the same model on any machine load: 1,600 steps take about 15
+# minutes of this project's 2-core machine (1.8 steps/s measured). `max_minutes: 15` (with
+# `max_steps: -1`) trains by time instead; the result then depends on the machine's speed.
+max_steps: 1600
+seed: 0
 torch_threads: 2
 logging_steps: 20
 eval_steps: 500

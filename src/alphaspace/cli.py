@@ -34,6 +34,12 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
         help="task proportions (default: the paper's place=100000,stack=120000,move=40000)",
     )
     parser.add_argument("--unique-fraction", type=float, default=0.2, help="share of uniqueness-variant scenes")
+    parser.add_argument(
+        "--spatial-fraction", type=float, default=0.2, help="share of scenes built like EB-Manipulation's spatial ones"
+    )
+    parser.add_argument(
+        "--relative-fraction", type=float, default=0.25, help="chance an ordinary scene's objects are named relatively"
+    )
     parser.add_argument("--encoding", choices=("desk", "compact"), default="desk")
     parser.add_argument("--profile", choices=("paper", "default", "hard"), default="default")
     parser.add_argument("--seed", type=int, default=0)
@@ -49,6 +55,8 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
             samples=args.samples,
             mix=args.mix if isinstance(args.mix, dict) else _parse_mix(args.mix),
             unique_fraction=args.unique_fraction,
+            spatial_fraction=args.spatial_fraction,
+            relative_fraction=args.relative_fraction,
             encoding=args.encoding,
             profile=args.profile,
             seed=args.seed,
@@ -86,7 +94,11 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--samples", type=int, default=62_000, help="compact samples to generate (1%% each go to validation and test)"
     )
-    parser.add_argument("--train-minutes", type=float, default=15.0, help="training time budget")
+    parser.add_argument(
+        "--train-minutes",
+        type=float,
+        help="a wall-clock training budget instead of the config's step budget (~15 minutes on 2 cores)",
+    )
     parser.add_argument("--config", type=Path, help="training config (default: configs/cpu-tiny.yaml)")
     parser.add_argument("--episodes", type=int, default=0, help="evaluate only the first N episodes of each suite")
     parser.add_argument("--seed", type=int, default=0)

@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from alphaspace import planner, tokens
 from alphaspace.errors import AlphaSpaceError, DatasetError
-from alphaspace.tasks import TASK_KINDS, Task, sample_episode
+from alphaspace.tasks import TASK_KINDS, Task, sample_episode, sample_spatial_episode
 from alphaspace.world import CONTAINER, Scene, get_profile
 
 PAPER_MIX = {"place": 100_000, "stack": 120_000, "move": 40_000}
@@ -58,6 +58,8 @@ SCHEMA = pa.schema(
         ("encoding", pa.string()),
         ("profile", pa.string()),
         ("unique", pa.bool_()),
+        ("family", pa.string()),
+        ("relative", pa.bool_()),
     ]
 )
 
@@ -67,6 +69,10 @@ class GenerateConfig:
     samples: int = 260_000
     mix: dict[str, int] = field(default_factory=lambda: dict(PAPER_MIX))
     unique_fraction: float = 0.2
+    # Shares of samples whose instruction names objects by where they are: in scenes built like
+    # EB-Manipulation's spatial episodes (two of a kind, random colours), and in ordinary scenes.
+    spatial_fraction: float = 0.2
+    relative_fraction: float = 0.25
     encoding: str = "desk"
     profile: str = "default"
     seed: int = 0
@@ -83,8 +89,9 @@ class GenerateConfig:
             raise DatasetError(
                 f"--mix needs non-negative weights for {', '.join(TASK_KINDS)} with a positive total, got {self.mix}"
             )
-        if not 0.0 <= self.unique_fraction <= 1.0:
-            raise DatasetError(f"--unique-fraction must be in [0, 1], got {self.unique_fraction}")
+        for name in ("unique_fraction", "spatial_fraction", "relative_fraction"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise DatasetError(f"--{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
         if self.encoding not in tokens.ENCODINGS:
             raise DatasetError(f"--encoding must be one of {', '.join(tokens.ENCODINGS)}, got {self.encoding!r}")
         get_profile(self.profile)
@@ -152,7 +159,12 @@ def make_sample(config: GenerateConfig, index: int, kind: str) -> dict[str, Any]
     seed = sample_seed(config.seed, index)
     rng = random.Random(seed)
     unique = rng.random() < config.unique_fraction
-    scene, task = sample_episode(rng, kind, get_profile(config.profile), unique)
+    profile = get_profile(config.profile)
+    if rng.random() < config.spatial_fraction:
+        unique = False
+        scene, task = sample_spatial_episode(rng, kind, profile)
+    else:
+        scene, task = sample_episode(rng, kind, profile, unique, references=config.relative_fraction)
     plan = planner.plan(scene, task)
     if config.heights == "published":
         plan = planner.Plan(planner.published_plan(scene, task, rng).actions, plan.reasoning)
@@ -173,6 +185,8 @@ def make_sample(config: GenerateConfig, index: int, kind: str) -> dict[str, Any]
         "encoding": config.encoding,
         "profile": config.profile,
         "unique": unique,
+        "family": task.family,
+        "relative": task.source_ref is not None or task.target_ref is not None,
     }
 
 
@@ -193,6 +207,7 @@ class Stats:
     objects: Counter = field(default_factory=Counter)
     heights: Counter = field(default_factory=Counter)
     unique: int = 0
+    relative: int = 0
     prompt_chars: int = 0
     answer_chars: int = 0
     token_samples: int = 0
@@ -204,6 +219,7 @@ class Stats:
         self.splits[split] += 1
         self.kinds[row["task_kind"]] += 1
         self.unique += row["unique"]
+        self.relative += row["relative"]
         objects = json.loads(row["Object"])
         self.objects[len(objects)] += 1
         for item in objects:
@@ -220,7 +236,15 @@ class Stats:
     def merge(self, other: Stats) -> None:
         for name in ("splits", "kinds", "objects", "heights"):
             getattr(self, name).update(getattr(other, name))
-        for name in ("unique", "prompt_chars", "answer_chars", "token_samples", "prompt_tokens", "answer_tokens"):
+        for name in (
+            "unique",
+            "relative",
+            "prompt_chars",
+            "answer_chars",
+            "token_samples",
+            "prompt_tokens",
+            "answer_tokens",
+        ):
             setattr(self, name, getattr(self, name) + getattr(other, name))
         self.failures.extend(other.failures)
 
@@ -235,6 +259,7 @@ class Stats:
             "splits": dict(self.splits),
             "task_kinds": dict(self.kinds),
             "unique_scenes": self.unique,
+            "relative_references": self.relative,
             "objects_per_scene": {str(k): v for k, v in sorted(self.objects.items())},
             "object_heights": {str(h): c for (kind, h), c in sorted(self.heights.items()) if kind == "object"},
             "container_heights": {str(h): c for (kind, h), c in sorted(self.heights.items()) if kind == "container"},
@@ -322,6 +347,7 @@ class Summary:
             f"wrote {d['samples']} samples to {self.path} in {self.seconds:.1f} s "
             f"({d['samples'] / max(self.seconds, 1e-9):.0f} samples/s)\n"
             f"  tasks: {kinds}\n  splits: {splits}\n  uniqueness-variant scenes: {d['unique_scenes']}\n"
+            f"  instructions with relative references: {d['relative_references']}\n"
             f"  objects per scene: {d['objects_per_scene']}\n"
             f"  mean prompt: {d['mean_prompt_chars']:.0f} chars, ~{d['mean_prompt_tokens_rough']:.0f} tokens; "
             f"mean answer: {d['mean_answer_chars']:.0f} chars, ~{d['mean_answer_tokens_rough']:.0f} tokens"
@@ -430,6 +456,9 @@ Splits are assigned by each sample's seed; every sample has its own scene.
 {_bars(d["task_kinds"])}
 
 Uniqueness-variant scenes (no two objects share a shape, containers aside): {d["unique_scenes"]}.
+Instructions naming an object by a relative reference ("the left star", "the rear container"):
+{d["relative_references"]}. Instruction families held out for evaluation (`paraphrase-900`) never
+appear here; the `family` column names each row's.
 
 ## Objects per scene
 

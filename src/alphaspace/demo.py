@@ -1,14 +1,17 @@
 """``alphaspace demo``: the main job on a CPU, end to end.
 
 1. generate a compact dataset (validated row by row) and draw a few of its scenes;
-2. train the ``tiny`` model on it (``configs/cpu-tiny.yaml``, within a time budget);
-3. evaluate the trained model on ``standard-900`` and ``eb-subset-24``, and the oracle and random
-   policies on ``eb-subset-24``, every episode in the physics simulator;
+2. train the ``tiny`` model on it (``configs/cpu-tiny.yaml``: a fixed number of steps, which takes
+   about 15 minutes of this project's 2-core machine);
+3. evaluate the trained model on ``eb-spatial-24``, ``standard-900`` and ``eb-subset-24``, and the
+   oracle and random policies on ``eb-spatial-24``, every episode in the physics simulator;
 4. write the table (``report.md``), every episode (``results.json``), a bar chart beside the published
    EB-Manipulation numbers, and a GIF of one success and one failure.
 
-``eb-subset-24`` mirrors the size and task mix of the paper's evaluation; it is our own suite, not
-EB-Manipulation.
+One seed decides the dataset, the model's initialisation and the data order, and training stops after
+a number of steps (not minutes), so two runs with the same seed train the same model on any machine
+load. ``eb-spatial-24`` is built like EB-Manipulation's spatial episodes (the subset the paper
+evaluated on); it is our own suite in our simulator, not EB-Manipulation.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,10 +39,11 @@ class DemoSettings:
     # Equal thirds, as in standard-900: the paper's mix gives moves 15% of the samples, and moves are
     # what the tiny model learns last (with the paper's mix: place 300/300, stack 297/300, move 89/300).
     mix: tuple[tuple[str, int], ...] = (("place", 1), ("stack", 1), ("move", 1))
-    train_minutes: float = 15.0
+    # None: the config's step budget (deterministic); minutes: a wall-clock budget instead.
+    train_minutes: float | None = None
     config: Path | None = None  # default: configs/cpu-tiny.yaml beside the package
-    suites: tuple[str, ...] = ("standard-900", "eb-subset-24")
-    baseline_suite: str = "eb-subset-24"
+    suites: tuple[str, ...] = ("eb-spatial-24", "standard-900", "eb-subset-24")
+    baseline_suite: str = "eb-spatial-24"
     episode_limit: int = 0  # 0: every episode of each suite (tests use a few)
     workers: int | None = None
     seed: int = 0
@@ -60,40 +65,21 @@ def _stage(number: int, text: str, started: float) -> None:
 def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     from alphaspace.bench.plots import success_chart
     from alphaspace.bench.runner import SUITE_NOTE, evaluate, make_policy, markdown_table, write_results
-    from alphaspace.bench.suites import LoadedSuite, load_suite
+    from alphaspace.bench.suites import LoadedSuite
     from alphaspace.policies import ModelPolicy
-    from alphaspace.train.config import load_config
-    from alphaspace.train.sft import train
 
     started = time.perf_counter()
     out = Path(out)
     data = out / "dataset"
     _stage(1, f"generating {settings.samples} compact samples into {data}", started)
-    config = GenerateConfig(samples=settings.samples, mix=dict(settings.mix), encoding="compact", seed=settings.seed)
-    print(generate(config, data, workers=settings.workers, overwrite=True).describe())
-    report = validate_path(data, workers=settings.workers)
-    print(report.describe(examples=2))
+    generate_dataset(data, settings)
     first_split = split_files(data)["test"] or split_files(data)["train"]
     picked = pq.read_table(first_split[0]).slice(0, 6).to_pylist()
     episodes = [(Scene.from_json(r["scene"]), Task.from_dict(json.loads(r["task"]))) for r in picked]
     print(f"scenes: {save_scenes(episodes, out / 'scenes.png')}")
 
-    _stage(2, f"training the tiny model for up to {settings.train_minutes:g} minutes", started)
-    if (out / "model").exists():
-        # A previous demo's model was trained on the dataset just replaced: start over.
-        print(f"replacing the previous run's model in {out / 'model'}")
-        shutil.rmtree(out / "model")
-    train_config = load_config(
-        settings.config or default_config(),
-        # The demo promises wall time: count the training budget on the wall clock, whatever the preset says.
-        [
-            f"dataset={data}",
-            f"output_dir={out / 'model'}",
-            f"max_minutes={settings.train_minutes}",
-            "budget_clock=wall",
-        ],
-    )
-    result = train(train_config)
+    _stage(2, "training the tiny model", started)
+    result = train_model(data, out / "model", settings)
     print(result.describe())
 
     _stage(3, "evaluating in the physics simulator", started)
@@ -102,10 +88,7 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     results = []
 
     def suite(name: str) -> LoadedSuite:
-        loaded = load_suite(name)
-        if settings.episode_limit:
-            loaded = LoadedSuite(loaded.name, loaded.episodes[: settings.episode_limit], loaded.errors)
-        return loaded
+        return limited_suite(name, settings.episode_limit)
 
     for name in settings.suites:
         results.append(evaluate(suite(name), model, "physics", workers=settings.workers))
@@ -128,6 +111,38 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     print(f"wrote {path}, {path.with_name('report.md')}, {chart}" + "".join(f", {g}" for g in gifs))
     print(f"total {(time.perf_counter() - started) / 60:.1f} min")
     return 0
+
+
+def generate_dataset(data: Path, settings: DemoSettings) -> None:
+    """The demo's dataset for ``settings.seed``, validated row by row."""
+    config = GenerateConfig(samples=settings.samples, mix=dict(settings.mix), encoding="compact", seed=settings.seed)
+    print(generate(config, data, workers=settings.workers, overwrite=True).describe())
+    print(validate_path(data, workers=settings.workers).describe(examples=2))
+
+
+def train_model(data: Path, run_dir: Path, settings: DemoSettings, overrides: Sequence[str] = ()) -> Any:
+    """Train the demo's model on ``data`` into ``run_dir`` (replacing a previous one), seeded by
+    ``settings.seed``: the config's step budget, or ``settings.train_minutes`` of wall time; then
+    ``overrides`` (config ``key=value``)."""
+    from alphaspace.train.config import load_config
+    from alphaspace.train.sft import train
+
+    if run_dir.exists():
+        # A previous demo's model was trained on the dataset just replaced: start over.
+        print(f"replacing the previous run's model in {run_dir}")
+        shutil.rmtree(run_dir)
+    settings_overrides = [f"dataset={data}", f"output_dir={run_dir}", f"seed={settings.seed}"]
+    if settings.train_minutes is not None:
+        settings_overrides += [f"max_minutes={settings.train_minutes}", "budget_clock=wall", "max_steps=-1"]
+    return train(load_config(settings.config or default_config(), [*settings_overrides, *overrides]))
+
+
+def limited_suite(name: str, limit: int = 0) -> Any:
+    """A suite by name, cut to its first ``limit`` episodes (0: all)."""
+    from alphaspace.bench.suites import LoadedSuite, load_suite
+
+    loaded = load_suite(name)
+    return LoadedSuite(loaded.name, loaded.episodes[:limit], loaded.errors) if limit else loaded
 
 
 def _episode_gifs(results: list[Any], out: Path) -> list[Path]:

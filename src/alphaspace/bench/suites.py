@@ -10,6 +10,18 @@ episode ever shares a seed with a training sample.
 * ``hard``: 8-10 objects drawn from few colours and shapes, tall objects, objects at the table's edge,
   containers as close to their neighbours as the gripper allows.
 * ``unique``: the uniqueness variant (no two objects share a shape, containers aside).
+* ``eb-spatial-24``: 12 pick and 12 stack episodes built like EB-Manipulation's spatial subset (two
+  objects of one shape and two containers; two objects each of two shapes; random colours), in EB's
+  own sentences: "Pick up the left object and place it into the rear container.", "Stack the front
+  cube and the right star in sequence." The closest analogue here of the subset the paper evaluated.
+* ``spatial-600``: 200 each of place, stack and move whose instructions name the source, the target
+  or both by relative references (left / right / front / rear, -most, tallest / shortest, nearest),
+  half in EB-like scenes, half in ordinary ones.
+* ``paraphrase-900``: ``standard-900``'s scenes and tasks, its instructions drawn only from the
+  held-out families (``tasks.language.HELD_OUT``) that no dataset contains.
+
+Version 2: the instructions come from the compositional generator, and "Stack the A and the B in
+sequence" names the base first (version 1's standard suites hold the same scenes and tasks).
 """
 
 from __future__ import annotations
@@ -24,7 +36,7 @@ from typing import Any
 
 from alphaspace.dataset import _splitmix64
 from alphaspace.errors import AlphaSpaceError, ConstraintError, DatasetError
-from alphaspace.tasks import Task, free_cell, phrase, sample_episode
+from alphaspace.tasks import Task, free_cell, phrase, sample_episode, sample_spatial_episode
 from alphaspace.world import (
     COLORS,
     CONTAINER,
@@ -36,13 +48,16 @@ from alphaspace.world import (
     get_profile,
 )
 
-VERSION = 1
+VERSION = 2
 SUITE_BIT = 1 << 63
 SUITES: dict[str, dict[str, int]] = {
     "eb-subset-24": {"place": 12, "stack": 12},
     "standard-900": {"place": 300, "stack": 300, "move": 300},
     "hard": {"place": 50, "stack": 50, "move": 50},
     "unique": {"place": 50, "stack": 50, "move": 50},
+    "eb-spatial-24": {"place": 12, "stack": 12},
+    "spatial-600": {"place": 200, "stack": 200, "move": 200},
+    "paraphrase-900": {"place": 300, "stack": 300, "move": 300},
 }
 HARD_PROFILE = get_profile("hard")
 
@@ -118,7 +133,7 @@ def _hard_scene(rng: random.Random, kind: str) -> tuple[Scene, Task]:
         rng.shuffle(order)
         shuffled = Scene(tuple(placed[i] for i in order), profile.name)
         task = Task(task.kind, order.index(0), order.index(1) if kind != "move" else None, task.target_cell)
-        return shuffled, Task(task.kind, task.source, task.target, task.target_cell, phrase(shuffled, task, rng))
+        return shuffled, task.with_instruction(phrase(shuffled, task, rng))
     raise ConstraintError("could not build a hard scene in 200 attempts")
 
 
@@ -163,6 +178,17 @@ def _place_tightly(
     return [positions[i] for i in range(len(identities))]
 
 
+def _relative_episode(rng: random.Random, kind: str, spatial: bool) -> tuple[Scene, Task]:
+    """An episode whose instruction names at least one object by a relative reference."""
+    profile = get_profile("default")
+    if spatial:
+        return sample_spatial_episode(rng, kind, profile)
+    while True:
+        scene, task = sample_episode(rng, kind, profile, references=1.0)
+        if task.source_ref is not None or task.target_ref is not None:
+            return scene, task
+
+
 def build_suite(name: str) -> list[Episode]:
     """The suite's episodes, rebuilt from their seeds (what the committed file holds)."""
     if name not in SUITES:
@@ -175,6 +201,15 @@ def build_suite(name: str) -> list[Episode]:
             rng = random.Random(seed)
             if name == "hard":
                 scene, task = _hard_scene(rng, kind)
+            elif name == "eb-spatial-24":
+                scene, task = sample_spatial_episode(rng, kind, get_profile("default"), eb_wording=True)
+            elif name == "spatial-600":
+                scene, task = _relative_episode(rng, kind, spatial=index % 2 == 0)
+            elif name == "paraphrase-900":
+                # standard-900's episode of the same index, worded from a held-out family
+                seed = suite_seed("standard-900", index)
+                scene, task = sample_episode(random.Random(seed), kind, get_profile("default"))
+                task = task.with_instruction(phrase(scene, task, rng, held_out=True))
             else:
                 scene, task = sample_episode(rng, kind, get_profile("default"), unique=name == "unique")
             episodes.append(Episode(name, index, seed, scene, task))
