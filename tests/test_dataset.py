@@ -155,3 +155,21 @@ def test_a_sample_that_cannot_be_built_is_reported(tmp_path, monkeypatch):
     assert summary.stats.samples == 9
     assert "failed: sample 3" in summary.describe() and "could not place" in summary.describe()
     assert read_info(tmp_path / "ds")["stats"]["failed_samples"] == 1
+
+
+def test_no_held_out_family_reaches_any_split(tmp_path):
+    """The instruction families that only paraphrase-900 uses never appear in a dataset."""
+    import pyarrow.parquet as pq
+
+    from alphaspace.tasks.language import HELD_OUT, is_held_out
+
+    config = GenerateConfig(
+        samples=1500, encoding="compact", shard_size=500, validation_fraction=0.2, test_fraction=0.2
+    )
+    generate(config, tmp_path / "data", workers=2, progress=False)
+    rows = [r for f in sorted((tmp_path / "data" / "data").glob("*.parquet")) for r in pq.read_table(f).to_pylist()]
+    assert len(rows) == 1500 and {r["task_kind"] for r in rows} == {"place", "stack", "move"}
+    assert not any(is_held_out(r["family"]) for r in rows)
+    parts = {part for r in rows for part in r["family"].split("/")[1:]}
+    assert not parts & HELD_OUT and len(parts) > 20
+    assert 0.2 < sum(r["relative"] for r in rows) / len(rows) < 0.7

@@ -302,3 +302,54 @@ def test_bad_checkpoints_are_refused(tmp_path):
     desk = tiny_checkpoint(tmp_path / "desk", encoding="desk")
     with pytest.raises(CheckpointError, match="'desk' encoding"):
         ModelPolicy(desk, encoding="compact")
+
+
+def _relative(count, seed):
+    return [(s, t) for s, t in episodes(count, seed=seed, references=1.0) if t.source_ref or t.target_ref]
+
+
+def _resolution_edits(scene, task):
+    """Answers whose resolution of a reference contradicts the quoted values, by the contradiction."""
+    answer = tokens.encode_answer(planner.plan(scene, task))
+    lines = _lines(answer)
+    block = next(k for k, line in enumerate(lines) if " by " in line and line.endswith(":"))
+    role = lines[block].split(" by ")[0]
+    chosen_at = next(k for k in range(block, len(lines)) if lines[k].startswith(f"{role}: "))
+    candidates = lines[block + 1 : chosen_at - 1]
+    chosen = lines[chosen_at].removeprefix(f"{role}: ")
+    other = next(c.rsplit(" ", 2)[0] for c in candidates if c.rsplit(" ", 2)[0] != chosen)
+    first = candidates[0].rsplit(" ", 1)
+    best = lines[chosen_at - 1].split(" ")
+    flipped = "max" if best[0] == "min" else "min"
+    return {
+        "another candidate chosen": "\n".join([*lines[:chosen_at], f"{role}: {other}", *lines[chosen_at + 1 :]]),
+        "a candidate's value not its own": answer.replace(candidates[0], f"{first[0]} {int(first[1]) + 1}", 1),
+        "a best value that is not the best": answer.replace(lines[chosen_at - 1], f"{best[0]} {int(best[1]) + 1}", 1),
+        "the other direction's value": answer.replace(lines[chosen_at - 1], f"{flipped} {best[1]}", 1),
+    }
+
+
+def test_grounded_grammar_makes_a_relative_choice_follow_from_the_quoted_values(grammar, tokenizer):
+    checked = 0
+    for scene, task in _relative(16, seed=8):
+        grounded = _grounded(grammar, scene, task)
+        answer = tokens.encode_answer(planner.plan(scene, task))
+        assert grounded.is_final(_walk(grounded, tokenizer, answer))
+        for rule, bad in _resolution_edits(scene, task).items():
+            assert _walk(grounded, tokenizer, bad) is None, rule
+            assert _walk(grammar, tokenizer, bad) is not None, rule  # the plain grammar takes it
+        # Once "min 13" (or "max ...") is written, only the best candidate's line may follow.
+        lines = _lines(answer)
+        best_at = next(k for k, line in enumerate(lines) if line.split(" ")[0] in ("min", "max"))
+        start = len("\n".join(lines[: best_at + 1]) + "\n")
+        end = start + len(lines[best_at + 1]) + 1
+        state, written = grounded.start, ""
+        for token_id in tokenizer(answer, add_special_tokens=False)["input_ids"]:
+            if start <= len(written) < end:
+                rest = answer[len(written) : end]
+                allowed = _texts(grounded, tokenizer, state)
+                assert all(rest.startswith(text) or text.startswith(rest) for text in allowed), rest
+            state = grounded.advance(state, token_id)
+            written += tokenizer.decode([token_id])
+        checked += 1
+    assert checked >= 8

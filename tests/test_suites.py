@@ -63,3 +63,26 @@ def test_malformed_lines_are_reported_and_skipped(tmp_path):
     with pytest.raises(DatasetError, match="no suite 'nope'"):
         load_suite("nope")
     assert write_suite("eb-subset-24", tmp_path / "copy.jsonl").read_text() == suite_path("eb-subset-24").read_text()
+
+
+def test_paraphrase_suite_rewords_standard_900_from_held_out_families_only():
+    from alphaspace.tasks.language import is_held_out
+
+    standard, paraphrase = load_suite("standard-900").episodes, load_suite("paraphrase-900").episodes
+    assert len(paraphrase) == len(standard)
+    for old, new in zip(standard, paraphrase, strict=True):
+        assert new.scene == old.scene and (new.task.kind, new.task.source, new.task.target) == (
+            old.task.kind,
+            old.task.source,
+            old.task.target,
+        )
+        assert new.task.target_cell == old.task.target_cell
+        assert is_held_out(new.task.family) and not is_held_out(old.task.family)
+
+
+def test_spatial_suites_name_objects_relatively():
+    for episode in load_suite("spatial-600").episodes:
+        assert episode.task.source_ref is not None or episode.task.target_ref is not None
+    for episode in load_suite("eb-spatial-24").episodes:
+        relations = (episode.task.source_ref.relation, episode.task.target_ref.relation)
+        assert set(relations) <= {"left", "right", "front", "rear"} and len(episode.scene.objects) == 4

@@ -9,6 +9,7 @@ from alphaspace import tokens
 from alphaspace.tokens import FORMAT_VERSION
 from alphaspace.train.config import ConfigError, load_config
 from alphaspace.train.model import CheckpointError
+from alphaspace.world import COLORS
 from train_helpers import TINY_ARCHITECTURE, tiny_checkpoint, tiny_dataset
 
 pytest.importorskip("trl")
@@ -175,6 +176,13 @@ def test_plan_command_prints_the_reasoning_and_the_plan(trained, tmp_path, capsy
     arguments = ["plan", "--checkpoint", str(trained.run_dir), "--scene", str(tmp_path / "scene.json")]
     assert main([*arguments, "--instruction", task.instruction, "--ungrounded"]) == 0
     assert "  7. [" in capsys.readouterr().out
+    # Any wording is answered; one that names nothing in the scene gets a plan and a warning.
+    absent = next(c for c in COLORS if all(o.color != c for o in scene.objects))
+    assert main([*arguments, "--instruction", f"Could you juggle the {absent} moon, x=3, y=4?"]) == 0
+    captured = capsys.readouterr()
+    assert "  7. [" in captured.out
+    assert "not read as one of our phrasings" in captured.err
+    assert "which the instruction does not name (it names no object in the scene)" in captured.err
 
 
 def test_train_command_reports_bad_config_before_training(tmp_path, capsys):
@@ -197,3 +205,30 @@ def test_a_checkpoint_reloads_the_tokenizer_it_was_trained_with(trained, dataset
     expected = load_tokenizer(trained.run_dir / TOKENIZER_DIR)(text)["input_ids"]
     assert load_tokenizer(trained.run_dir)(text)["input_ids"] == expected
     assert ModelPolicy(trained.run_dir).tokenizer(text)["input_ids"] == expected
+
+
+def _weights(run_dir):
+    from safetensors.torch import load_file
+
+    return load_file(str(Path(run_dir) / "model.safetensors"))
+
+
+def test_a_seed_gives_the_same_model_and_training_changes_it(dataset, tmp_path):
+    """Same seed, same step budget: the same weights (the demo's result holds in every run); another
+    seed differs; and a short run lowers the loss and moves the weights from their start."""
+    import torch
+
+    from alphaspace.train.sft import train
+
+    runs = {}
+    for name, seed in (("first", 0), ("again", 0), ("other", 1)):
+        runs[name] = train(_config(dataset, tmp_path / name, "max_steps=8", "save_steps=100", f"seed={seed}"))
+    first, again, other = (_weights(runs[n].run_dir) for n in ("first", "again", "other"))
+    assert all(torch.equal(first[k], again[k]) for k in first)
+    assert any(not torch.equal(first[k], other[k]) for k in first)
+    history = json.loads((runs["first"].run_dir / "log_history.json").read_text())
+    losses = [h["loss"] for h in history if "loss" in h]
+    assert len(losses) == 8 and sum(losses[-3:]) < sum(losses[:3])
+    zero = train(_config(dataset, tmp_path / "zero", "max_steps=2", "save_steps=100", "learning_rate=1e-12"))
+    moved = max((first[k] - _weights(zero.run_dir)[k]).abs().max().item() for k in first)
+    assert moved > 1e-3

@@ -94,6 +94,7 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--samples", type=int, default=62_000, help="compact samples to generate (1%% each go to validation and test)"
     )
+    parser.add_argument("--train-steps", type=int, help="training steps (default: the config's, 1600)")
     parser.add_argument(
         "--train-minutes",
         type=float,
@@ -109,6 +110,7 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
 
         settings = DemoSettings(
             samples=args.samples,
+            train_steps=args.train_steps,
             train_minutes=args.train_minutes,
             config=args.config,
             episode_limit=args.episodes,
@@ -151,7 +153,9 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("plan", help="plan one task with a trained checkpoint; prints the reasoning and the plan")
     parser.add_argument("--checkpoint", type=Path, required=True, help="a run folder written by alphaspace train")
     parser.add_argument("--scene", type=Path, required=True, help="a scene JSON file (Scene.to_json)")
-    parser.add_argument("--instruction", required=True, help='e.g. "Stack the red cube on top of the blue cylinder"')
+    parser.add_argument(
+        "--instruction", required=True, help='any wording, e.g. "Could you put the left cube on the red star?"'
+    )
     parser.add_argument("--unconstrained", action="store_true", help="decode without the answer grammar")
     parser.add_argument(
         "--ungrounded", action="store_true", help="the grammar only: do not tie the reasoning and steps to the scene"
@@ -161,22 +165,25 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
     def run(args: argparse.Namespace) -> int:
         from alphaspace.errors import SceneError
         from alphaspace.policies import ModelPolicy
-        from alphaspace.tasks import parse_instruction
+        from alphaspace.tasks.language import plan_warnings
         from alphaspace.tokens import parse_answer
         from alphaspace.world import Scene
 
         if not args.scene.is_file():
             raise SceneError(f"scene file {args.scene} does not exist")
         scene = Scene.from_json(args.scene.read_text())
-        task = parse_instruction(scene, args.instruction)
         policy = ModelPolicy(args.checkpoint, constrained=not args.unconstrained, grounded=not args.ungrounded)
-        answer = policy.answer_batch([(scene, task)])[0]
+        answer = policy.answer_batch([(scene, args.instruction)])[0]  # any wording: the model reads it
         if args.raw:
             print(answer, end="\n\n")
         plan = parse_answer(answer)
         print("Reasoning:\n" + plan.reasoning + "\n\nPlan (fine x, y, z, roll, pitch, yaw, gripper):")
         for number, action in enumerate(plan.actions, 1):
             print(f"  {number}. {action.to_list()}")
+        first = plan.actions[0]
+        source = next((i for i, o in enumerate(scene.objects) if (o.x, o.y) == (first.x, first.y)), None)
+        for warning in plan_warnings(scene, args.instruction, source):
+            print(f"warning: {warning}", file=sys.stderr)
         return 0
 
     parser.set_defaults(run=run)

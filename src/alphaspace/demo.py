@@ -39,7 +39,9 @@ class DemoSettings:
     # Equal thirds, as in standard-900: the paper's mix gives moves 15% of the samples, and moves are
     # what the tiny model learns last (with the paper's mix: place 300/300, stack 297/300, move 89/300).
     mix: tuple[tuple[str, int], ...] = (("place", 1), ("stack", 1), ("move", 1))
-    # None: the config's step budget (deterministic); minutes: a wall-clock budget instead.
+    # None: the config's step budget (deterministic); steps: another step budget; minutes: a
+    # wall-clock budget instead.
+    train_steps: int | None = None
     train_minutes: float | None = None
     config: Path | None = None  # default: configs/cpu-tiny.yaml beside the package
     suites: tuple[str, ...] = ("eb-spatial-24", "standard-900", "eb-subset-24")
@@ -132,6 +134,8 @@ def train_model(data: Path, run_dir: Path, settings: DemoSettings, overrides: Se
         print(f"replacing the previous run's model in {run_dir}")
         shutil.rmtree(run_dir)
     settings_overrides = [f"dataset={data}", f"output_dir={run_dir}", f"seed={settings.seed}"]
+    if settings.train_steps is not None:
+        settings_overrides.append(f"max_steps={settings.train_steps}")
     if settings.train_minutes is not None:
         settings_overrides += [f"max_minutes={settings.train_minutes}", "budget_clock=wall", "max_steps=-1"]
     return train(load_config(settings.config or default_config(), [*settings_overrides, *overrides]))

@@ -6,8 +6,10 @@
   plan. With ``constrained=True`` (the default) decoding follows the answer grammar, so every answer
   parses; ``constrained=False`` measures the raw rate. With ``grounded=True`` (the default, with the
   grammar) the grammar is narrowed to each scene: the reasoning's tallest, source and target
-  lines quote the scene's own lines (``decoding.AnswerGrammar.grounded``); ``grounded=False`` keeps
-  the reasoning free, to measure what the model writes on its own.
+  lines quote the scene's own lines and a relative reference's choice follows from the quoted values
+  (``decoding.AnswerGrammar.grounded``); ``grounded=False`` keeps the reasoning free, to measure what
+  the model writes on its own. It takes any instruction text, not only our phrasings: an episode's
+  second item may be a ``Task`` or the instruction itself.
 """
 
 from __future__ import annotations
@@ -22,6 +24,13 @@ from alphaspace.tasks import Task
 from alphaspace.world import Plan, Scene
 
 Episode = tuple[Scene, Task]
+Request = tuple[Scene, "Task | str"]  # a task, or any instruction text (ModelPolicy)
+
+
+def instruction_of(item: Task | str) -> str:
+    return item if isinstance(item, str) else item.instruction
+
+
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # see alphaspace.train: spinning threads starve a shared CPU
 
 
@@ -150,11 +159,11 @@ class ModelPolicy:
             [{"role": "user", "content": prompt}], tokenize=False, add_generation_prompt=True
         )
 
-    def prompt_ids(self, scene: Scene, task: Task) -> list[int]:
-        text = self._render(tokens.encode_prompt(scene, task.instruction, self.encoding))
+    def prompt_ids(self, scene: Scene, task: Task | str) -> list[int]:
+        text = self._render(tokens.encode_prompt(scene, instruction_of(task), self.encoding))
         return list(self.tokenizer(text, add_special_tokens=False)["input_ids"])
 
-    def grammar_for(self, scene: Scene, task: Task) -> Any:
+    def grammar_for(self, scene: Scene, task: Task | str) -> Any:
         """The grammar one episode is decoded with: None (unconstrained), the answer grammar, or the
         answer grammar grounded in the scene (its objects' lines, and the point the task names)."""
         if not self.constrained:
@@ -162,9 +171,9 @@ class ModelPolicy:
         if not self.grounded:
             return self.grammar
         lines = [tokens.compact_line(obj) for obj in scene.objects]
-        return self.grammar.grounded(lines, tokens.named_point_line(task.instruction))
+        return self.grammar.grounded(lines, tokens.named_point_line(instruction_of(task)))
 
-    def answer_batch(self, episodes: Sequence[Episode]) -> list[str]:
+    def answer_batch(self, episodes: Sequence[Request]) -> list[str]:
         """The raw answer texts (prefill included), in batches of ``batch_size``."""
         answers: list[str] = []
         for start in range(0, len(episodes), self.batch_size):
@@ -207,10 +216,10 @@ class ModelPolicy:
             results.append(row[:cut])
         return results
 
-    def plan(self, scene: Scene, task: Task) -> Plan:
+    def plan(self, scene: Scene, task: Task | str) -> Plan:
         return self.plan_batch([(scene, task)])[0]
 
-    def plan_batch(self, episodes: Sequence[Episode]) -> list[Plan]:
+    def plan_batch(self, episodes: Sequence[Request]) -> list[Plan]:
         """Plans for every episode; ``ParseError`` on an answer that does not parse (only possible
         with ``constrained=False``)."""
         return [tokens.parse_answer(text) for text in self.answer_batch(episodes)]

@@ -342,6 +342,23 @@ def mentioned_objects(scene: Scene, text: str) -> set[int] | None:
     return found if named else None
 
 
+def plan_warnings(scene: Scene, instruction: str, source: int | None) -> list[str]:
+    """What to tell a user about a plan for a free-form instruction: that it is not one of our
+    phrasings (why), and that the object the plan picks up (``source``; None: at no object) is not
+    one the instruction names, where that can be told."""
+    warnings = []
+    try:
+        parse_instruction(scene, instruction)
+    except TaskError as error:
+        warnings.append(f"not read as one of our phrasings ({error}); the model answered it anyway")
+    named = mentioned_objects(scene, instruction)
+    picked = "no object" if source is None else f"the {scene.objects[source].name}"
+    if named is not None and source not in named:
+        names = ", ".join(f"the {scene.objects[i].name}" for i in sorted(named)) or "no object in the scene"
+        warnings.append(f"the plan picks up {picked}, which the instruction does not name (it names {names})")
+    return warnings
+
+
 # ---------------------------------------------------------------------------------------------
 # Choosing references
 
