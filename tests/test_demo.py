@@ -2,7 +2,7 @@ import json
 import random
 
 from alphaspace.cli import main
-from alphaspace.plot import save_scenes
+from alphaspace.plot import save_directions, save_scenes
 from alphaspace.tasks import sample_episode
 from alphaspace.world import get_profile
 
@@ -13,6 +13,7 @@ def test_scene_picture(tmp_path):
     path = save_scenes(episodes, tmp_path / "scenes.png", columns=2)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(tmp_path.glob(".*partial*"))
+    assert save_directions(tmp_path / "directions.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_demo_runs_end_to_end(tmp_path, capsys):

@@ -134,3 +134,47 @@ def save_scenes(episodes: Sequence[tuple[Scene, Task | None]], path: Path, colum
     for ax, (scene, task) in zip(axes.flat, episodes, strict=False):
         draw_scene(ax, scene, task, task.instruction if task else "")
     return save_figure(figure, path)
+
+
+def save_directions(path: Path | str) -> Path:
+    """The direction words of EB-Manipulation's spatial tasks on our table (the README's picture):
+    front = smaller x (toward the robot), rear = larger x, left = smaller y, right = larger y, left and
+    right as seen by a person facing the robot across the table (where EB's front camera stands)."""
+    scene = Scene(
+        (
+            SceneObject("red", "star", 30, 78, 12),
+            SceneObject("blue", "star", 30, 22, 12),
+            SceneObject("green", "container", 78, 50, 6),
+            SceneObject("yellow", "container", 14, 50, 6),
+        )
+    )
+    figure, ax = plt.subplots(figsize=(6.2, 6.6))
+    draw_scene(ax, scene, None, "EB-Manipulation's direction words on our table (seen from above)")
+    ax.set_ylim(-14, GRID_SIZE + 14)
+    ax.set_xlim(GRID_SIZE + 14, -14)
+    style = {"arrowstyle": "-|>", "color": "#b03030", "linewidth": 1.6}
+    for (start, end), label, where in (
+        (((50, 60), (50, 92)), "rear: larger x", (50, 95)),
+        (((50, 40), (50, 30)), "front: smaller x (toward the robot)", (80, -11)),
+        (((40, 50), (4, 50)), "left:\nsmaller y", (2, 50)),
+        (((60, 50), (96, 50)), "right:\nlarger y", (98, 50)),
+    ):
+        ax.annotate("", xy=end, xytext=start, arrowprops=style)
+        ha = "left" if where[0] <= 5 else "right" if where[0] >= 95 else "center"
+        ax.text(*where, label, color="#b03030", fontsize=8, ha=ha, va="center", fontweight="bold")
+    ax.text(
+        GRID_SIZE / 2,
+        GRID_SIZE + 10,
+        "viewer / EB's front camera, facing the robot: its left is the robot's right",
+        ha="center",
+        fontsize=7,
+        color="#444444",
+    )
+    ax.text(
+        GRID_SIZE / 2,
+        GRID_SIZE + 4,
+        '"the left star" = the blue star (y 22); "the rear container" = the green one (x 78)',
+        ha="center",
+        fontsize=7,
+    )
+    return save_figure(figure, path)
