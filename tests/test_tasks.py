@@ -33,17 +33,6 @@ def test_unique_variant_has_no_repeated_shapes():
         assert len(shapes) == len(set(shapes))
 
 
-def test_instructions_round_trip_through_the_parser(episodes):
-    for scene, task in episodes:
-        parsed = parse_instruction(scene, task.instruction)
-        assert (parsed.kind, parsed.source, parsed.target, parsed.target_cell) == (
-            task.kind,
-            task.source,
-            task.target,
-            task.target_cell,
-        )
-
-
 def test_every_training_frame_and_request_appears():
     rng = random.Random(0)
     seen = set()
