@@ -132,17 +132,20 @@ class ModelPolicy:
             self.decoder.reference = self._example_answers()
 
     def _example_answers(self) -> list[int]:
-        """Tokens of the oracle's answers to one fixed episode of each kind: the drafts for the format's
-        fixed phrases (they only speed decoding up; the output stays the model's greedy one)."""
+        """Tokens of the oracle's answers to fixed episodes of each kind, named directly and relatively:
+        the drafts for the format's fixed phrases (they only speed decoding up; the output stays the
+        model's greedy one)."""
         import random
 
-        from alphaspace.tasks import TASK_KINDS, sample_episode
+        from alphaspace.tasks import TASK_KINDS, sample_episode, sample_spatial_episode
         from alphaspace.world import get_profile
 
         rng = random.Random(0)
         ids: list[int] = []
-        for kind in TASK_KINDS:
-            scene, task = sample_episode(rng, kind, get_profile("default"))
+        profile = get_profile("default")
+        examples = [sample_episode(rng, kind, profile) for kind in TASK_KINDS]
+        examples += [sample_spatial_episode(rng, kind, profile) for kind in TASK_KINDS]  # resolutions too
+        for scene, task in examples:
             text = tokens.encode_answer(planner.plan(scene, task))
             ids += self.tokenizer(text, add_special_tokens=False)["input_ids"] + sorted(self.eos_ids)
         return ids
