@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from alphaspace import planner, tokens
-from alphaspace.decoding import AnswerGrammar, Qwen2Decoder, evaluate, pending_value
+from alphaspace.decoding import AnswerGrammar, Qwen2Decoder, evaluate, name_phrases, pending_value
 from alphaspace.errors import ParseError
 from alphaspace.policies import ModelPolicy, OraclePolicy, Policy
 from alphaspace.train.model import CheckpointError
@@ -70,7 +70,7 @@ def test_grammar_rejects_what_the_parser_would(grammar, tokenizer, bad):
 
 def _grounded(grammar, scene, task):
     lines = [tokens.compact_line(obj) for obj in scene.objects]
-    return grammar.grounded(lines, tokens.named_point_line(task.instruction))
+    return grammar.grounded(lines, tokens.named_point_line(task.instruction), task.instruction)
 
 
 def test_grounded_grammar_accepts_every_oracle_answer(grammar, tokenizer):
@@ -108,8 +108,9 @@ def _edits(scene, task):
     """Answers that break one grounding rule each, by the rule."""
     answer = tokens.encode_answer(planner.plan(scene, task))
     lines = _lines(answer)
-    at = {line.split(":")[0].split(" =")[0]: k for k, line in enumerate(lines)}
-    source_line = lines[at["Source"]].removeprefix("Source: ")
+    # "Source, the red cube: <line>" (or "Source: <line>" after a resolution) -> "Source"
+    at = {line.split(":")[0].split(" =")[0].split(",")[0]: k for k, line in enumerate(lines)}
+    source_line = lines[at["Source"]].split(": ", 1)[1]
     height = source_line.rsplit(" ", 1)[1]
     wrong_height = source_line.rsplit(" ", 1)[0] + f" {int(height) % 30 + 1}"
     safe = lines[at["Safe Z"]].rsplit(" = ", 1)
@@ -123,7 +124,9 @@ def _edits(scene, task):
     return {
         "a height copied from another line": answer.replace(source_line, wrong_height),
         "an object that is not in the scene": answer.replace(source_line, source_line.replace(f"<|{color}|>", absent)),
-        "the source as the target": "\n".join([*lines[:target], "Target: " + source_line, *lines[target + 1 :]]),
+        "the source as the target": "\n".join(
+            [*lines[:target], lines[target].split(": ")[0] + ": " + source_line, *lines[target + 1 :]]
+        ),
         "a sum with the wrong value": answer.replace(lines[at["Safe Z"]], f"{safe[0]} = {int(safe[1]) + 1}"),
         "a step Z the reasoning did not compute": answer.replace(step1, step1.replace(f", {z}, ", f", {free_z}, ", 1)),
         "a step cell no line cited": answer.replace(step1, step1.replace(step1.split('"')[1], "<|24-24|>", 1))
@@ -196,7 +199,7 @@ def test_fast_decoder_logits_match_transformers(checkpoint):
 
 @pytest.mark.parametrize(("constrained", "grounded"), [(True, True), (True, False), (False, False)])
 def test_fast_decoder_and_generate_agree(checkpoint, constrained, grounded):
-    options = {"constrained": constrained, "grounded": grounded, "max_new_tokens": 600}
+    options = {"constrained": constrained, "grounded": grounded, "max_new_tokens": 1000}
     fast = ModelPolicy(checkpoint, backend="fast", **options)
     slow = ModelPolicy(checkpoint, backend="generate", **options)
     batch = episodes(3, seed=5)  # prompts of different lengths: left padding in a batch
@@ -209,7 +212,7 @@ def test_speculation_keeps_the_greedy_output(checkpoint):
 
     assert _lookup([1, 2, 3, 9, 1, 2, 3], 2) == [9, 1]
     assert _lookup([5, 6, 7], 3) == []
-    policy = ModelPolicy(checkpoint, max_new_tokens=600)
+    policy = ModelPolicy(checkpoint, max_new_tokens=1000)
     batch = episodes(3, seed=13)
     policy.decoder.lookahead = 0
     plain = [policy.answer_batch([episode])[0] for episode in batch]
@@ -223,7 +226,7 @@ def test_speculation_keeps_the_greedy_output(checkpoint):
 
 def test_constrained_answers_always_parse_and_unconstrained_ones_are_raw(checkpoint):
     batch = episodes(4, seed=11)
-    policy = ModelPolicy(checkpoint, max_new_tokens=600)
+    policy = ModelPolicy(checkpoint, max_new_tokens=1000)
     plans = policy.plan_batch(batch)  # an untrained model, yet every answer parses
     assert all(len(plan.actions) == 7 for plan in plans)
     assert policy.plan(*batch[0]) == plans[0]
@@ -233,12 +236,15 @@ def test_constrained_answers_always_parse_and_unconstrained_ones_are_raw(checkpo
 
 
 def test_grounded_answers_of_an_untrained_model_quote_the_scene(checkpoint):
-    policy = ModelPolicy(checkpoint, max_new_tokens=600)
+    policy = ModelPolicy(checkpoint, max_new_tokens=1000)
     batch = episodes(6, seed=17)
     for (scene, task), answer in zip(batch, policy.answer_batch(batch), strict=True):
         lines: dict[str, str] = {}
         for line in _lines(answer):
-            lines.setdefault(line.split(": ")[0], line.split(": ", 1)[-1])
+            role = re.fullmatch(r"(Tallest|Source|Target)(?:, ([^:]*))?: ([<\[].*)", line)
+            if role is not None:
+                lines.setdefault(role[1], role[3])
+                assert role[2] is None or role[2] in name_phrases(task.instruction)  # a phrase it was given
         scene_lines = {tokens.compact_line(obj) for obj in scene.objects}
         point = tokens.named_point_line(task.instruction)
         source, target, tallest = lines["Source"], lines["Target"], lines["Tallest"]
@@ -282,7 +288,7 @@ def test_grounded_sums_are_forced_and_steps_take_only_the_computed_values(gramma
 
 
 def test_prefilled_think_tag_is_part_of_the_answer(checkpoint, tmp_path):
-    policy = ModelPolicy(checkpoint, max_new_tokens=600)
+    policy = ModelPolicy(checkpoint, max_new_tokens=1000)
     template = policy.tokenizer.chat_template.replace(
         "<|assistant|>{%- endif -%}", "<|assistant|>{{ '<think>\\n' }}{%- endif -%}"
     )
@@ -313,7 +319,7 @@ def _resolution_edits(scene, task):
     answer = tokens.encode_answer(planner.plan(scene, task))
     lines = _lines(answer)
     block = next(k for k, line in enumerate(lines) if " by " in line and line.endswith(":"))
-    role = lines[block].split(" by ")[0]
+    role = lines[block].split(",")[0]
     chosen_at = next(k for k in range(block, len(lines)) if lines[k].startswith(f"{role}: "))
     candidates = lines[block + 1 : chosen_at - 1]
     chosen = lines[chosen_at].removeprefix(f"{role}: ")

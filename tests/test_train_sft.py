@@ -67,7 +67,7 @@ def test_the_trained_checkpoint_plans_with_constrained_decoding(trained):
     from alphaspace.policies import ModelPolicy
     from train_helpers import episodes
 
-    policy = ModelPolicy(trained.run_dir, max_new_tokens=600)
+    policy = ModelPolicy(trained.run_dir, max_new_tokens=1000)
     plans = policy.plan_batch(episodes(2, seed=9))
     assert all(len(plan.actions) == 7 for plan in plans)
 
@@ -171,8 +171,8 @@ def test_plan_command_prints_the_reasoning_and_the_plan(trained, tmp_path, capsy
     assert code == 0
     assert "Reasoning:" in out and out.count("[") >= 7 and "  7. [" in out
     # Grounded (the default): the source line is one of the scene's; --ungrounded decodes too.
-    source = next(line for line in out.splitlines() if line.startswith("Source: "))
-    assert source.removeprefix("Source: ") in {tokens.compact_line(obj) for obj in scene.objects}
+    source = next(line for line in out.splitlines() if line.startswith("Source") and ": <" in line)
+    assert source.split(": ", 1)[1] in {tokens.compact_line(obj) for obj in scene.objects}
     arguments = ["plan", "--checkpoint", str(trained.run_dir), "--scene", str(tmp_path / "scene.json")]
     assert main([*arguments, "--instruction", task.instruction, "--ungrounded"]) == 0
     assert "  7. [" in capsys.readouterr().out

@@ -72,8 +72,9 @@ class Header:
     """The grounded reasoning's object lines, one whole line at a time (``header_options``):
 
     * ``Tallest: <line>``;
-    * for the source, then the target: either ``Role: <line>`` directly, or a resolution first:
-      ``Role by <measure>, <min|max>:``, two or more candidates ``<line> <measure> <value>`` (each
+    * for the source, then the target: the phrase of the instruction that names it copied
+      (``Role, the red cube``: one of ``names``), then either ``: <line>`` directly, or a resolution:
+      ``, by <measure>, <min|max>:``, two or more candidates ``<line> <measure> <value>`` (each
       value the line's own x, y, height, or ``|dx| + |dy|`` to the anchor line of ``distance to
       <line>``), then ``<min|max> <best>``, and ``Role: <line>`` of the candidate with the best value.
 
@@ -84,6 +85,7 @@ class Header:
     lines: tuple[tuple[str, ...], ...]
     point: tuple[str, ...] | None
     values: tuple[tuple[int, int, int], ...]
+    names: tuple[tuple[str, ...], ...] = ((),)  # ", the left cube" per phrase the role may copy
 
 
 @dataclass(frozen=True)
@@ -131,7 +133,37 @@ def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
 _LINE_VALUES = re.compile(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s*(\d+)$")
 
 
-def grounded_pieces(lines: Sequence[str], point: str | None = None, steps: int = STEP_COUNT) -> list[Any]:
+_PHRASE_START = re.compile(r"\b[Tt]he ")
+_PHRASE_END = re.compile(r"[A-Za-z']+\b")
+
+
+NAME_CHARACTERS = 60
+
+
+def name_phrases(instruction: str, longest: int = 8) -> list[str]:
+    """The phrases of ``instruction`` a reasoning may copy as an object's name: every run of up to
+    ``longest`` words and ``NAME_CHARACTERS`` characters that starts with "the" and holds no
+    punctuation ("the left cube", "the cube nearest to the red container"). Found in any wording, not
+    from our templates."""
+    phrases = []
+    for start in _PHRASE_START.finditer(instruction):
+        position = start.end()
+        for _ in range(longest):
+            word = _PHRASE_END.match(instruction, position)
+            if word is None:
+                break
+            if word.end() - start.start() > NAME_CHARACTERS:
+                break
+            phrases.append(instruction[start.start() : word.end()])
+            if instruction[word.end() : word.end() + 1] != " ":
+                break
+            position = word.end() + 1
+    return list(dict.fromkeys(phrases))
+
+
+def grounded_pieces(
+    lines: Sequence[str], point: str | None = None, steps: int = STEP_COUNT, instruction: str = ""
+) -> list[Any]:
     """The pieces of an answer grounded in one scene (see ``AnswerGrammar.grounded``)."""
     if not lines:
         raise ValueError("a grounded grammar needs the scene's lines")
@@ -142,7 +174,8 @@ def grounded_pieces(lines: Sequence[str], point: str | None = None, steps: int =
             raise ValueError(f"not a compact scene line: {line!r}")
         r, c, i, j, height = (int(v) for v in match.groups())
         values.append((4 * r + i, 4 * c + j, height))
-    header = Header(tuple(symbols(line) for line in lines), symbols(point) if point else None, tuple(values))
+    names = tuple(symbols(f", {phrase}") for phrase in name_phrases(instruction)) or ((),)
+    header = Header(tuple(symbols(line) for line in lines), symbols(point) if point else None, tuple(values), names)
     free = answer_pieces(steps, grounded=True)
     return [*free[:1], header, Reasoning(calculates=True), *free[2:]]  # the header ends with its "\n"
 
@@ -171,22 +204,20 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
         return (2, k, None) if stage == 1 else ("end", source, k)
 
     if block is None:
-        direct = [k for k in range(count) if k != source]
-        options = [(symbols(f"{role}: {line(k)}\n"), chosen(k)) for k in direct]
-        if stage == 2 and header.point is not None:
-            options.append((symbols(f"Target: {''.join(header.point)}\n"), ("end", source, -1)))
+        head = symbols(role)
+        direct = [(symbols(": ") + header.lines[k] + ("\n",), chosen(k)) for k in range(count) if k != source]
+        resolutions = []
         measures = [("x", -1), ("y", -1), ("height", -1)] + [("distance", k) for k in range(count)]
         for measure, anchor in measures:
             if sum(k not in (source, anchor) for k in range(count)) < 2:
                 continue  # fewer than two candidates: nothing to compare
             words = measure if anchor < 0 else f"distance to {line(anchor)}"
             for direction in ("min", "max"):
-                options.append(
-                    (
-                        symbols(f"{role} by {words}, {direction}:\n"),
-                        (stage, source, (measure, direction, anchor, (), False)),
-                    )
-                )
+                block = (measure, direction, anchor, (), False)
+                resolutions.append((symbols(f", by {words}, {direction}:\n"), (stage, source, block)))
+        options = [(head + name + rest, after) for name in header.names for rest, after in direct + resolutions]
+        if stage == 2 and header.point is not None:
+            options.append((symbols(f"Target: {''.join(header.point)}\n"), ("end", source, -1)))
         return tuple(options)
     measure, direction, anchor, candidates, done = block
     values = {k: _measure(header, measure, anchor, k) for k in candidates}
@@ -209,6 +240,13 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
     return tuple(options)
 
 
+@dataclass(frozen=True)
+class _Complete:
+    """A trie leaf: the header's context after the line that ends here."""
+
+    after: Any
+
+
 def shortest_lines(options: Sequence[tuple[tuple[str, ...], Any]], context: HeaderContext) -> list[Any]:
     """Of ``options``, those that end the header soonest: a role line rather than a resolution, and
     in a resolution the best value as soon as two candidates are listed."""
@@ -222,9 +260,8 @@ def shortest_lines(options: Sequence[tuple[tuple[str, ...], Any]], context: Head
 
 # The most symbols the header may still write once the budget is spent: the line under way, a second
 # candidate, the best value, the source's line, the target's line (the longest header line each).
-HEADER_OVERRUN = 5 * len(
-    symbols("Target by distance to <|triangular prism|><|maroon|><|24-24|><|local-3-3|> 30, max:\n")
-)
+_LONGEST_LINE = "<|triangular prism|><|maroon|><|24-24|><|local-3-3|> 30"
+HEADER_OVERRUN = 5 * len(symbols(f"Target, {'x' * NAME_CHARACTERS}, by distance to {_LONGEST_LINE}, max:\n"))
 
 
 def _measure(header: Header, measure: str, anchor: int, k: int) -> int:
@@ -396,7 +433,7 @@ class AnswerGrammar:
         self._values: dict[str, list[int]] = {}  # a calculating reasoning's masks, by the value's rest
         self._resolved: dict[tuple[Any, Memory], Any] = {}
         self._symbol_steps: dict[tuple[State, str], State | None] = {}
-        self._header_steps: dict[tuple[HeaderContext, tuple[str, ...]], dict[str, Any]] = {}
+        self._header_tries: dict[tuple[HeaderContext, bool], dict[str, Any]] = {}
         self.start = self._start()
 
     def _start(self) -> State:
@@ -407,12 +444,15 @@ class AnswerGrammar:
             raise ValueError(f"the generation prompt's prefill {self.prefill!r} does not start an answer")
         return start
 
-    def grounded(self, lines: Sequence[str], point: str | None = None) -> AnswerGrammar:
+    def grounded(self, lines: Sequence[str], point: str | None = None, instruction: str = "") -> AnswerGrammar:
         """This grammar narrowed to one scene; ``lines`` are its objects' compact lines
-        (``tokens.compact_line``), ``point`` the line of the point a task names (``tokens.point_line``).
+        (``tokens.compact_line``), ``point`` the line of the point a task names (``tokens.point_line``),
+        ``instruction`` the task's text (its "the ..." phrases are the names the reasoning may copy).
 
         * ``Tallest:``, ``Source:`` and ``Target:`` each quote one of the lines whole (the target may
-          also be the point), the target not the source's;
+          also be the point), the target not the source's, each role first copying a phrase of the
+          instruction; a relative reference's resolution lists candidates with their own values and
+          the role's line is the candidate with the best value (``Header``);
         * in the reasoning's sums (``Safe Z = 7 + 25 + 3 = 35``) the value is the sum of what the model
           wrote before it;
         * each step's cell is the source's or the target's, and its Z a value the reasoning computed.
@@ -422,10 +462,10 @@ class AnswerGrammar:
         """
         copy = object.__new__(AnswerGrammar)
         copy.__dict__.update(self.__dict__)
-        copy.pieces = grounded_pieces(lines, point, self.steps)
+        copy.pieces = grounded_pieces(lines, point, self.steps, instruction)
         copy._local = ({}, {}, {})
         copy._symbol_steps, copy._resolved = {}, {}  # keyed by states with this answer's memory
-        copy._header_steps = {}
+        copy._header_tries = {}
         copy._shared = self._grounded_shared
         copy.shared_from = next(i for i, piece in enumerate(copy.pieces) if isinstance(piece, Reasoning))
         copy.start = copy._start()
@@ -486,17 +526,21 @@ class AnswerGrammar:
         the line when the symbol completes it, else None. Once ``spent`` reaches the reasoning budget,
         only the lines that end the header soonest (``shortest_lines``)."""
         over = spent >= self.reasoning_budget
-        key = (context, prefix, over)
-        cached = self._header_steps.get(key)
-        if cached is None:
-            cached = {}
-            at = len(prefix)
+        trie = self._header_tries.get((context, over))
+        if trie is None:
+            # The context's lines as a trie: symbol -> subtree, or the context after a complete line.
+            trie = {}
             options = header_options(piece, context)
             for option, after in shortest_lines(options, context) if over else options:
-                if len(option) > at and option[:at] == prefix:
-                    cached[option[at]] = after if len(option) == at + 1 else cached.get(option[at])
-            self._header_steps[key] = cached
-        return cached
+                node = trie
+                for symbol in option[:-1]:
+                    node = node.setdefault(symbol, {})
+                node[option[-1]] = _Complete(after)
+            self._header_tries[(context, over)] = trie
+        node = trie
+        for symbol in prefix:
+            node = node[symbol]
+        return {symbol: child.after if isinstance(child, _Complete) else None for symbol, child in node.items()}
 
     def _header_end(self, index: int, piece: Header, ending: Any, memory: Memory) -> State:
         """The state after the header's target line: the source's and target's cells cited."""

@@ -29,6 +29,7 @@ is the tallest.
 from __future__ import annotations
 
 import random
+import re
 
 from alphaspace.tasks import Task
 from alphaspace.tasks.references import Reference
@@ -92,17 +93,13 @@ def plan(scene: Scene, task: Task) -> Plan:
     roll, pitch, yaw = DEFAULT_ORIENTATION
 
     lines = [f"Tallest: {compact_line(tallest)}"]
-    if task.source_ref is not None:
-        lines += resolution_lines(scene, "Source", task.source_ref)
-    lines.append(f"Source: {compact_line(source)}")
+    lines += role_lines(scene, task, "Source", task.source, task.source_ref)
     if task.kind == "move":
         # The compact prompt's own target line (tokens.target_line), copied like an object's.
         lines.append(f"Target: {point_line(dest_x, dest_y)}")
     else:
         assert task.target is not None
-        if task.target_ref is not None:
-            lines += resolution_lines(scene, "Target", task.target_ref, exclude=task.source)
-        lines.append(f"Target: {compact_line(scene.objects[task.target])}")
+        lines += role_lines(scene, task, "Target", task.target, task.target_ref, exclude=task.source)
     lines.append(f"Grasp Z = max({source.height} - {GRASP_DEPTH}, {min(1, source.height - 1)}) = {grasp_z}")
     lines.append(f"Safe Z = {grasp_z} + {tallest.height} + {CLEARANCE} = {safe_z}")
     where = {"stack": "top", "place": "floor", "move": "table"}
@@ -119,13 +116,41 @@ def plan(scene: Scene, task: Task) -> Plan:
     return Plan(actions, "\n".join(lines))
 
 
-def resolution_lines(scene: Scene, role: str, reference: Reference, exclude: int | None = None) -> list[str]:
+def named_as(scene: Scene, task: Task, index: int, reference: Reference | None) -> str:
+    """The phrase of the instruction that names object ``index`` ("the left cube", "the red one"),
+    as the reasoning copies it; "" when the instruction holds none of its names."""
+    obj = scene.objects[index]
+    names = [reference.words(scene)] if reference is not None else []
+    names += [f"the {obj.color} {obj.shape}", f"the {obj.shape}", f"the {obj.color} one"]
+    lowered = task.instruction.lower()
+    for name in names:
+        found = re.search(rf"\b{re.escape(name)}\b", lowered)
+        if found is not None:
+            return task.instruction[found.start() : found.end()]
+    return ""
+
+
+def role_lines(
+    scene: Scene, task: Task, role: str, index: int, reference: Reference | None, exclude: int | None = None
+) -> list[str]:
+    """The reasoning's lines for the source or the target: the instruction's name for it copied,
+    then its scene line (``Source, the red cube: <line>``) or, for a relative reference, the
+    resolution (``resolution_lines``) and then ``Source: <line>``."""
+    named = named_as(scene, task, index, reference)
+    head = f"{role}, {named}" if named else role
+    line = compact_line(scene.objects[index])
+    if reference is None:
+        return [f"{head}: {line}"]
+    return [*resolution_lines(scene, head, reference, exclude), f"{role}: {line}"]
+
+
+def resolution_lines(scene: Scene, head: str, reference: Reference, exclude: int | None = None) -> list[str]:
     """How the reasoning resolves a relative reference from the numbers: the measure and direction,
     each candidate's line (in the prompt's order) with its value, then the best value; the role's
     line that follows quotes the candidate that has it.
 
-    ``Source by y, min:`` / ``<|star|><|red|><|3-5|><|local-1-2|> 12 y 13`` / ... / ``min 13``; a
-    ``nearest`` reference measures ``distance to <anchor's line>`` (``|dx| + |dy|``).
+    ``Source, the left star, by y, min:`` / ``<|star|><|red|><|3-5|><|local-1-2|> 12 y 13`` / ... /
+    ``min 13``; a ``nearest`` reference measures ``distance to <anchor's line>`` (``|dx| + |dy|``).
     """
     measure = reference.measure
     if measure == "distance":
@@ -134,7 +159,7 @@ def resolution_lines(scene: Scene, role: str, reference: Reference, exclude: int
     else:
         measure_words = measure
     candidates = set(reference.candidates(scene, exclude))
-    lines = [f"{role} by {measure_words}, {reference.direction}:"]
+    lines = [f"{head}, by {measure_words}, {reference.direction}:"]
     values = []
     for index in compact_order(scene):
         if index in candidates:

@@ -66,7 +66,7 @@ class ModelPolicy:
         checkpoint: Path | str,
         constrained: bool = True,
         encoding: str | None = None,
-        max_new_tokens: int = 1024,
+        max_new_tokens: int = 1536,
         batch_size: int = 32,
         backend: str = "auto",
         threads: int | None = None,
@@ -174,7 +174,8 @@ class ModelPolicy:
         if not self.grounded:
             return self.grammar
         lines = [tokens.compact_line(obj) for obj in scene.objects]
-        return self.grammar.grounded(lines, tokens.named_point_line(instruction_of(task)))
+        instruction = instruction_of(task)
+        return self.grammar.grounded(lines, tokens.named_point_line(instruction), instruction)
 
     def answer_batch(self, episodes: Sequence[Request]) -> list[str]:
         """The raw answer texts (prefill included), in batches of ``batch_size``."""
