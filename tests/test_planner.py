@@ -99,3 +99,23 @@ def test_published_rules_reproduce_their_known_defect():
         }
     # grasping at the table and carrying the cube below the 25-tall star's top
     assert {"grasp-height", "transport-height", "transport-below-release"} <= found
+
+
+def test_the_reasoning_copies_a_phrase_the_grounded_grammar_offers():
+    import random
+
+    from alphaspace.decoding import name_phrases
+    from alphaspace.planner import named_as
+    from alphaspace.tasks import sample_episode, sample_spatial_episode
+    from alphaspace.world import get_profile
+
+    rng = random.Random(2)
+    profile = get_profile("default")
+    for index in range(900):
+        kind = ("place", "stack", "move")[index % 3]
+        sample = sample_spatial_episode if index % 3 == 0 else sample_episode
+        scene, task = sample(rng, kind, profile) if index % 3 == 0 else sample(rng, kind, profile, references=0.5)
+        offered = name_phrases(task.instruction)
+        assert named_as(scene, task, task.source, task.source_ref) in offered, task.instruction
+        if task.target is not None:
+            assert named_as(scene, task, task.target, task.target_ref) in offered, task.instruction

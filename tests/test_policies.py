@@ -359,3 +359,11 @@ def test_grounded_grammar_makes_a_relative_choice_follow_from_the_quoted_values(
             written += tokenizer.decode([token_id])
         checked += 1
     assert checked >= 8
+
+
+def test_name_phrases_are_the_instructions_own():
+    text = "Could you put the triangular prism nearest to the magenta triangular prism on the left cube, please?"
+    phrases = name_phrases(text)
+    assert "the triangular prism nearest to the magenta triangular prism" in phrases
+    assert "the left cube" in phrases and "the left cube, please" not in phrases
+    assert all(text.count(p) for p in phrases) and name_phrases("Grab it") == []

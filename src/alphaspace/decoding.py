@@ -137,10 +137,10 @@ _PHRASE_START = re.compile(r"\b[Tt]he ")
 _PHRASE_END = re.compile(r"[A-Za-z']+\b")
 
 
-NAME_CHARACTERS = 60
+NAME_CHARACTERS = 64
 
 
-def name_phrases(instruction: str, longest: int = 8) -> list[str]:
+def name_phrases(instruction: str, longest: int = 10) -> list[str]:
     """The phrases of ``instruction`` a reasoning may copy as an object's name: every run of up to
     ``longest`` words and ``NAME_CHARACTERS`` characters that starts with "the" and holds no
     punctuation ("the left cube", "the cube nearest to the red container"). Found in any wording, not
