@@ -8,7 +8,8 @@ figures reported beside). A seed whose results are already in the run folder is 
     python bench/bench_demo_seeds.py --seeds 0 1 2                     # ~30 min a seed on 2 cores
     python bench/bench_demo_seeds.py --seeds 0 --samples 600 --steps 20 --episodes 4   # a smoke run
 
-Writes ``OUT/seed-S/results.json`` per seed and ``OUT/summary.json`` / ``OUT/summary.md``.
+Writes ``OUT/seed-S/results.json`` per seed and ``OUT/summary.json`` / ``OUT/summary.md`` /
+``OUT/success.png`` (the minimum over the seeds beside the published EB-Manipulation numbers).
 """
 
 from __future__ import annotations
@@ -109,7 +110,12 @@ def main() -> None:
     table, text = summarise(records)
     (args.out / "summary.json").write_text(json.dumps({"records": records, "table": table}, indent=1))
     (args.out / "summary.md").write_text(text + "\n")
+    from alphaspace.bench.plots import success_chart
+
+    bars = [(f"tiny, min of {len(records)}\n{name}", row["grounded"]["min"]) for name, row in table.items()]
+    chart = success_chart(bars, args.out / "success.png", "The demo's model over seeds (minimum, grounded, physics)")
     print(text)
+    print(f"wrote {args.out / 'summary.md'}, {chart}")
 
 
 if __name__ == "__main__":
