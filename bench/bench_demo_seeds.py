@@ -5,7 +5,7 @@ budget, the same model), then evaluates the model on every suite in physics with
 and again with the grammar only (``--plain-judge``, kinematic by default: the cheaper judge, for the
 figures reported beside). A seed whose results are already in the run folder is not run again.
 
-    python bench/bench_demo_seeds.py --seeds 0 1 2                     # ~30 min a seed on 2 cores
+    python bench/bench_demo_seeds.py --seeds 0 1 2      # ~1 hour a seed on 2 cores (16 min training)
     python bench/bench_demo_seeds.py --seeds 0 --samples 600 --steps 20 --episodes 4   # a smoke run
 
 Writes ``OUT/seed-S/results.json`` per seed and ``OUT/summary.json`` / ``OUT/summary.md`` /
