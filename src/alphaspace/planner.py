@@ -32,6 +32,7 @@ import random
 import re
 
 from alphaspace.tasks import Task
+from alphaspace.tasks.language import direct_names
 from alphaspace.tasks.references import Reference
 from alphaspace.tokens import compact_line, compact_order, point_line
 from alphaspace.world import (
@@ -119,9 +120,8 @@ def plan(scene: Scene, task: Task) -> Plan:
 def named_as(scene: Scene, task: Task, index: int, reference: Reference | None) -> str:
     """The phrase of the instruction that names object ``index`` ("the left cube", "the red one"),
     as the reasoning copies it; "" when the instruction holds none of its names."""
-    obj = scene.objects[index]
     names = [reference.words(scene)] if reference is not None else []
-    names += [f"the {obj.color} {obj.shape}", f"the {obj.shape}", f"the {obj.color} one"]
+    names += direct_names(scene, index)
     lowered = task.instruction.lower()
     for name in names:
         found = re.search(rf"\b{re.escape(name)}\b", lowered)

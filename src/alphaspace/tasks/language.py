@@ -119,7 +119,6 @@ HELD_OUT = frozenset(
         "spelled",
     }
 )
-TRAINING, HELD_OUT_ONLY = "training", "held-out"
 
 
 def is_held_out(family: str) -> bool:
@@ -138,15 +137,25 @@ class Phrasing:
     family: str
 
 
-def name_words(scene: Scene, index: int, rng: random.Random) -> str:
-    """A direct name: colour + shape, or the shape alone or colour alone where that is unique."""
+def direct_names(scene: Scene, index: int) -> list[str]:
+    """Every direct name of an object: colour + shape, and the shape alone or the colour alone
+    ("the red one") where that is unique in the scene."""
     obj = scene.objects[index]
-    options = [f"the {obj.name}"]
+    names = [f"the {obj.name}"]
     if sum(o.shape == obj.shape for o in scene.objects) == 1:
-        options += [f"the {obj.shape}"] * 2
+        names.append(f"the {obj.shape}")
     if sum(o.color == obj.color for o in scene.objects) == 1:
-        options.append(f"the {obj.color} one")
-    return rng.choice(options)
+        names.append(f"the {obj.color} one")
+    return names
+
+
+def name_words(scene: Scene, index: int, rng: random.Random) -> str:
+    """A direct name, the shape alone twice as likely as each other form where it is unique."""
+    names = direct_names(scene, index)
+    shape_alone = f"the {scene.objects[index].shape}"
+    if shape_alone in names:
+        names.insert(names.index(shape_alone), shape_alone)
+    return rng.choice(names)
 
 
 def format_point(x: int, y: int, style: str) -> str:
