@@ -3,7 +3,9 @@
 For each seed this runs what ``alphaspace demo --seed S`` runs (the same dataset, the same step
 budget, the same model), then evaluates the model on every suite in physics with grounded decoding,
 and again with the grammar only (``--plain-judge``, kinematic by default: the cheaper judge, for the
-figures reported beside). A seed whose results are already in the run folder is not run again.
+figures reported beside). A seed whose model is already in the run folder is not trained again,
+and a suite already in its results is not evaluated again: a stopped run resumes, and a run with
+more ``--suites`` adds them (start from an empty ``--out`` after changing the data or the training).
 
     python bench/bench_demo_seeds.py --seeds 0 1 2      # ~1 hour a seed on 2 cores (16 min training)
     python bench/bench_demo_seeds.py --seeds 0 --samples 600 --steps 20 --episodes 4   # a smoke run
@@ -21,51 +23,63 @@ import time
 from pathlib import Path
 from typing import Any
 
+JUDGES = ("physics", "kinematic")
 SUITES = ("eb-spatial-24", "standard-900", "spatial-600", "paraphrase-900", "hard", "unique")
 
 
+def _save(record: dict[str, Any], saved: Path) -> None:
+    temporary = saved.with_name(".results.json.partial")
+    temporary.write_text(json.dumps(record, indent=1))
+    temporary.replace(saved)
+
+
 def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
+    """Train seed ``seed``'s model (unless its folder holds it already) and evaluate it on each suite
+    not yet in its results; the results are saved after every suite, so a stopped run resumes."""
     from alphaspace.bench.runner import evaluate
     from alphaspace.demo import DemoSettings, generate_dataset, limited_suite, train_model
     from alphaspace.policies import ModelPolicy
 
     folder = out / f"seed-{seed}"
     saved = folder / "results.json"
-    if saved.is_file():
-        print(f"seed {seed}: results already in {saved}")
-        return json.loads(saved.read_text())
-    settings = DemoSettings(samples=args.samples, seed=seed, workers=args.workers)
-    started = time.perf_counter()
-    generate_dataset(folder / "dataset", settings)
-    overrides = [] if args.steps is None else [f"max_steps={args.steps}"]
-    result = train_model(folder / "dataset", folder / "model", settings, overrides)
-    trained = time.perf_counter() - started
-    record: dict[str, Any] = {
-        "seed": seed,
-        "steps": result.steps,
-        "eval_loss": result.eval_loss,
-        "train_minutes": result.seconds / 60,
-        "suites": {},
-    }
-    for grounded, judge, label in ((True, "physics", "grounded"), (False, args.plain_judge, "grammar only")):
-        policy = ModelPolicy(result.run_dir, grounded=grounded)
-        for name in args.suites:
+    record: dict[str, Any] = json.loads(saved.read_text()) if saved.is_file() else {}
+    model = folder / "model"
+    if "steps" not in record or not (model / "config.json").is_file():
+        settings = DemoSettings(samples=args.samples, seed=seed, workers=args.workers)
+        started = time.perf_counter()
+        generate_dataset(folder / "dataset", settings)
+        overrides = [] if args.steps is None else [f"max_steps={args.steps}"]
+        result = train_model(folder / "dataset", model, settings, overrides)
+        record = {
+            "seed": seed,
+            "steps": result.steps,
+            "eval_loss": result.eval_loss,
+            "train_minutes": result.seconds / 60,
+            "train_and_data_minutes": (time.perf_counter() - started) / 60,
+            "suites": {},
+        }
+        folder.mkdir(parents=True, exist_ok=True)
+        _save(record, saved)
+    else:
+        print(f"seed {seed}: trained model in {model}", flush=True)
+    for grounded, judge, label in ((True, args.judge, "grounded"), (False, args.plain_judge, "grammar only")):
+        missing = [n for n in args.suites if record["suites"].get(n, {}).get(label, {}).get("judge") != judge]
+        if not missing:
+            continue
+        policy = ModelPolicy(model, grounded=grounded)
+        for name in missing:
+            started = time.perf_counter()
             evaluated = evaluate(limited_suite(name, args.episodes), policy, judge, workers=args.workers)
             summary = evaluated.summary()
-            entry = record["suites"].setdefault(name, {})
-            entry[label] = {
+            record["suites"].setdefault(name, {})[label] = {
                 "judge": judge,
                 "successes": summary["successes"],
                 "episodes": summary["episodes"],
                 "by_kind": {k: v["successes"] for k, v in summary["by_kind"].items()},
+                "minutes": (time.perf_counter() - started) / 60,
             }
+            _save(record, saved)
             print(f"seed {seed} {name} {label}: {summary['successes']}/{summary['episodes']}", flush=True)
-    record["minutes"] = (time.perf_counter() - started) / 60
-    record["train_and_data_minutes"] = trained / 60
-    folder.mkdir(parents=True, exist_ok=True)
-    temporary = folder / ".results.json.partial"
-    temporary.write_text(json.dumps(record, indent=1))
-    temporary.replace(saved)
     return record
 
 
@@ -75,22 +89,29 @@ def summarise(records: list[dict[str, Any]]) -> tuple[dict[str, Any], str]:
     lines = [
         f"Seeds {', '.join(str(r['seed']) for r in records)}; steps {', '.join(str(r['steps']) for r in records)}.",
         "",
-        "| suite | episodes | grounded min | median | max | grammar only min | median | max |",
-        "|---|---|---|---|---|---|---|---|",
+        "| suite | episodes | judged by | grounded min | median | max | grammar only min | median | max |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for name in records[0]["suites"]:
-        row = {}
+    shared = [n for n in records[0]["suites"] if all(len(r["suites"].get(n, {})) == 2 for r in records)]
+    for name in shared:
+        row: dict[str, Any] = {}
         cells = []
         episodes = records[0]["suites"][name]["grounded"]["episodes"]
+        judges = []
         for label in ("grounded", "grammar only"):
             rates = [100 * r["suites"][name][label]["successes"] / max(1, episodes) for r in records]
-            row[label] = {"min": min(rates), "median": statistics.median(rates), "max": max(rates), "all": rates}
+            judge = "/".join(sorted({r["suites"][name][label]["judge"] for r in records}))
+            row[label] = {
+                "min": min(rates),
+                "median": statistics.median(rates),
+                "max": max(rates),
+                "all": rates,
+                "judge": judge,
+            }
+            judges.append(judge)
             cells += [f"{min(rates):.1f}%", f"{statistics.median(rates):.1f}%", f"{max(rates):.1f}%"]
         table[name] = row
-        lines.append(f"| {name} | {episodes} | " + " | ".join(cells) + " |")
-    judges = {r["suites"][n]["grammar only"]["judge"] for r in records for n in r["suites"]}
-    lines.append("")
-    lines.append(f"Grounded decoding judged in physics; grammar only judged by: {', '.join(sorted(judges))}.")
+        lines.append(f"| {name} | {episodes} | {' / '.join(judges)} | " + " | ".join(cells) + " |")
     return table, "\n".join(lines)
 
 
@@ -102,7 +123,10 @@ def main() -> None:
     parser.add_argument("--steps", type=int, help="override the config's step budget (smoke runs)")
     parser.add_argument("--episodes", type=int, default=0, help="only the first N episodes of each suite")
     parser.add_argument("--suites", nargs="+", default=list(SUITES))
-    parser.add_argument("--plain-judge", choices=("physics", "kinematic"), default="kinematic")
+    parser.add_argument(
+        "--judge", choices=("physics", "kinematic"), default="physics", help="grounded decoding's judge"
+    )
+    parser.add_argument("--plain-judge", choices=JUDGES, default="kinematic", help="the grammar only's judge")
     parser.add_argument("--workers", type=int, default=None)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -112,8 +136,12 @@ def main() -> None:
     (args.out / "summary.md").write_text(text + "\n")
     from alphaspace.bench.plots import success_chart
 
-    bars = [(f"tiny, min of {len(records)}\n{name}", row["grounded"]["min"]) for name, row in table.items()]
-    chart = success_chart(bars, args.out / "success.png", "The demo's model over seeds (minimum, grounded, physics)")
+    bars = [
+        (f"tiny, min of {len(records)}\n{name} ({row['grounded']['judge']})", row["grounded"]["min"])
+        for name, row in table.items()
+    ]
+    title = "The demo's model over seeds (minimum, grounded)"
+    chart = success_chart(bars, args.out / "success.png", title)
     print(text)
     print(f"wrote {args.out / 'summary.md'}, {chart}")
 

@@ -81,3 +81,19 @@ def test_mentioned_objects():
     assert mentioned_objects(scene, "Throw the blue cube away") == {1}
     assert mentioned_objects(scene, "Grab any cube, then the red one") == {0, 1, 2}
     assert mentioned_objects(scene, "Do a little dance") is None
+
+
+def test_describe_reads_what_a_phrase_says_in_any_wording():
+    from alphaspace.tasks.language import Description, describe
+
+    assert describe("the red cube") == Description("red", "cube")
+    assert describe("The purple one") == Description("purple")
+    assert describe("the left object") == Description(graspable=True, relation="left")
+    assert describe("the rear container").relation == "rear"
+    assert describe("the back box") == Description(shape="container", relation="rear")  # a user's words
+    nearest = describe("the star closest to the blue triangular prism")
+    assert nearest.shape == "star" and nearest.relation == "nearest"
+    assert nearest.anchor == Description("blue", "triangular prism")
+    assert not describe("the gizmo over there").says_something and describe("the thing").graspable
+    assert describe("the left object").fits("cube", "red") and not describe("the left object").fits("container", "red")
+    assert describe("the red one").fits("container", "red") and not describe("the red one").fits("cube", "blue")

@@ -104,9 +104,9 @@ def test_published_rules_reproduce_their_known_defect():
 def test_the_reasoning_copies_a_phrase_the_grounded_grammar_offers():
     import random
 
-    from alphaspace.decoding import name_phrases
     from alphaspace.planner import named_as
     from alphaspace.tasks import sample_episode, sample_spatial_episode
+    from alphaspace.tasks.language import name_phrases
     from alphaspace.world import get_profile
 
     rng = random.Random(2)

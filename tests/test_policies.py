@@ -6,9 +6,10 @@ import pytest
 import torch
 
 from alphaspace import planner, tokens
-from alphaspace.decoding import AnswerGrammar, Qwen2Decoder, evaluate, name_phrases, pending_value
+from alphaspace.decoding import AnswerGrammar, Qwen2Decoder, evaluate, pending_value
 from alphaspace.errors import ParseError
 from alphaspace.policies import ModelPolicy, OraclePolicy, Policy
+from alphaspace.tasks.language import describe, name_phrases
 from alphaspace.train.model import CheckpointError
 from alphaspace.train.tokenizer import build_offline_tokenizer
 from alphaspace.world import COLORS
@@ -121,7 +122,7 @@ def _edits(scene, task):
     color = scene.objects[task.source].color
     absent = "<|" + next(c for c in COLORS if all(o.color != c for o in scene.objects)) + "|>"
     target = at["Target"]
-    return {
+    edits = {
         "a height copied from another line": answer.replace(source_line, wrong_height),
         "an object that is not in the scene": answer.replace(source_line, source_line.replace(f"<|{color}|>", absent)),
         "the source as the target": "\n".join(
@@ -133,14 +134,53 @@ def _edits(scene, task):
         if "<|24-24|>" not in answer
         else answer.replace(step1, step1.replace(step1.split('"')[1], "<|0-0|>", 1)),
     }
+    # The copied phrase ("Source, the red cube: ") followed by a line it does not describe.
+    head = lines[at["Source"]].partition(": ")[0]
+    if ", " in head:
+        said = describe(head.split(", ", 1)[1])
+        other = next((o for o in scene.objects if not said.fits(o.shape, o.color)), None)
+        if other is not None:
+            edits["a line the copied phrase does not describe"] = answer.replace(
+                lines[at["Source"]], f"{head}: {tokens.compact_line(other)}"
+            )
+    # A grasp height from another height, its sum right.
+    source_height = int(height)
+    other_height = source_height % 30 + 1
+    low = min(1, other_height - 1)
+    edits["a grasp height from another object's"] = answer.replace(
+        lines[at["Grasp Z"]], f"Grasp Z = max({other_height} - 5, {low}) = {max(other_height - 5, low)}"
+    )
+    shorter = [o for o in scene.objects if o.height < max(p.height for p in scene.objects)]
+    if shorter:
+        edits["a tallest that is not the tallest"] = answer.replace(
+            lines[at["Tallest"]], f"Tallest: {tokens.compact_line(shorter[0])}"
+        )
+    return edits
 
 
 def test_grounded_grammar_rejects_answers_that_contradict_the_scene_or_themselves(grammar, tokenizer):
+    rules = set()
     for scene, task in episodes(9, seed=21):
         grounded = _grounded(grammar, scene, task)
         for rule, bad in _edits(scene, task).items():
+            rules.add(rule)
             assert _walk(grounded, tokenizer, bad) is None, rule
             assert _walk(grammar, tokenizer, bad) is not None, rule  # the plain grammar takes it
+    assert {"a line the copied phrase does not describe", "a tallest that is not the tallest"} <= rules
+
+
+def test_a_phrase_that_names_nothing_in_the_scene_leaves_the_choice_free(grammar, tokenizer):
+    scene, task = next((s, t) for s, t in episodes(12, seed=21) if t.kind == "place")
+    answer = tokens.encode_answer(planner.plan(scene, task))
+    source = next(line for line in _lines(answer) if line.startswith("Source"))
+    phrase = source.split(":")[0].split(", ")[1]  # "Source, the red cube" or "Source, the left cube, by y, min"
+    unknown = task.instruction.replace(phrase, "the gizmo", 1)
+    assert unknown != task.instruction
+    grounded = grammar.grounded([tokens.compact_line(o) for o in scene.objects], None, unknown)
+    head = answer[: answer.index(source)] + "Source, the gizmo: "
+    for obj in scene.objects:  # any graspable object may be the source, never a container
+        reached = _walk(grounded, tokenizer, head + tokens.compact_line(obj) + "\n")
+        assert (reached is None) == obj.is_container, obj.name
 
 
 def test_evaluate_and_pending_value():
@@ -164,16 +204,22 @@ def test_reasoning_budget_forces_the_closing_tag(tokenizer):
     assert grammar.allowed(state) == [tokenizer.convert_tokens_to_ids("</think>")]
 
 
-def test_grounded_reasoning_budget_may_cut_a_sum_short(tokenizer):
+def test_grounded_header_completes_past_the_budget_then_the_reasoning_closes(tokenizer):
     scene, task = episodes(1, seed=2)[0]
     answer = tokens.encode_answer(planner.plan(scene, task))
-    safe_line = next(line for line in _lines(answer) if line.startswith("Safe Z"))
+    lines = _lines(answer)
+    safe_line = next(line for line in lines if line.startswith("Safe Z"))
     head = answer[: answer.index(safe_line)] + safe_line.rsplit(" = ", 1)[0] + " = "  # a value is due
-    spent = _state_after(_grounded(AnswerGrammar(tokenizer), scene, task), tokenizer, head)[1][0]
+    spent = _state_after(_grounded(AnswerGrammar(tokenizer), scene, task), tokenizer, head)[1][2]
     grounded = _grounded(AnswerGrammar(tokenizer, reasoning_budget=spent), scene, task)
     state = _state_after(grounded, tokenizer, head)
     close = tokenizer.convert_tokens_to_ids("</think>")
-    assert grounded.allowed(state) == [close]
+    value = safe_line.rsplit(" = ", 1)[1]
+    assert close not in grounded.allowed(state)  # the header's heights are written whole
+    assert all(value.startswith(text) for text in _texts(grounded, tokenizer, state))
+    release = next(line for line in lines if line.startswith("Release Z"))
+    state = _state_after(grounded, tokenizer, answer[: answer.index(release) + len(release) + 1])
+    assert grounded.allowed(state) == [close]  # then the budget is spent
     state = grounded.advance(state, close)
     assert not grounded.is_final(state) and grounded.allowed(state)
 
@@ -327,21 +373,30 @@ def _resolution_edits(scene, task):
     first = candidates[0].rsplit(" ", 1)
     best = lines[chosen_at - 1].split(" ")
     flipped = "max" if best[0] == "min" else "min"
-    return {
+    measure = lines[block].split(", by ")[1].split(",")[0]
+    edits = {
+        "a measure the phrase does not say": answer.replace(
+            lines[block], lines[block].replace(f", by {measure},", ", by height," if measure != "height" else ", by x,")
+        ),
         "another candidate chosen": "\n".join([*lines[:chosen_at], f"{role}: {other}", *lines[chosen_at + 1 :]]),
         "a candidate's value not its own": answer.replace(candidates[0], f"{first[0]} {int(first[1]) + 1}", 1),
         "a best value that is not the best": answer.replace(lines[chosen_at - 1], f"{best[0]} {int(best[1]) + 1}", 1),
         "the other direction's value": answer.replace(lines[chosen_at - 1], f"{flipped} {best[1]}", 1),
     }
+    if len(candidates) >= 3:  # every candidate the phrase names is compared
+        left_out = next(c for c in candidates if c.rsplit(" ", 2)[0] != chosen)
+        edits["a candidate left out"] = "\n".join(line for line in lines if line != left_out)
+    return edits
 
 
 def test_grounded_grammar_makes_a_relative_choice_follow_from_the_quoted_values(grammar, tokenizer):
-    checked = 0
+    checked, rules = 0, set()
     for scene, task in _relative(16, seed=8):
         grounded = _grounded(grammar, scene, task)
         answer = tokens.encode_answer(planner.plan(scene, task))
         assert grounded.is_final(_walk(grounded, tokenizer, answer))
         for rule, bad in _resolution_edits(scene, task).items():
+            rules.add(rule)
             assert _walk(grounded, tokenizer, bad) is None, rule
             assert _walk(grammar, tokenizer, bad) is not None, rule  # the plain grammar takes it
         # Once "min 13" (or "max ...") is written, only the best candidate's line may follow.
@@ -358,7 +413,7 @@ def test_grounded_grammar_makes_a_relative_choice_follow_from_the_quoted_values(
             state = grounded.advance(state, token_id)
             written += tokenizer.decode([token_id])
         checked += 1
-    assert checked >= 8
+    assert checked >= 8 and "a candidate left out" in rules and "a measure the phrase does not say" in rules
 
 
 def test_name_phrases_are_the_instructions_own():
@@ -366,4 +421,6 @@ def test_name_phrases_are_the_instructions_own():
     phrases = name_phrases(text)
     assert "the triangular prism nearest to the magenta triangular prism" in phrases
     assert "the left cube" in phrases and "the left cube, please" not in phrases
+    assert "the magenta triangular prism" not in phrases  # the anchor, inside the first phrase
+    assert "the triangular prism" not in phrases  # whole phrases only: a copy cannot stop half-way
     assert all(text.count(p) for p in phrases) and name_phrases("Grab it") == []

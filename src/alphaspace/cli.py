@@ -40,6 +40,12 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--relative-fraction", type=float, default=0.25, help="chance an ordinary scene's objects are named relatively"
     )
+    parser.add_argument(
+        "--sequence-fraction",
+        type=float,
+        default=0.25,
+        help="share of stack samples worded 'Stack A and B in sequence' (EB-Manipulation's; the base first)",
+    )
     parser.add_argument("--encoding", choices=("desk", "compact"), default="desk")
     parser.add_argument("--profile", choices=("paper", "default", "hard"), default="default")
     parser.add_argument("--seed", type=int, default=0)
@@ -57,6 +63,7 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
             unique_fraction=args.unique_fraction,
             spatial_fraction=args.spatial_fraction,
             relative_fraction=args.relative_fraction,
+            sequence_fraction=args.sequence_fraction,
             encoding=args.encoding,
             profile=args.profile,
             seed=args.seed,

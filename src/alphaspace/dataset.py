@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from alphaspace import planner, tokens
 from alphaspace.errors import AlphaSpaceError, DatasetError
-from alphaspace.tasks import TASK_KINDS, Task, sample_episode, sample_spatial_episode
+from alphaspace.tasks import TASK_KINDS, Task, phrase, sample_episode, sample_spatial_episode
 from alphaspace.world import CONTAINER, Scene, get_profile
 
 PAPER_MIX = {"place": 100_000, "stack": 120_000, "move": 40_000}
@@ -73,6 +73,10 @@ class GenerateConfig:
     # EB-Manipulation's spatial episodes (two of a kind, random colours), and in ordinary scenes.
     spatial_fraction: float = 0.2
     relative_fraction: float = 0.25
+    # Share of stack samples worded as EB-Manipulation words them, "Stack A and B in sequence": the
+    # one frame that names the base first (and its stack tasks' only wording), so it is drawn more
+    # often than the other frames' 1 in 8.
+    sequence_fraction: float = 0.25
     encoding: str = "desk"
     profile: str = "default"
     seed: int = 0
@@ -89,7 +93,7 @@ class GenerateConfig:
             raise DatasetError(
                 f"--mix needs non-negative weights for {', '.join(TASK_KINDS)} with a positive total, got {self.mix}"
             )
-        for name in ("unique_fraction", "spatial_fraction", "relative_fraction"):
+        for name in ("unique_fraction", "spatial_fraction", "relative_fraction", "sequence_fraction"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise DatasetError(f"--{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
         if self.encoding not in tokens.ENCODINGS:
@@ -165,6 +169,8 @@ def make_sample(config: GenerateConfig, index: int, kind: str) -> dict[str, Any]
         scene, task = sample_spatial_episode(rng, kind, profile)
     else:
         scene, task = sample_episode(rng, kind, profile, unique, references=config.relative_fraction)
+    if kind == "stack" and rng.random() < config.sequence_fraction:
+        task = task.with_instruction(phrase(scene, task, rng, frame="in-sequence"))
     plan = planner.plan(scene, task)
     if config.heights == "published":
         plan = planner.Plan(planner.published_plan(scene, task, rng).actions, plan.reasoning)

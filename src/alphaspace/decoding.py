@@ -7,12 +7,14 @@ with Z in 0-100, rotations in 0-120 and the gripper 0 or 1. It works on *symbols
 (an added token of the tokenizer) is one symbol, any other token is its characters, so it fits any
 tokenizer that holds the semantic vocabulary. Masks are computed lazily per grammar state and cached.
 
-``AnswerGrammar.grounded(lines, point)`` narrows the grammar to one scene: the reasoning's first three
-lines (``Tallest:``, ``Source:``, ``Target:``) must each quote one of the scene's lines exactly as the
-compact prompt writes it (``<|shape|><|color|><|r-c|><|local-i-j|> height``), the target an object
-other than the source or the named point's line; the sums must add up and the steps use the cells
-and heights the reasoning named. The model still picks which object each line names; it can no longer
-cite an object that is not there or an object's line with another object's height.
+``AnswerGrammar.grounded(lines, point, instruction)`` narrows the grammar to one scene and one
+instruction: the reasoning's object lines (``Tallest:``, ``Source, <phrase>:``, ``Target, <phrase>:``)
+must each quote one of the scene's lines exactly as the compact prompt writes it
+(``<|shape|><|color|><|r-c|><|local-i-j|> height``), each phrase is one of the instruction's noun
+phrases and what it says must hold of the line (``Header``), a relative phrase's choice must follow
+from the quoted values, the height lines follow from the lines chosen, and the steps use the cells
+and heights the reasoning named. The model still picks which phrase names the source and which the
+target, and which cell and value each step takes.
 """
 
 from __future__ import annotations
@@ -21,10 +23,13 @@ import functools
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
+from alphaspace.planner import height_lines, rest_on
+from alphaspace.tasks.language import PHRASE_CHARACTERS, Description, describe, name_phrases
+from alphaspace.tasks.references import RELATIONS
 from alphaspace.tokens import COARSE_TOKENS, LOCAL_TOKENS, SEMANTIC_TOKENS, STEP_COUNT
-from alphaspace.world import MAX_ROTATION, MAX_Z
+from alphaspace.world import CONTAINER, MAX_ROTATION, MAX_Z
 
 THINK_OPEN, THINK_CLOSE = "<think>", "</think>"
 _SEMANTIC = set(SEMANTIC_TOKENS)
@@ -68,24 +73,44 @@ class Quote:
 
 
 @dataclass(frozen=True)
+class Name:
+    """A phrase of the instruction a role may copy, read against the scene's lines (``describe``).
+
+    ``fits``: the lines it may name, for a relative phrase its candidates (None: it says no colour,
+    shape or "object" this reader knows: any line); ``relation``: the (measure, direction) a relative
+    phrase is resolved by (None: named directly); ``anchors``: the lines a "nearest to" phrase's
+    anchor may be (None: any)."""
+
+    symbols: tuple[str, ...]
+    fits: frozenset[int] | None = None
+    relation: tuple[str, str] | None = None
+    anchors: frozenset[int] | None = None
+
+
+@dataclass(frozen=True)
 class Header:
     """The grounded reasoning's object lines, one whole line at a time (``header_options``):
 
     * ``Tallest: <line>``;
     * for the source, then the target: the phrase of the instruction that names it copied
       (``Role, the red cube``: one of ``names``), then either ``: <line>`` directly, or a resolution:
-      ``, by <measure>, <min|max>:``, two or more candidates ``<line> <measure> <value>`` (each
-      value the line's own x, y, height, or ``|dx| + |dy|`` to the anchor line of ``distance to
-      <line>``), then ``<min|max> <best>``, and ``Role: <line>`` of the candidate with the best value.
+      ``, by <measure>, <min|max>:``, the candidates ``<line> <measure> <value>`` (each value the
+      line's own x, y, height, or ``|dx| + |dy|`` to the anchor line of ``distance to <line>``),
+      then ``<min|max> <best>``, and ``Role: <line>`` of the candidate with the best value.
 
-    The target is never the source (nor one of its candidates); a move's target may be ``point``.
-    ``values``: (x, y, height) of each line.
+    What the copied phrase says must hold of the line it names: "the red cube" quotes a red cube's
+    line; "the left star" resolves by ``y, min`` among every star; "the cube nearest to the red
+    star" measures the distance to a red star's line. A phrase that names nothing in the scene
+    leaves the choice free. The source is graspable (not a container), the target never the source
+    nor named by the source's phrase; a move's target may be ``point``. ``values``: (x, y, height)
+    of each line, ``kinds`` its (shape, colour).
     """
 
     lines: tuple[tuple[str, ...], ...]
     point: tuple[str, ...] | None
     values: tuple[tuple[int, int, int], ...]
-    names: tuple[tuple[str, ...], ...] = ((),)  # ", the left cube" per phrase the role may copy
+    names: tuple[Name, ...] = (Name(()),)  # the phrases a role may copy; (Name(()),): none
+    kinds: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -131,34 +156,21 @@ def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
 
 
 _LINE_VALUES = re.compile(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s*(\d+)$")
+_LINE_KIND = re.compile(r"^<\|([a-z ]+)\|><\|([a-z]+)\|>")
 
 
-_PHRASE_START = re.compile(r"\b[Tt]he ")
-_PHRASE_END = re.compile(r"[A-Za-z']+\b")
+def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]]) -> Name:
+    """``phrase`` (of the instruction) as a ``Name`` over lines of ``kinds`` ((shape, colour) each)."""
+    description = describe(phrase)
 
+    def matching(said: Description | None) -> frozenset[int] | None:
+        if said is None or not (said.color or said.shape or said.graspable):
+            return None
+        return frozenset(k for k, (shape, color) in enumerate(kinds) if said.fits(shape, color))
 
-NAME_CHARACTERS = 64
-
-
-def name_phrases(instruction: str, longest: int = 10) -> list[str]:
-    """The phrases of ``instruction`` a reasoning may copy as an object's name: every run of up to
-    ``longest`` words and ``NAME_CHARACTERS`` characters that starts with "the" and holds no
-    punctuation ("the left cube", "the cube nearest to the red container"). Found in any wording, not
-    from our templates."""
-    phrases = []
-    for start in _PHRASE_START.finditer(instruction):
-        position = start.end()
-        for _ in range(longest):
-            word = _PHRASE_END.match(instruction, position)
-            if word is None:
-                break
-            if word.end() - start.start() > NAME_CHARACTERS:
-                break
-            phrases.append(instruction[start.start() : word.end()])
-            if instruction[word.end() : word.end() + 1] != " ":
-                break
-            position = word.end() + 1
-    return list(dict.fromkeys(phrases))
+    relation = RELATIONS[description.relation] if description.relation else None
+    anchors = matching(description.anchor) if description.relation == "nearest" else None
+    return Name(symbols(f", {phrase}"), matching(description), relation, anchors)
 
 
 def grounded_pieces(
@@ -167,77 +179,168 @@ def grounded_pieces(
     """The pieces of an answer grounded in one scene (see ``AnswerGrammar.grounded``)."""
     if not lines:
         raise ValueError("a grounded grammar needs the scene's lines")
-    values = []
+    values, kinds = [], []
     for line in lines:
-        match = _LINE_VALUES.search(line)
-        if match is None:
+        match, kind = _LINE_VALUES.search(line), _LINE_KIND.search(line)
+        if match is None or kind is None:
             raise ValueError(f"not a compact scene line: {line!r}")
         r, c, i, j, height = (int(v) for v in match.groups())
         values.append((4 * r + i, 4 * c + j, height))
-    names = tuple(symbols(f", {phrase}") for phrase in name_phrases(instruction)) or ((),)
-    header = Header(tuple(symbols(line) for line in lines), symbols(point) if point else None, tuple(values), names)
+        kinds.append((kind[1], kind[2]))
+    names = tuple(read_phrase(phrase, kinds) for phrase in name_phrases(instruction)) or (Name(()),)
+    header = Header(
+        tuple(symbols(line) for line in lines), symbols(point) if point else None, tuple(values), names, tuple(kinds)
+    )
     free = answer_pieces(steps, grounded=True)
     return [*free[:1], header, Reasoning(calculates=True), *free[2:]]  # the header ends with its "\n"
 
 
-# A header's context: (stage, source line or -1, block). Stage 0 expects the Tallest line, 1 the
-# source, 2 the target; a block is None or (measure, direction, anchor line or -1, candidates, done).
-HeaderContext = tuple[int, int, Any]
-HEADER_START: HeaderContext = (0, -1, None)
+class HeaderContext(NamedTuple):
+    """Where the header is: ``stage`` 0 expects the Tallest line, 1 the source, 2 the target, 3 the
+    heights. ``block``: None, or a resolution under way: (measure, direction, anchor line or -1,
+    candidates listed, done, pool, exhaustive), the candidates drawn from the pool, all of them when
+    exhaustive (the phrase said which), else two or more. ``name``: the phrase the block resolves,
+    then the source's. ``source``, ``target``, ``tallest``: the lines chosen (-1: none yet, or the
+    target is the point)."""
+
+    stage: int
+    source: int = -1
+    block: Any = None
+    name: int = -1
+    tallest: int = -1
+    target: int = -1
+
+
+HEADER_START = HeaderContext(0)
 _ROLES = {1: "Source", 2: "Target"}
+_MEASURES = ("x", "y", "height")
+
+
+def role_names(header: Header, stage: int, source: int, used: int) -> list[tuple[int, Name, frozenset[int]]]:
+    """(index, name, lines it may name) of each phrase the role may copy: the lines the role may take
+    (the source a graspable one, the target any but the source) that the phrase fits. A phrase
+    that fits none of them is left out, the source's phrase from the target's where another
+    remains; when none is left, every phrase, read as saying nothing."""
+    count = len(header.lines)
+    eligible = frozenset(k for k in range(count) if k != source)
+    if stage == 1:
+        graspable = frozenset(k for k in eligible if header.kinds and header.kinds[k][0] != CONTAINER)
+        eligible = graspable or eligible
+    found = []
+    for n, name in enumerate(header.names):
+        pool = eligible if name.fits is None else eligible & name.fits
+        if pool:
+            found.append((n, name, pool))
+    if stage == 2 and len(found) > 1:
+        found = [item for item in found if item[0] != used] or found
+    return found or [(n, Name(name.symbols), eligible) for n, name in enumerate(header.names)]
 
 
 def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[str, ...], Any], ...]:
     """The whole lines (each ending in a newline) the header allows next, each with the context after
-    it, or ``("end", source, target)`` (target -1: the point) once the target line is written."""
-    stage, source, block = context
+    it, or ``("end", source, target, heights)`` (target -1: the point) once the heights are written."""
+    stage, source, block, used, tallest, _ = context
     count = len(header.lines)
 
     def line(k: int) -> str:
         return "".join(header.lines[k])
 
-    if stage == 0:
-        return tuple((symbols(f"\nTallest: {line(k)}\n"), (1, -1, None)) for k in range(count))
+    if stage == 0:  # the tallest: the line with the greatest height
+        top = max(height for _, _, height in header.values)
+        return tuple(
+            (symbols(f"\nTallest: {line(k)}\n"), HeaderContext(1, tallest=k))
+            for k in range(count)
+            if header.values[k][2] == top
+        )
+    if stage == 3:
+        return (height_option(header, context),)
     role = _ROLES[stage]
 
-    def chosen(k: int) -> Any:
-        return (2, k, None) if stage == 1 else ("end", source, k)
+    def chosen(k: int, name: int) -> Any:
+        if stage == 1:
+            return HeaderContext(2, k, None, name, tallest)
+        return HeaderContext(3, source, None, name, tallest, k)
 
     if block is None:
         head = symbols(role)
-        direct = [(symbols(": ") + header.lines[k] + ("\n",), chosen(k)) for k in range(count) if k != source]
-        resolutions = []
-        measures = [("x", -1), ("y", -1), ("height", -1)] + [("distance", k) for k in range(count)]
-        for measure, anchor in measures:
-            if sum(k not in (source, anchor) for k in range(count)) < 2:
-                continue  # fewer than two candidates: nothing to compare
-            words = measure if anchor < 0 else f"distance to {line(anchor)}"
-            for direction in ("min", "max"):
-                block = (measure, direction, anchor, (), False)
-                resolutions.append((symbols(f", by {words}, {direction}:\n"), (stage, source, block)))
-        options = [(head + name + rest, after) for name in header.names for rest, after in direct + resolutions]
+        options = []
+        for n, name, pool in role_names(header, stage, source, used):
+            direct = [(symbols(": ") + header.lines[k] + ("\n",), chosen(k, n)) for k in sorted(pool)]
+            if name.relation is None and name.fits is not None:
+                options += [(head + name.symbols + rest, after) for rest, after in direct]
+                continue
+            resolutions = []
+            if name.relation is None:  # a phrase that says nothing: any measure, two candidates or more
+                measures = [(m, d, -1) for m in _MEASURES for d in ("min", "max")]
+                measures += [("distance", d, k) for k in range(count) for d in ("min", "max")]
+            else:
+                anchors = range(count) if name.anchors is None else sorted(name.anchors)
+                measure, direction = name.relation
+                measures = [(measure, direction, k) for k in anchors] if measure == "distance" else []
+                measures = measures or [(measure, direction, -1)]
+            for measure, direction, anchor in measures:
+                if measure == "distance" and anchor < 0:
+                    continue
+                candidates = pool - {anchor}
+                if len(candidates) < 2:
+                    continue  # fewer than two candidates: nothing to compare
+                words = measure if anchor < 0 else f"distance to {line(anchor)}"
+                exhaustive = name.relation is not None
+                block = (measure, direction, anchor, (), False, candidates, exhaustive)
+                after = HeaderContext(stage, source, block, n, tallest)
+                resolutions.append((symbols(f", by {words}, {direction}:\n"), after))
+            if name.relation is None:
+                resolutions = direct + resolutions
+            options += [(head + name.symbols + rest, after) for rest, after in resolutions or direct]
         if stage == 2 and header.point is not None:
-            options.append((symbols(f"Target: {''.join(header.point)}\n"), ("end", source, -1)))
+            options.append((symbols(f"Target: {''.join(header.point)}\n"), HeaderContext(3, source, None, -1, tallest)))
         return tuple(options)
-    measure, direction, anchor, candidates, done = block
+    measure, direction, anchor, candidates, done, pool, exhaustive = block
     values = {k: _measure(header, measure, anchor, k) for k in candidates}
     if done:
         best = (min if direction == "min" else max)(values.values())
-        return tuple((symbols(f"{role}: {line(k)}\n"), chosen(k)) for k in candidates if values[k] == best)
+        return tuple((symbols(f"{role}: {line(k)}\n"), chosen(k, used)) for k in candidates if values[k] == best)
     options = [
         (
             symbols(f"{line(k)} {measure} {_measure(header, measure, anchor, k)}\n"),
-            (stage, source, (measure, direction, anchor, (*candidates, k), False)),
+            HeaderContext(
+                stage, source, (measure, direction, anchor, (*candidates, k), False, pool, exhaustive), used, tallest
+            ),
         )
-        for k in range(count)
-        if k not in candidates and k not in (source, anchor)
+        for k in sorted(pool)
+        if k not in candidates
     ]
-    if len(candidates) >= 2:
+    if len(candidates) >= 2 and not (exhaustive and options):
         best = (min if direction == "min" else max)(values.values())
-        options.append(
-            (symbols(f"{direction} {best}\n"), (stage, source, (measure, direction, anchor, candidates, True)))
+        after = HeaderContext(
+            stage, source, (measure, direction, anchor, candidates, True, pool, exhaustive), used, tallest
         )
+        options.append((symbols(f"{direction} {best}\n"), after))
     return tuple(options)
+
+
+def height_option(header: Header, context: HeaderContext) -> tuple[tuple[str, ...], Any]:
+    """The height lines (``planner.height_lines``) of the lines chosen, and ``("end", source, target,
+    values)``: the grasp height from the source's, the safe height over the tallest, the release
+    where the target says the source comes to rest (a container's floor, an object's top, the table
+    at the point)."""
+    source, tallest, target = context.source, context.tallest, context.target
+    if target < 0:
+        resting = rest_on(None)
+    else:
+        resting = rest_on(header.kinds[target][0] if header.kinds else None, header.values[target][2])
+    lines, values = height_lines(header.values[source][2], header.values[tallest][2], *resting)
+    return symbols("\n".join(lines) + "\n"), ("end", source, target, values)
+
+
+def _trie_node(trie: dict[str, Any], prefix: Sequence[str]) -> dict[str, Any] | None:
+    """The subtree of ``trie`` after ``prefix``; None when the trie holds no such prefix."""
+    node = trie
+    for symbol in prefix:
+        node = node.get(symbol)
+        if not isinstance(node, dict):
+            return None
+    return node
 
 
 @dataclass(frozen=True)
@@ -249,19 +352,24 @@ class _Complete:
 
 def shortest_lines(options: Sequence[tuple[tuple[str, ...], Any]], context: HeaderContext) -> list[Any]:
     """Of ``options``, those that end the header soonest: a role line rather than a resolution, and
-    in a resolution the best value as soon as two candidates are listed."""
+    in a resolution the best value as soon as it may come (else every option)."""
     block = context[2]
-    if context[0] == 0 or (block is not None and (block[4] or len(block[3]) < 2)):
-        return list(options)  # the Tallest line, a chosen line, or a second candidate: all needed
+    if context[0] in (0, 3) or (block is not None and (block[4] or len(block[3]) < 2)):
+        return list(options)  # the Tallest line, the heights, a chosen line, a second candidate: all needed
     if block is not None:
-        return [o for o in options if o[1][2] is not None and o[1][2][4]]  # the best value
-    return [o for o in options if o[1][0] == "end" or o[1][2] is None]  # the role's line itself
+        shortest = [o for o in options if o[1][2] is not None and o[1][2][4]]  # the best value
+    else:
+        shortest = [o for o in options if o[1][2] is None]  # the role's line itself
+    return shortest or list(options)
 
 
 # The most symbols the header may still write once the budget is spent: the line under way, a second
-# candidate, the best value, the source's line, the target's line (the longest header line each).
+# candidate, the best value, the source's line, the target's line (the longest header line each), and
+# the three height lines.
 _LONGEST_LINE = "<|triangular prism|><|maroon|><|24-24|><|local-3-3|> 30"
-HEADER_OVERRUN = 5 * len(symbols(f"Target, {'x' * NAME_CHARACTERS}, by distance to {_LONGEST_LINE}, max:\n"))
+HEADER_OVERRUN = 5 * len(symbols(f"Target, {'x' * PHRASE_CHARACTERS}, by distance to {_LONGEST_LINE}, max:\n")) + len(
+    symbols("\n".join(height_lines(MAX_Z, MAX_Z, "floor", MAX_Z)[0]) + "\n")
+)
 
 
 def _measure(header: Header, measure: str, anchor: int, k: int) -> int:
@@ -450,14 +558,15 @@ class AnswerGrammar:
         ``instruction`` the task's text (its "the ..." phrases are the names the reasoning may copy).
 
         * ``Tallest:``, ``Source:`` and ``Target:`` each quote one of the lines whole (the target may
-          also be the point), the target not the source's, each role first copying a phrase of the
-          instruction; a relative reference's resolution lists candidates with their own values and
-          the role's line is the candidate with the best value (``Header``);
-        * in the reasoning's sums (``Safe Z = 7 + 25 + 3 = 35``) the value is the sum of what the model
+          also be the point), each role first copying a noun phrase of the instruction that fits the
+          line it quotes; a relative phrase's resolution lists its candidates with their own values
+          and the role's line is the candidate with the best value; the height lines follow
+          (``Header``);
+        * in any further line's sum (``... = 7 + 25 + 3 = ``) the value is the sum of what the model
           wrote before it;
         * each step's cell is the source's or the target's, and its Z a value the reasoning computed.
 
-        The model still chooses each object, each operand and which cell and value each step takes.
+        The model still chooses which phrase names each role and which cell and value each step takes.
         The copy shares the tokenizer tables, and the masks past the quotes, with every other copy.
         """
         copy = object.__new__(AnswerGrammar)
@@ -525,10 +634,19 @@ class AnswerGrammar:
         """For each symbol that may follow ``prefix`` in the header's current line: the context after
         the line when the symbol completes it, else None. Once ``spent`` reaches the reasoning budget,
         only the lines that end the header soonest (``shortest_lines``)."""
-        over = spent >= self.reasoning_budget
+        node = self._header_trie(piece, context, spent >= self.reasoning_budget)
+        found = _trie_node(node, prefix)
+        if found is None:  # the budget ran out during this line: it goes on as it began
+            found = _trie_node(self._header_trie(piece, context, False), prefix)
+        assert found is not None
+        node = found
+        return {symbol: child.after if isinstance(child, _Complete) else None for symbol, child in node.items()}
+
+    def _header_trie(self, piece: Header, context: HeaderContext, over: bool) -> dict[str, Any]:
+        """The context's lines as a trie (symbol -> subtree, or the context after a complete line);
+        ``over``: only the lines that end the header soonest."""
         trie = self._header_tries.get((context, over))
         if trie is None:
-            # The context's lines as a trie: symbol -> subtree, or the context after a complete line.
             trie = {}
             options = header_options(piece, context)
             for option, after in shortest_lines(options, context) if over else options:
@@ -537,18 +655,16 @@ class AnswerGrammar:
                     node = node.setdefault(symbol, {})
                 node[option[-1]] = _Complete(after)
             self._header_tries[(context, over)] = trie
-        node = trie
-        for symbol in prefix:
-            node = node[symbol]
-        return {symbol: child.after if isinstance(child, _Complete) else None for symbol, child in node.items()}
+        return trie
 
     def _header_end(self, index: int, piece: Header, ending: Any, memory: Memory) -> State:
-        """The state after the header's target line: the source's and target's cells cited."""
-        _, source, target = ending
+        """The state after the header's height lines: the source's and target's cells cited, the
+        heights computed."""
+        _, source, target, values = ending
         target_line = piece.lines[target] if target >= 0 else piece.point
         assert target_line is not None
         cells = (*memory[0], _cell_run(piece.lines[source]), _cell_run(target_line))
-        return self._following(index, (cells, memory[1]))
+        return self._following(index, (cells, (*memory[1], *values)))
 
     def _advance_symbol(self, state: State, symbol: str) -> State | None:
         index, _, memory = state

@@ -29,14 +29,14 @@ is the tallest.
 from __future__ import annotations
 
 import random
-import re
 
 from alphaspace.tasks import Task
-from alphaspace.tasks.language import direct_names
+from alphaspace.tasks.language import direct_names, name_phrases
 from alphaspace.tasks.references import Reference
 from alphaspace.tokens import compact_line, compact_order, point_line
 from alphaspace.world import (
     CLOSED,
+    CONTAINER,
     CONTAINER_FLOOR,
     DEFAULT_ORIENTATION,
     GRASP_DEPTH,
@@ -71,14 +71,28 @@ def destination(scene: Scene, task: Task) -> tuple[int, int]:
     return target.x, target.y
 
 
+def rest_on(target_shape: str | None, target_height: int = 0) -> tuple[str, int]:
+    """Where the source comes to rest, as the release line names it, and that height: the top of an
+    object (stack), a container's floor (place), or the table (a move's point: ``target_shape`` None)."""
+    if target_shape is None:
+        return "table", 0
+    if target_shape == CONTAINER:
+        return "floor", CONTAINER_FLOOR
+    return "top", target_height
+
+
+def resting(scene: Scene, task: Task) -> tuple[str, int]:
+    """``rest_on`` for ``task``'s target."""
+    if task.kind == "move":
+        return rest_on(None)
+    assert task.target is not None
+    target = scene.objects[task.target]
+    return rest_on(target.shape, target.height)
+
+
 def rest_height(scene: Scene, task: Task) -> int:
     """Height the source's bottom rests at once placed."""
-    if task.kind == "stack":
-        assert task.target is not None
-        return scene.objects[task.target].height
-    if task.kind == "place":
-        return CONTAINER_FLOOR
-    return 0
+    return resting(scene, task)[1]
 
 
 def plan(scene: Scene, task: Task) -> Plan:
@@ -86,10 +100,7 @@ def plan(scene: Scene, task: Task) -> Plan:
     task.check(scene)
     source = scene.objects[task.source]
     tallest = scene.objects[compact_order(scene)[0]]
-    grasp_z = grasp_height(source.height)
-    safe_z = min(MAX_Z, grasp_z + tallest.height + CLEARANCE)
-    rest = rest_height(scene, task)
-    release_z = rest + grasp_z + RELEASE_GAP
+    heights, (grasp_z, safe_z, release_z) = height_lines(source.height, tallest.height, *resting(scene, task))
     dest_x, dest_y = destination(scene, task)
     roll, pitch, yaw = DEFAULT_ORIENTATION
 
@@ -101,10 +112,7 @@ def plan(scene: Scene, task: Task) -> Plan:
     else:
         assert task.target is not None
         lines += role_lines(scene, task, "Target", task.target, task.target_ref, exclude=task.source)
-    lines.append(f"Grasp Z = max({source.height} - {GRASP_DEPTH}, {min(1, source.height - 1)}) = {grasp_z}")
-    lines.append(f"Safe Z = {grasp_z} + {tallest.height} + {CLEARANCE} = {safe_z}")
-    where = {"stack": "top", "place": "floor", "move": "table"}
-    lines.append(f"Release Z = {where[task.kind]} {rest} + {grasp_z} + {RELEASE_GAP} = {release_z}")
+    lines += heights
     actions = (
         Action(source.x, source.y, safe_z, roll, pitch, yaw, OPEN),
         Action(source.x, source.y, grasp_z, roll, pitch, yaw, OPEN),
@@ -117,17 +125,27 @@ def plan(scene: Scene, task: Task) -> Plan:
     return Plan(actions, "\n".join(lines))
 
 
+def height_lines(source_height: int, tallest_height: int, resting: str, rest: int) -> tuple[list[str], tuple[int, ...]]:
+    """The reasoning's three height lines and their values (grasp, safe, release Z), from the
+    source's height, the tallest's, where the source comes to rest (``RESTING``) and that height."""
+    grasp_z = grasp_height(source_height)
+    safe_z = min(MAX_Z, grasp_z + tallest_height + CLEARANCE)
+    release_z = rest + grasp_z + RELEASE_GAP
+    lines = [
+        f"Grasp Z = max({source_height} - {GRASP_DEPTH}, {min(1, source_height - 1)}) = {grasp_z}",
+        f"Safe Z = {grasp_z} + {tallest_height} + {CLEARANCE} = {safe_z}",
+        f"Release Z = {resting} {rest} + {grasp_z} + {RELEASE_GAP} = {release_z}",
+    ]
+    return lines, (grasp_z, safe_z, release_z)
+
+
 def named_as(scene: Scene, task: Task, index: int, reference: Reference | None) -> str:
-    """The phrase of the instruction that names object ``index`` ("the left cube", "the red one"),
-    as the reasoning copies it; "" when the instruction holds none of its names."""
+    """The noun phrase of the instruction (``name_phrases``) that names object ``index`` ("the left
+    cube", "the red one"), as the reasoning copies it; "" when the instruction holds none of its names."""
     names = [reference.words(scene)] if reference is not None else []
     names += direct_names(scene, index)
-    lowered = task.instruction.lower()
-    for name in names:
-        found = re.search(rf"\b{re.escape(name)}\b", lowered)
-        if found is not None:
-            return task.instruction[found.start() : found.end()]
-    return ""
+    offered = {phrase.lower(): phrase for phrase in name_phrases(task.instruction)}
+    return next((offered[name] for name in names if name in offered), "")
 
 
 def role_lines(

@@ -369,6 +369,152 @@ def plan_warnings(scene: Scene, instruction: str, source: int | None) -> list[st
 
 
 # ---------------------------------------------------------------------------------------------
+# Noun phrases in any wording: which runs of an instruction name an object, and what each one says
+
+
+# Words that end a noun phrase: prepositions, conjunctions and the like ("the red cube into ...").
+_STOP_WORDS = frozenset(
+    [
+        "and",
+        "or",
+        "but",
+        "in",
+        "into",
+        "inside",
+        "on",
+        "onto",
+        "to",
+        "at",
+        "down",
+        "over",
+        "up",
+        "from",
+        "with",
+        "then",
+        "please",
+        "it",
+        "them",
+        "of",
+        "for",
+        "by",
+        "near",
+        "next",
+        "beside",
+        "atop",
+        "under",
+        "below",
+        "above",
+        "so",
+        "that",
+        "which",
+        "who",
+        "is",
+        "are",
+        "was",
+        "be",
+    ]
+)
+_CHAIN_WORDS = frozenset({"nearest", "closest"})  # "the cube nearest to the star": "to" continues it
+_PHRASE_START = re.compile(r"\bthe\b", re.IGNORECASE)
+_WORD = re.compile(r"[A-Za-z']+")
+PHRASE_WORDS = 10
+PHRASE_CHARACTERS = 64
+
+# What the words of a phrase say, beyond our generator's own vocabulary (so that a user's "block" or
+# "back" reads too). The shape and colour words are those of the scene's semantic tokens.
+SHAPE_WORDS: dict[str, str] = {
+    **{shape.split()[-1]: shape for shape in SHAPES},  # "prism": the triangular prism
+    "block": "cube",
+    "crescent": "moon",
+    "box": CONTAINER,
+    "bowl": CONTAINER,
+    "bin": CONTAINER,
+    "basket": CONTAINER,
+}
+GRASPABLE_WORDS = frozenset({"object", "item", "thing", "piece"})  # "the left object": not a container
+RELATION_WORDS: dict[str, str] = {
+    **{relation: relation for relation in RELATIONS},
+    "back": "rear",
+    "backmost": "rearmost",
+    "closest": "nearest",
+    "highest": "tallest",
+    "lowest": "shortest",
+}
+
+
+def name_phrases(instruction: str) -> list[str]:
+    """The noun phrases of ``instruction`` that may name an object, as written: from each "the" to
+    the word before the next stop word or punctuation ("the left cube" of "put the left cube into
+    ..."), a "nearest to" / "closest to" running on into its anchor ("the cube nearest to the red
+    star", whose anchor is not a phrase of its own there); at most ``PHRASE_WORDS`` words and
+    ``PHRASE_CHARACTERS`` characters. Found in any wording, not from our templates; only whole
+    phrases, so a copy cannot stop half-way."""
+    phrases, covered = [], 0
+    for start in _PHRASE_START.finditer(instruction):
+        if start.start() < covered:
+            continue  # a "nearest to" phrase's anchor: part of that phrase, not a name of its own
+        position, end, count, previous, chaining = start.end(), None, 0, "", False
+        while count < PHRASE_WORDS and instruction[position : position + 1] == " ":
+            word = _WORD.match(instruction, position + 1)
+            if word is None or word.end() - start.start() > PHRASE_CHARACTERS:
+                break
+            lowered = word[0].lower()
+            chained = (lowered == "to" and previous in _CHAIN_WORDS) or (lowered == "the" and chaining)
+            if (lowered in _STOP_WORDS or lowered == "the") and not chained:
+                break
+            count, previous, chaining, position = count + 1, lowered, lowered == "to", word.end()
+            if not chained:
+                end = position
+            if instruction[position : position + 1] != " ":
+                break  # punctuation ends it
+        if end is not None:
+            phrases.append(instruction[start.start() : end])
+            covered = end
+    return list(dict.fromkeys(phrases))
+
+
+@dataclass(frozen=True)
+class Description:
+    """What a noun phrase says of the object it names: a colour, a shape, that it is graspable
+    ("object"), a relation ("left", "tallest", "nearest") and for "nearest to" the anchor's own
+    description. Words it does not know say nothing."""
+
+    color: str | None = None
+    shape: str | None = None
+    graspable: bool = False
+    relation: str | None = None
+    anchor: Description | None = None
+
+    @property
+    def says_something(self) -> bool:
+        return self.color is not None or self.shape is not None or self.graspable or self.relation is not None
+
+    def fits(self, shape: str, color: str) -> bool:
+        """Whether an object of ``shape`` and ``color`` is one the phrase may name (for a relative
+        phrase: one of its candidates)."""
+        if self.color is not None and color != self.color:
+            return False
+        if self.shape is not None and shape != self.shape:
+            return False
+        return not (self.graspable and shape == CONTAINER)
+
+
+def describe(phrase: str) -> Description:
+    """Read a noun phrase ("the left cube", "the red one", "the star closest to the blue box")."""
+    words = _WORD.findall(phrase.lower())
+    for k, word in enumerate(words):
+        if RELATION_WORDS.get(word) == "nearest":
+            rest = words[k + 1 :]
+            anchor = describe(" ".join(rest[1:] if rest[:1] == ["to"] else rest)) if rest else None
+            head = describe(" ".join(words[:k]))
+            return Description(head.color, head.shape, head.graspable, "nearest", anchor)
+    color = next((w for w in words if w in COLORS), None)
+    shape = next((SHAPE_WORDS[w] for w in words if w in SHAPE_WORDS), None)
+    relation = next((RELATION_WORDS[w] for w in words if w in RELATION_WORDS), None)
+    return Description(color, shape, any(w in GRASPABLE_WORDS for w in words), relation)
+
+
+# ---------------------------------------------------------------------------------------------
 # Choosing references
 
 
@@ -419,13 +565,16 @@ __all__ = [
     "FRAMES",
     "HELD_OUT",
     "REQUESTS",
+    "Description",
     "Phrasing",
     "clear_references",
     "compose",
+    "describe",
     "direct_name",
     "find_point",
     "is_held_out",
     "mentioned_objects",
+    "name_phrases",
     "parse_instruction",
     "pick_reference",
     "read_name",
