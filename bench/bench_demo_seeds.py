@@ -62,14 +62,18 @@ def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
         _save(record, saved)
     else:
         print(f"seed {seed}: trained model in {model}", flush=True)
-    for grounded, judge, label in ((True, args.judge, "grounded"), (False, args.plain_judge, "grammar only")):
+    decodings = (
+        (True, args.judge, "grounded", args.episodes),
+        (False, args.plain_judge, "grammar only", args.plain_episodes),
+    )
+    for grounded, judge, label, episodes in decodings:
         missing = [n for n in args.suites if record["suites"].get(n, {}).get(label, {}).get("judge") != judge]
         if not missing:
             continue
         policy = ModelPolicy(model, grounded=grounded)
         for name in missing:
             started = time.perf_counter()
-            evaluated = evaluate(limited_suite(name, args.episodes), policy, judge, workers=args.workers)
+            evaluated = evaluate(limited_suite(name, episodes), policy, judge, workers=args.workers)
             summary = evaluated.summary()
             record["suites"].setdefault(name, {})[label] = {
                 "judge": judge,
@@ -96,10 +100,14 @@ def summarise(records: list[dict[str, Any]]) -> tuple[dict[str, Any], str]:
     for name in shared:
         row: dict[str, Any] = {}
         cells = []
-        episodes = records[0]["suites"][name]["grounded"]["episodes"]
-        judges = []
+        counts, judges = [], []
         for label in ("grounded", "grammar only"):
-            rates = [100 * r["suites"][name][label]["successes"] / max(1, episodes) for r in records]
+            episodes = records[0]["suites"][name][label]["episodes"]
+            counts.append(str(episodes))
+            rates = [
+                100 * r["suites"][name][label]["successes"] / max(1, r["suites"][name][label]["episodes"])
+                for r in records
+            ]
             judge = "/".join(sorted({r["suites"][name][label]["judge"] for r in records}))
             row[label] = {
                 "min": min(rates),
@@ -111,7 +119,9 @@ def summarise(records: list[dict[str, Any]]) -> tuple[dict[str, Any], str]:
             judges.append(judge)
             cells += [f"{min(rates):.1f}%", f"{statistics.median(rates):.1f}%", f"{max(rates):.1f}%"]
         table[name] = row
-        lines.append(f"| {name} | {episodes} | {' / '.join(judges)} | " + " | ".join(cells) + " |")
+        lines.append(
+            f"| {name} | {' / '.join(dict.fromkeys(counts))} | {' / '.join(judges)} | " + " | ".join(cells) + " |"
+        )
     return table, "\n".join(lines)
 
 
@@ -121,7 +131,13 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/demo-seeds"))
     parser.add_argument("--samples", type=int, default=62_000, help="the demo's dataset size")
     parser.add_argument("--steps", type=int, help="override the config's step budget (smoke runs)")
-    parser.add_argument("--episodes", type=int, default=0, help="only the first N episodes of each suite")
+    parser.add_argument("--episodes", type=int, default=0, help="only N episodes of each suite, spread evenly")
+    parser.add_argument(
+        "--plain-episodes",
+        type=int,
+        default=0,
+        help="only N episodes of each suite (spread evenly) with the grammar only",
+    )
     parser.add_argument("--suites", nargs="+", default=list(SUITES))
     parser.add_argument(
         "--judge", choices=("physics", "kinematic"), default="physics", help="grounded decoding's judge"

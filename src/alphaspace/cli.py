@@ -108,7 +108,9 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
         help="a wall-clock training budget instead of the config's step budget (~15 minutes on 2 cores)",
     )
     parser.add_argument("--config", type=Path, help="training config (default: configs/cpu-tiny.yaml)")
-    parser.add_argument("--episodes", type=int, default=0, help="evaluate only the first N episodes of each suite")
+    parser.add_argument(
+        "--episodes", type=int, default=0, help="evaluate only N episodes of each suite, spread evenly over it"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
 

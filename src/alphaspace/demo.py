@@ -142,11 +142,16 @@ def train_model(data: Path, run_dir: Path, settings: DemoSettings, overrides: Se
 
 
 def limited_suite(name: str, limit: int = 0) -> Any:
-    """A suite by name, cut to its first ``limit`` episodes (0: all)."""
+    """A suite by name, cut to ``limit`` of its episodes spread evenly over it (0: all): a suite lists
+    its episodes kind by kind, so each kind keeps its share."""
     from alphaspace.bench.suites import LoadedSuite, load_suite
 
     loaded = load_suite(name)
-    return LoadedSuite(loaded.name, loaded.episodes[:limit], loaded.errors) if limit else loaded
+    if not limit or limit >= len(loaded.episodes):
+        return loaded
+    count = len(loaded.episodes)
+    chosen = [loaded.episodes[k * count // limit] for k in range(limit)]
+    return LoadedSuite(loaded.name, chosen, loaded.errors)
 
 
 def _episode_gifs(results: list[Any], out: Path) -> list[Path]:
