@@ -4,10 +4,12 @@ For each seed this runs what ``alphaspace demo --seed S`` runs (the same dataset
 budget, the same model), then evaluates the model on every suite in physics with grounded decoding,
 and again with the grammar only (``--plain-judge``, kinematic by default: the cheaper judge, for the
 figures reported beside). A seed whose model is already in the run folder is not trained again,
-and a suite already in its results is not evaluated again: a stopped run resumes, and a run with
-more ``--suites`` adds them (start from an empty ``--out`` after changing the data or the training).
+and a suite already in its results (by that judge, on as many episodes) is not evaluated again: a
+stopped run resumes, and a run with more ``--suites`` adds them (start from an empty ``--out`` after
+changing the data or the training).
 
-    python bench/bench_demo_seeds.py --seeds 0 1 2      # ~1 hour a seed on 2 cores (16 min training)
+    python bench/bench_demo_seeds.py --seeds 0 1 2      # ~22 min a seed to train on 2 cores, ~30 to judge in physics
+    python bench/bench_demo_seeds.py --seeds 0 1 2 --judge kinematic   # ~10 min a seed to judge
     python bench/bench_demo_seeds.py --seeds 0 --samples 600 --steps 20 --episodes 4   # a smoke run
 
 Writes ``OUT/seed-S/results.json`` per seed and ``OUT/summary.json`` / ``OUT/summary.md`` /
@@ -31,6 +33,14 @@ def _save(record: dict[str, Any], saved: Path) -> None:
     temporary = saved.with_name(".results.json.partial")
     temporary.write_text(json.dumps(record, indent=1))
     temporary.replace(saved)
+
+
+def _judged(record: dict[str, Any], name: str, label: str, judge: str, episodes: int) -> bool:
+    """Whether ``record`` holds suite ``name`` decoded as ``label``, by ``judge``, on as many episodes."""
+    from alphaspace.demo import limited_suite
+
+    entry = record["suites"].get(name, {}).get(label, {})
+    return (entry.get("judge"), entry.get("episodes")) == (judge, len(limited_suite(name, episodes).episodes))
 
 
 def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
@@ -67,7 +77,7 @@ def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
         (False, args.plain_judge, "grammar only", args.plain_episodes),
     )
     for grounded, judge, label, episodes in decodings:
-        missing = [n for n in args.suites if record["suites"].get(n, {}).get(label, {}).get("judge") != judge]
+        missing = [name for name in args.suites if not _judged(record, name, label, judge, episodes)]
         if not missing:
             continue
         policy = ModelPolicy(model, grounded=grounded)
