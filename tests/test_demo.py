@@ -28,13 +28,14 @@ def test_demo_runs_end_to_end(tmp_path, capsys):
     assert "wrote 300 samples" in printed and "no violations" in printed
     assert "replacing the previous run's model" in printed and not (out / "model" / "checkpoint-5").exists()
     assert "trained 4 steps" in printed
-    assert "| standard-900 | tiny (trained here) | physics |" in printed
+    assert "| standard-900 | tiny (trained here) | kinematic |" in printed
+    assert "| eb-spatial-24 | tiny (trained here) | physics |" in printed
     assert "| eb-spatial-24 | oracle | physics | 2/2 (100.0%) |" in printed
     runs = json.loads((out / "results.json").read_text())["runs"]
-    assert [r["summary"]["suite"] for r in runs] == ["eb-spatial-24", "standard-900", "eb-subset-24"] + [
+    assert [r["summary"]["suite"] for r in runs] == ["eb-spatial-24", "standard-900", "spatial-600", "eb-subset-24"] + [
         "eb-spatial-24"
     ] * 2
-    assert [r["summary"]["policy"] for r in runs] == ["tiny (trained here)"] * 3 + ["oracle", "random"]
+    assert [r["summary"]["policy"] for r in runs] == ["tiny (trained here)"] * 4 + ["oracle", "random"]
     for name in ("scenes.png", "success.png", "success.gif", "failure.gif"):
         assert (out / name).stat().st_size > 1000, name
     assert "not EB-Manipulation" in (out / "report.md").read_text()

@@ -3,8 +3,10 @@
 1. generate a compact dataset (validated row by row) and draw a few of its scenes;
 2. train the ``tiny`` model on it (``configs/cpu-tiny.yaml``: a fixed number of steps, which takes
    about 15 minutes of this project's 2-core machine);
-3. evaluate the trained model on ``eb-spatial-24``, ``standard-900`` and ``eb-subset-24``, and the
-   oracle and random policies on ``eb-spatial-24``, every episode in the physics simulator;
+3. evaluate the trained model on ``eb-spatial-24`` and ``eb-subset-24`` in the physics simulator and
+   on ``standard-900`` and ``spatial-600`` with the kinematic judge (physics would take half an hour
+   more on 2 cores; the oracle's plans pass both judges alike), and the oracle and random policies on
+   ``eb-spatial-24`` in physics;
 4. write the table (``report.md``), every episode (``results.json``), a bar chart beside the published
    EB-Manipulation numbers, and a GIF of one success and one failure.
 
@@ -44,7 +46,13 @@ class DemoSettings:
     train_steps: int | None = None
     train_minutes: float | None = None
     config: Path | None = None  # default: configs/cpu-tiny.yaml beside the package
-    suites: tuple[str, ...] = ("eb-spatial-24", "standard-900", "eb-subset-24")
+    # (suite, judge): physics for the 24-episode suites, the kinematic judge for the large ones.
+    suites: tuple[tuple[str, str], ...] = (
+        ("eb-spatial-24", "physics"),
+        ("standard-900", "kinematic"),
+        ("spatial-600", "kinematic"),
+        ("eb-subset-24", "physics"),
+    )
     baseline_suite: str = "eb-spatial-24"
     episode_limit: int = 0  # 0: every episode of each suite (tests use a few)
     workers: int | None = None
@@ -84,7 +92,7 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     result = train_model(data, out / "model", settings)
     print(result.describe())
 
-    _stage(3, "evaluating in the physics simulator", started)
+    _stage(3, "evaluating in the simulator", started)
     model = ModelPolicy(result.run_dir)
     model.name = "tiny (trained here)"
     results = []
@@ -92,8 +100,8 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     def suite(name: str) -> LoadedSuite:
         return limited_suite(name, settings.episode_limit)
 
-    for name in settings.suites:
-        results.append(evaluate(suite(name), model, "physics", workers=settings.workers))
+    for name, judge in settings.suites:
+        results.append(evaluate(suite(name), model, judge, workers=settings.workers))
     for policy in ("oracle", "random"):
         results.append(
             evaluate(suite(settings.baseline_suite), make_policy(policy), "physics", workers=settings.workers)
