@@ -81,6 +81,9 @@ def test_mentioned_objects():
     assert mentioned_objects(scene, "Throw the blue cube away") == {1}
     assert mentioned_objects(scene, "Grab any cube, then the red one") == {0, 1, 2}
     assert mentioned_objects(scene, "Do a little dance") is None
+    # a relative phrase means its candidates, not only the anchor it names
+    assert mentioned_objects(scene, "Pick up the object nearest to the blue cube") == {0, 1, 2}
+    assert mentioned_objects(scene, "Pick up the star nearest to the blue cube") == {1, 2}
 
 
 def test_describe_reads_what_a_phrase_says_in_any_wording():

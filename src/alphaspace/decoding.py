@@ -27,7 +27,7 @@ from typing import Any, NamedTuple
 
 from alphaspace.planner import height_lines, rest_on
 from alphaspace.tasks.language import PHRASE_CHARACTERS, Description, describe, name_phrases
-from alphaspace.tasks.references import RELATIONS
+from alphaspace.tasks.references import MEASURES, RELATIONS
 from alphaspace.tokens import COARSE_TOKENS, LOCAL_TOKENS, SEMANTIC_TOKENS, STEP_COUNT
 from alphaspace.world import CONTAINER, MAX_ROTATION, MAX_Z
 
@@ -213,7 +213,6 @@ class HeaderContext(NamedTuple):
 
 HEADER_START = HeaderContext(0)
 _ROLES = {1: "Source", 2: "Target"}
-_MEASURES = ("x", "y", "height")
 
 
 def role_names(header: Header, stage: int, source: int, used: int) -> list[tuple[int, Name, frozenset[int]]]:
@@ -271,16 +270,14 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
                 continue
             resolutions = []
             if name.relation is None:  # a phrase that says nothing: any measure, two candidates or more
-                measures = [(m, d, -1) for m in _MEASURES for d in ("min", "max")]
+                measures = [(m, d, -1) for m in MEASURES if m != "distance" for d in ("min", "max")]
                 measures += [("distance", d, k) for k in range(count) for d in ("min", "max")]
-            else:
+            elif name.relation[0] == "distance":  # from each line the anchor's words fit
                 anchors = range(count) if name.anchors is None else sorted(name.anchors)
-                measure, direction = name.relation
-                measures = [(measure, direction, k) for k in anchors] if measure == "distance" else []
-                measures = measures or [(measure, direction, -1)]
+                measures = [(*name.relation, k) for k in anchors]
+            else:
+                measures = [(*name.relation, -1)]
             for measure, direction, anchor in measures:
-                if measure == "distance" and anchor < 0:
-                    continue
                 candidates = pool - {anchor}
                 if len(candidates) < 2:
                     continue  # fewer than two candidates: nothing to compare

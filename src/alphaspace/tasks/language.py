@@ -335,11 +335,17 @@ def parse_instruction(scene: Scene, instruction: str) -> tuple[str, int, int | N
 
 
 def mentioned_objects(scene: Scene, text: str) -> set[int] | None:
-    """Every object some name in ``text`` could mean (colour + shape, a shape, a colour, a relative
-    reference's group); None when the text names no colour or shape at all."""
+    """Every object some name in ``text`` could mean: what its noun phrases describe (``describe``:
+    a relative phrase's candidates), and any colour + shape, shape or colour it mentions elsewhere
+    ("any cube"); None when the text names no colour or shape at all."""
     lowered = " ".join(text.lower().split())
     found: set[int] = set()
     named = False
+    for phrase in name_phrases(text):  # "the object nearest to the cube" may mean any graspable one
+        said = describe(phrase)
+        if said.color or said.shape or said.graspable:
+            named = True
+            found |= {i for i, o in enumerate(scene.objects) if said.fits(o.shape, o.color)}
     for match in re.finditer(rf"\b(?:({_COLOR}) )?({_SHAPE}|object|one)\b", lowered):
         color, noun = match[1], match[2]
         if noun in ("object", "one") and color is None:
