@@ -416,6 +416,24 @@ def test_grounded_grammar_makes_a_relative_choice_follow_from_the_quoted_values(
     assert checked >= 8 and "a candidate left out" in rules and "a measure the phrase does not say" in rules
 
 
+def test_a_moves_target_is_its_point_not_the_sources_phrase_again(grammar, tokenizer):
+    checked = 0
+    for scene, task in _relative(40, seed=5) + episodes(12, seed=5):
+        if task.kind != "move":
+            continue
+        grounded = _grounded(grammar, scene, task)
+        lines = _lines(tokens.encode_answer(planner.plan(scene, task)))
+        source = next(line for line in lines if line.startswith("Source,"))  # "Source, <phrase>..."
+        at = next(k for k, line in enumerate(lines) if line.startswith("Target: ["))
+        head = "\n".join(lines[:at]) + "\n"
+        assert _walk(grounded, tokenizer, head + lines[at] + "\n") is not None
+        again = head + "Target" + source[len("Source") :].split(":")[0]  # the source's phrase copied
+        assert _walk(grounded, tokenizer, again) is None, again
+        assert _walk(grammar, tokenizer, again) is not None  # the plain grammar takes it
+        checked += 1
+    assert checked >= 5
+
+
 def test_name_phrases_are_the_instructions_own():
     text = "Could you put the triangular prism nearest to the magenta triangular prism on the left cube, please?"
     phrases = name_phrases(text)

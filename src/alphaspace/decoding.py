@@ -101,9 +101,10 @@ class Header:
     What the copied phrase says must hold of the line it names: "the red cube" quotes a red cube's
     line; "the left star" resolves by ``y, min`` among every star; "the cube nearest to the red
     star" measures the distance to a red star's line. A phrase that names nothing in the scene
-    leaves the choice free. The source is graspable (not a container), the target never the source
-    nor named by the source's phrase; a move's target may be ``point``. ``values``: (x, y, height)
-    of each line, ``kinds`` its (shape, colour).
+    leaves the choice free. The source is graspable (not a container), the target never the source,
+    nor named by the source's phrase while another phrase or ``point`` (the instruction's named
+    point) is left: a move's target is then the point. ``values``: (x, y, height) of each line,
+    ``kinds`` its (shape, colour).
     """
 
     lines: tuple[tuple[str, ...], ...]
@@ -218,8 +219,9 @@ _ROLES = {1: "Source", 2: "Target"}
 def role_names(header: Header, stage: int, source: int, used: int) -> list[tuple[int, Name, frozenset[int]]]:
     """(index, name, lines it may name) of each phrase the role may copy: the lines the role may take
     (the source a graspable one, the target any but the source) that the phrase fits. A phrase
-    that fits none of them is left out, the source's phrase from the target's where another
-    remains; when none is left, every phrase, read as saying nothing."""
+    that fits none of them is left out, and the source's phrase from the target's where another
+    phrase or the instruction's point remains (a move's target is then the point alone); when none
+    is left, every phrase, read as saying nothing."""
     count = len(header.lines)
     eligible = frozenset(k for k in range(count) if k != source)
     if stage == 1:
@@ -230,8 +232,10 @@ def role_names(header: Header, stage: int, source: int, used: int) -> list[tuple
         pool = eligible if name.fits is None else eligible & name.fits
         if pool:
             found.append((n, name, pool))
-    if stage == 2 and len(found) > 1:
-        found = [item for item in found if item[0] != used] or found
+    if stage == 2:
+        others = [item for item in found if item[0] != used]
+        if others or header.point is not None:
+            return others  # another phrase names the target, or the point does
     return found or [(n, Name(name.symbols), eligible) for n, name in enumerate(header.names)]
 
 
