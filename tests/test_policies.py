@@ -134,6 +134,15 @@ def _edits(scene, task):
         if "<|24-24|>" not in answer
         else answer.replace(step1, step1.replace(step1.split('"')[1], "<|0-0|>", 1)),
     }
+    # The grasp at the target's cell, the release at the source's: cells the reasoning cited.
+    cell = {k: lines[at[f"Step {k}"]].split('"')[1:4] for k in (1, 7)}
+    if cell[1] != cell[7]:
+        swap = {1: 7, 7: 1}
+        for k in (1, 7):
+            step = lines[at[f"Step {k}"]]
+            edits[f"step {k} at the {'target' if k == 1 else 'source'}'s cell"] = answer.replace(
+                step, step.replace('"'.join(cell[k]), '"'.join(cell[swap[k]]), 1)
+            )
     # The copied phrase ("Source, the red cube: ") followed by a line it does not describe.
     head = lines[at["Source"]].partition(": ")[0]
     if ", " in head:
@@ -167,6 +176,7 @@ def test_grounded_grammar_rejects_answers_that_contradict_the_scene_or_themselve
             assert _walk(grounded, tokenizer, bad) is None, rule
             assert _walk(grammar, tokenizer, bad) is not None, rule  # the plain grammar takes it
     assert {"a line the copied phrase does not describe", "a tallest that is not the tallest"} <= rules
+    assert {"step 1 at the target's cell", "step 7 at the source's cell"} <= rules
 
 
 def test_a_phrase_that_names_nothing_in_the_scene_leaves_the_choice_free(grammar, tokenizer):

@@ -13,8 +13,9 @@ must each quote one of the scene's lines exactly as the compact prompt writes it
 (``<|shape|><|color|><|r-c|><|local-i-j|> height``), each phrase is one of the instruction's noun
 phrases and what it says must hold of the line (``Header``), a relative phrase's choice must follow
 from the quoted values, the height lines follow from the lines chosen, and the steps use the cells
-and heights the reasoning named. The model still picks which phrase names the source and which the
-target, and which cell and value each step takes.
+and heights the reasoning named: the source's cell for the grasp, the target's for the release. The
+model still picks which phrase names the source and which the target, and which height each step
+takes.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-from alphaspace.planner import height_lines, rest_on
+from alphaspace.planner import STEP_AT, height_lines, rest_on
 from alphaspace.tasks.language import PHRASE_CHARACTERS, Description, describe, name_phrases
 from alphaspace.tasks.references import MEASURES, RELATIONS
 from alphaspace.tokens import COARSE_TOKENS, LOCAL_TOKENS, SEMANTIC_TOKENS, STEP_COUNT
@@ -116,11 +117,13 @@ class Header:
 
 @dataclass(frozen=True)
 class Cited:
-    """A run the answer wrote before: ``cells`` (a cited cell: ``<|r-c|>", "<|local-i-j|>``) or
-    ``values`` (a value the reasoning computed); ``fallback`` when there is none."""
+    """A run the answer wrote before: ``cells`` (a cited cell: ``<|r-c|>", "<|local-i-j|>``; ``at``:
+    the source's or the target's alone, else either) or ``values`` (a value the reasoning computed);
+    ``fallback`` when there is none."""
 
     kind: str
     fallback: Any = None
+    at: str | None = None
 
 
 @dataclass(frozen=True)
@@ -140,13 +143,15 @@ _CELL_SEPARATOR = symbols('", "')
 
 
 def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
-    """The answer's pieces; ``grounded``: each step's cell is one the reasoning cited and its Z one
-    the reasoning computed."""
+    """The answer's pieces; ``grounded``: each step's cell is the one the reasoning chose for it (the
+    source's for the grasp, the target's for the release: ``planner.STEP_AT``) and its Z one the
+    reasoning computed."""
     coarse, local = Choice(frozenset(COARSE_TOKENS)), Choice(frozenset(LOCAL_TOKENS))
     pieces: list[Any] = [Literal((THINK_OPEN,)), Reasoning(), Literal(symbols("\n\n"))]  # Reasoning ends at </think>
     for k in range(1, steps + 1):
         pieces.append(Literal(symbols(f'Step {k}: ["')))
-        pieces += [Cited("cells")] if grounded else [coarse, Literal(_CELL_SEPARATOR), local]
+        at = STEP_AT[k - 1] if steps == len(STEP_AT) else None
+        pieces += [Cited("cells", at=at)] if grounded else [coarse, Literal(_CELL_SEPARATOR), local]
         pieces.append(Literal(symbols('", ')))
         for position, high in enumerate((MAX_Z, MAX_ROTATION, MAX_ROTATION, MAX_ROTATION)):
             number = Number(high)
@@ -565,9 +570,10 @@ class AnswerGrammar:
           (``Header``);
         * in any further line's sum (``... = 7 + 25 + 3 = ``) the value is the sum of what the model
           wrote before it;
-        * each step's cell is the source's or the target's, and its Z a value the reasoning computed.
+        * each step's cell is the source's (grasp) or the target's (release), as ``planner.STEP_AT``
+          places it, and its Z a value the reasoning computed.
 
-        The model still chooses which phrase names each role and which cell and value each step takes.
+        The model still chooses which phrase names each role and which value each step's Z takes.
         The copy shares the tokenizer tables, and the masks past the quotes, with every other copy.
         """
         copy = object.__new__(AnswerGrammar)
@@ -617,7 +623,10 @@ class AnswerGrammar:
         resolved = self._resolved.get(key)
         if resolved is None:
             if piece.kind == "cells":
-                options = tuple(dict.fromkeys(memory[0]))
+                cells = memory[0]
+                if piece.at is not None and len(cells) == 2:  # (the source's, the target's)
+                    cells = cells[:1] if piece.at == "source" else cells[1:]
+                options = tuple(dict.fromkeys(cells))
             else:
                 options = tuple(tuple(str(v)) for v in dict.fromkeys(memory[1]) if 0 <= v <= MAX_Z)
             resolved = Quote(options) if options or piece.fallback is None else piece.fallback

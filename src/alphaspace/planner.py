@@ -221,6 +221,8 @@ def published_plan(scene: Scene, task: Task, rng: random.Random) -> Plan:
 
 MAX_DROP = 3  # a release more than this above the resting height counts as a drop
 EXPECTED_GRIPPER = (OPEN, OPEN, CLOSED, CLOSED, CLOSED, CLOSED, OPEN)
+# Where each step is: over the source for the grasp, then over the destination for the release.
+STEP_AT = ("source",) * 4 + ("target",) * 3
 
 
 def plan_violations(scene: Scene, task: Task, plan: Plan) -> list[tuple[str, str]]:
