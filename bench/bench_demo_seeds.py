@@ -25,6 +25,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from alphaspace.cli import parse_mix
+
 JUDGES = ("physics", "kinematic")
 SUITES = ("eb-spatial-24", "standard-900", "spatial-600", "paraphrase-900", "hard", "unique")
 
@@ -55,7 +57,8 @@ def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
     record: dict[str, Any] = json.loads(saved.read_text()) if saved.is_file() else {}
     model = folder / "model"
     if "steps" not in record or not (model / "config.json").is_file():
-        settings = DemoSettings(samples=args.samples, seed=seed, workers=args.workers)
+        mix = DemoSettings.mix if args.mix is None else tuple(args.mix.items())
+        settings = DemoSettings(samples=args.samples, mix=mix, seed=seed, workers=args.workers)
         started = time.perf_counter()
         generate_dataset(folder / "dataset", settings)
         overrides = [] if args.steps is None else [f"max_steps={args.steps}"]
@@ -63,6 +66,7 @@ def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
         record = {
             "seed": seed,
             "steps": result.steps,
+            "mix": dict(settings.mix),
             "eval_loss": result.eval_loss,
             "train_minutes": result.seconds / 60,
             "train_and_data_minutes": (time.perf_counter() - started) / 60,
@@ -141,6 +145,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/demo-seeds"))
     parser.add_argument("--samples", type=int, default=62_000, help="the demo's dataset size")
     parser.add_argument("--steps", type=int, help="override the config's step budget (smoke runs)")
+    parser.add_argument("--mix", type=parse_mix, help="the dataset's task mix, e.g. place=1,stack=2,move=1")
     parser.add_argument("--episodes", type=int, default=0, help="only N episodes of each suite, spread evenly")
     parser.add_argument(
         "--plain-episodes",

@@ -13,7 +13,8 @@ from alphaspace.errors import AlphaSpaceError
 Runner = Callable[[argparse.Namespace], int]
 
 
-def _parse_mix(text: str) -> dict[str, int]:
+def parse_mix(text: str) -> dict[str, int]:
+    """``place=1,stack=2,move=1`` as ``{kind: weight}``."""
     mix = {}
     for part in text.split(","):
         kind, _, count = part.partition("=")
@@ -29,7 +30,7 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--samples", type=int, default=260_000, help="number of samples (default: 260000)")
     parser.add_argument(
         "--mix",
-        type=_parse_mix,
+        type=parse_mix,
         default="place=100000,stack=120000,move=40000",
         help="task proportions (default: the paper's place=100000,stack=120000,move=40000)",
     )
@@ -59,7 +60,7 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
 
         config = GenerateConfig(
             samples=args.samples,
-            mix=args.mix if isinstance(args.mix, dict) else _parse_mix(args.mix),
+            mix=args.mix if isinstance(args.mix, dict) else parse_mix(args.mix),
             unique_fraction=args.unique_fraction,
             spatial_fraction=args.spatial_fraction,
             relative_fraction=args.relative_fraction,
