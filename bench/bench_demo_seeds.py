@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from alphaspace.cli import parse_mix
+from alphaspace.runtime import configure_process
 
 JUDGES = ("physics", "kinematic")
 SUITES = ("eb-spatial-24", "standard-900", "spatial-600", "paraphrase-900", "hard", "unique")
@@ -140,6 +141,7 @@ def summarise(records: list[dict[str, Any]]) -> tuple[dict[str, Any], str]:
 
 
 def main() -> None:
+    configure_process()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--out", type=Path, default=Path("runs/demo-seeds"))

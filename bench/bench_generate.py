@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from alphaspace.dataset import GenerateConfig, generate, kind_schedule, make_sample
+from alphaspace.runtime import configure_process
 
 
 def _tree_rss(root: int) -> int:
@@ -131,6 +132,7 @@ def token_stats(samples: int = 400) -> dict[str, dict[str, float]]:
 
 
 def main() -> None:
+    configure_process()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=260_000)
     parser.add_argument("--encoding-samples", type=int, default=52_000)

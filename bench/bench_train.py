@@ -20,8 +20,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-# Passive OpenMP waiting, before torch loads: spinning threads starve a shared CPU (see alphaspace.train).
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+from alphaspace.runtime import configure_process
+
+configure_process()  # passive OpenMP waiting before torch loads (alphaspace.runtime)
 import torch
 
 from alphaspace.train.config import load_config

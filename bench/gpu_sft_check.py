@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import tempfile
 import time
 from pathlib import Path
 
-# Passive OpenMP waiting, before torch loads: spinning threads starve a shared CPU (see alphaspace.train).
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+from alphaspace.runtime import configure_process
+
+configure_process()  # passive OpenMP waiting before torch loads (alphaspace.runtime)
 import torch
 
 from alphaspace.tokens import SEMANTIC_TOKENS

@@ -2,8 +2,11 @@ import random
 
 import pytest
 
+from alphaspace.runtime import configure_process
 from alphaspace.tasks import sample_episode
 from alphaspace.world import get_profile
+
+configure_process()  # the process defaults the CLI sets (alphaspace.runtime)
 
 
 @pytest.fixture

@@ -9,6 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from alphaspace.errors import AlphaSpaceError
+from alphaspace.runtime import configure_process
 
 Runner = Callable[[argparse.Namespace], int]
 
@@ -302,6 +303,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
 
 
 def main(argv: list[str] | None = None) -> int:
+    configure_process()  # before torch or mujoco is imported (alphaspace.runtime)
     parser = argparse.ArgumentParser(prog="alphaspace", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = parser.add_subparsers(dest="command", required=True)
     for add in COMMANDS:

@@ -14,7 +14,6 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -29,9 +28,6 @@ Request = tuple[Scene, "Task | str"]  # a task, or any instruction text (ModelPo
 
 def instruction_of(item: Task | str) -> str:
     return item if isinstance(item, str) else item.instruction
-
-
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # see alphaspace.train: spinning threads starve a shared CPU
 
 
 @runtime_checkable

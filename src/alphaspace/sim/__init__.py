@@ -12,11 +12,6 @@ See ``docs/sim.md`` for the frames, the action mapping, the shapes and the succe
 
 from __future__ import annotations
 
-import os
-
-# Headless rendering on the CPU: EGL (Mesa) unless the caller chose a backend. Must precede mujoco.
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from alphaspace.sim.checks import CHECKS, ObjectPose, judge
 from alphaspace.sim.execute import Simulation, execute
 from alphaspace.sim.kinematic import kinematic_execute

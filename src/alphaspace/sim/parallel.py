@@ -9,6 +9,7 @@ import os
 from collections.abc import Iterable, Iterator
 from typing import Any
 
+from alphaspace.runtime import configure_process
 from alphaspace.sim.outcome import Outcome
 from alphaspace.tasks import Task
 from alphaspace.world import Plan, Scene
@@ -36,8 +37,8 @@ def iter_evaluate(episodes: Iterable[Episode], workers: int | None = None, judge
     if workers == 1:
         yield from map(_run, items)
         return
-    # Spawned workers start clean (no inherited MuJoCo or GL state).
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+    # Spawned workers start clean (no inherited MuJoCo or GL state), with the process defaults.
+    with multiprocessing.get_context("spawn").Pool(workers, initializer=configure_process) as pool:
         yield from pool.imap(_run, items, chunksize=4)
 
 

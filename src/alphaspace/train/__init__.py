@@ -1,8 +1,5 @@
-"""Training: tokenizers (offline and extended), model presets, SFT on TRL, checkpoints."""
+"""Training: tokenizers (offline and extended), model presets, SFT on TRL, checkpoints.
 
-import os
-
-# On a CPU shared with other work, OpenMP threads that spin while waiting starve each other (a 2-core
-# training step ran 6x slower); passive waiting keeps the speed of an idle machine. Only effective
-# before torch is first imported, and only where the user has not chosen otherwise.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+A training process should start with ``alphaspace.runtime.configure_process()`` (the CLI does):
+OpenMP threads that spin while waiting starve each other on a shared CPU.
+"""
