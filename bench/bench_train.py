@@ -27,7 +27,7 @@ import torch
 
 from alphaspace.train.config import load_config
 from alphaspace.train.model import PRESETS, random_model
-from alphaspace.train.sft import _trainer_class, load_conversations, prepare_tokenizer, sft_arguments
+from alphaspace.train.sft import load_conversations, prepare_tokenizer, sft_arguments, trainer_class
 
 WARMUP_STEPS = 3
 
@@ -117,7 +117,7 @@ def _ours(config: Any, model: Any, tokenizer: Any, train: Any, out: Path, callba
     arguments.save_strategy = "no"
     arguments.logging_steps = 1000
     arguments.disable_tqdm = True
-    return _trainer_class(config)(
+    return trainer_class(config)(
         model=model, args=arguments, train_dataset=train, processing_class=tokenizer, callbacks=[callback]
     )
 

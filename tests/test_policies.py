@@ -264,10 +264,10 @@ def test_fast_decoder_and_generate_agree(checkpoint, constrained, grounded):
 
 
 def test_speculation_keeps_the_greedy_output(checkpoint):
-    from alphaspace.decoding import _lookup
+    from alphaspace.decoding import draft_lookup
 
-    assert _lookup([1, 2, 3, 9, 1, 2, 3], 2) == [9, 1]
-    assert _lookup([5, 6, 7], 3) == []
+    assert draft_lookup([1, 2, 3, 9, 1, 2, 3], 2) == [9, 1]
+    assert draft_lookup([5, 6, 7], 3) == []
     policy = ModelPolicy(checkpoint, max_new_tokens=1000)
     batch = episodes(3, seed=13)
     policy.decoder.lookahead = 0

@@ -111,7 +111,8 @@ class GenerateConfig:
             raise DatasetError(f"heights must be one of {', '.join(HEIGHT_RULES)}, got {self.heights!r}")
 
 
-def _splitmix64(value: int) -> int:
+def splitmix64(value: int) -> int:
+    """SplitMix64's finaliser: a well-mixed 64-bit value of ``value`` (seeds of samples, splits, suites)."""
     value = (value + 0x9E3779B97F4A7C15) & _MASK64
     value = ((value ^ (value >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
     value = ((value ^ (value >> 27)) * 0x94D049BB133111EB) & _MASK64
@@ -120,12 +121,12 @@ def _splitmix64(value: int) -> int:
 
 def sample_seed(seed: int, index: int) -> int:
     """The seed of sample ``index`` in a run seeded ``seed`` (63 bits, stored in the ``seed`` column)."""
-    return _splitmix64(_splitmix64(seed & _MASK64) ^ index) >> 1
+    return splitmix64(splitmix64(seed & _MASK64) ^ index) >> 1
 
 
 def split_of(sample: int, validation_fraction: float, test_fraction: float) -> str:
     """The split a sample belongs to, decided by its seed alone."""
-    u = _splitmix64(sample ^ 0x5DEECE66D) / 2**64
+    u = splitmix64(sample ^ 0x5DEECE66D) / 2**64
     if u < validation_fraction:
         return "validation"
     if u < validation_fraction + test_fraction:

@@ -1155,7 +1155,7 @@ class Qwen2Decoder:
                 for position, token in enumerate(run):
                     if token in eos_ids:
                         return (output + run[:position])[:max_new_tokens]
-                draft = _lookup(sequence + run, self.lookahead, self.reference)
+                draft = draft_lookup(sequence + run, self.lookahead, self.reference)
                 feed = run + draft
                 width = len(feed)
                 positions = torch.arange(column, column + width).unsqueeze(0)
@@ -1209,7 +1209,7 @@ class Qwen2Decoder:
         return run
 
 
-def _lookup(sequence: list[int], length: int, reference: Sequence[int] = ()) -> list[int]:
+def draft_lookup(sequence: list[int], length: int, reference: Sequence[int] = ()) -> list[int]:
     """The ``length`` tokens that followed the latest earlier occurrence of ``sequence``'s last 3
     (else 2, else 1) tokens in ``sequence``, or else their first occurrence in ``reference`` (example
     answers: the fixed phrases of the format); empty when there is none."""

@@ -34,7 +34,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from alphaspace.dataset import _splitmix64
+from alphaspace.dataset import splitmix64
 from alphaspace.errors import AlphaSpaceError, ConstraintError, DatasetError
 from alphaspace.tasks import Task, free_cell, phrase, sample_episode, sample_spatial_episode
 from alphaspace.world import (
@@ -90,7 +90,7 @@ class Episode:
 
 def suite_seed(name: str, index: int) -> int:
     digest = int.from_bytes(name.encode()[:8].ljust(8, b"\0"), "big") ^ len(name)
-    return SUITE_BIT | (_splitmix64(_splitmix64(digest) ^ index) >> 1)
+    return SUITE_BIT | (splitmix64(splitmix64(digest) ^ index) >> 1)
 
 
 def _hard_scene(rng: random.Random, kind: str) -> tuple[Scene, Task]:

@@ -266,7 +266,7 @@ def plot_loss(history: list[dict[str, Any]], path: Path) -> None:
 # The run
 
 
-def _trainer_class(config: TrainConfig) -> Any:
+def trainer_class(config: TrainConfig) -> Any:
     """TRL's ``SFTTrainer``; on the CPU with the model's own loss instead of TRL's fused LM head.
 
     The fused head (per-token log-probabilities in tiles, never the full logits) saves GPU memory with
@@ -352,7 +352,7 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         TimeSchedule(config.max_minutes, config.warmup_ratio, config.budget_clock) if config.max_minutes else None
     )
     callbacks = _callbacks(config, run_dir, encoding, schedule)
-    trainer = _trainer_class(config)(
+    trainer = trainer_class(config)(
         model=model,
         args=sft_arguments(config, run_dir, validation is not None),
         train_dataset=train_set,
