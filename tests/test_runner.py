@@ -6,7 +6,7 @@ from alphaspace.bench.plots import success_chart
 from alphaspace.bench.runner import evaluate, make_policy, markdown_table, write_results
 from alphaspace.bench.suites import LoadedSuite, load_suite, suite_path
 from alphaspace.cli import main
-from alphaspace.errors import DatasetError
+from alphaspace.errors import CheckpointError, DatasetError, PolicyError
 
 
 def _small_suite(count=3):
@@ -65,11 +65,14 @@ def test_eval_command_reports_lost_lines(tmp_path, capsys):
     assert "needs --checkpoint DIR that exists" in capsys.readouterr().err
 
 
-def test_policy_factory_errors():
-    with pytest.raises(DatasetError, match="needs --model"):
+def test_policy_factory_errors(tmp_path):
+    with pytest.raises(PolicyError, match="needs --model") as raised:
         make_policy("api")
-    with pytest.raises(DatasetError, match="unknown policy"):
+    assert raised.value.kind == "setup" and not isinstance(raised.value, DatasetError)
+    with pytest.raises(PolicyError, match="unknown policy"):
         make_policy("psychic")
+    with pytest.raises(CheckpointError, match="needs --checkpoint DIR that exists"):
+        make_policy("model", checkpoint=tmp_path / "none")
 
 
 def test_success_chart(tmp_path):

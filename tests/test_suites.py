@@ -4,7 +4,7 @@ import pytest
 
 from alphaspace.bench.suites import SUITE_BIT, SUITES, build_suite, load_suite, suite_path, write_suite
 from alphaspace.dataset import GenerateConfig, make_sample
-from alphaspace.errors import DatasetError
+from alphaspace.errors import SuiteError
 from alphaspace.planner import plan, plan_violations
 from alphaspace.world import get_profile
 
@@ -60,7 +60,7 @@ def test_malformed_lines_are_reported_and_skipped(tmp_path):
     loaded = load_suite(tmp_path / "custom.jsonl")
     assert len(loaded.episodes) == 2 and len(loaded.errors) == 2
     assert "line 2" in loaded.errors[0] and "unknown colour 'pink'" in loaded.errors[0]
-    with pytest.raises(DatasetError, match="no suite 'nope'"):
+    with pytest.raises(SuiteError, match="no suite 'nope'"):
         load_suite("nope")
     assert write_suite("eb-subset-24", tmp_path / "copy.jsonl").read_text() == suite_path("eb-subset-24").read_text()
 

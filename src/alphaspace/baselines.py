@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from alphaspace import tokens
-from alphaspace.errors import AlphaSpaceError, ParseError
+from alphaspace.errors import ParseError, PolicyError
 from alphaspace.tasks import Task
 from alphaspace.world import GRID_SIZE, MAX_ROTATION, MAX_Z, Action, Plan, Scene
 
@@ -38,14 +38,6 @@ FORMAT_INSTRUCTIONS = (
     "above the object with the gripper open, lower to grasp, close, lift clear of every object, move "
     "above the destination, lower until the object sits just above its resting place, open."
 )
-
-
-class PolicyError(AlphaSpaceError):
-    """A policy could not answer an episode; ``kind`` is ``timeout`` or ``api-error``."""
-
-    def __init__(self, kind: str, message: str) -> None:
-        super().__init__(message)
-        self.kind = kind
 
 
 @dataclass(frozen=True)

@@ -37,3 +37,28 @@ class ParseError(AlphaSpaceError, ValueError):
 
 class DatasetError(AlphaSpaceError, ValueError):
     """A dataset folder or file that is missing, incomplete or malformed."""
+
+
+class SuiteError(AlphaSpaceError, ValueError):
+    """An evaluation suite that is unknown, or a suite file that cannot be read."""
+
+
+class ConfigError(AlphaSpaceError, ValueError):
+    """A training configuration with an unknown key or a value out of range."""
+
+
+class CheckpointError(AlphaSpaceError, ValueError):
+    """A checkpoint or tokenizer that cannot be used as asked (no semantic tokens, another encoding, ...)."""
+
+
+class TokenizerError(AlphaSpaceError, ValueError):
+    """A tokenizer or checkpoint that cannot serve the semantic vocabulary."""
+
+
+class PolicyError(AlphaSpaceError):
+    """A policy that cannot be set up as asked (``kind`` ``setup``), or could not answer an episode
+    (``timeout``, ``api-error``)."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind

@@ -182,7 +182,7 @@ def make_policy(
     grounded: bool = True,
 ) -> Any:
     """A policy by name, with a clear error for what it lacks."""
-    from alphaspace.errors import DatasetError
+    from alphaspace.errors import CheckpointError, PolicyError
 
     if kind == "oracle":
         from alphaspace.policies import OraclePolicy
@@ -194,14 +194,14 @@ def make_policy(
         return RandomPolicy()
     if kind == "model":
         if checkpoint is None or not Path(checkpoint).exists():
-            raise DatasetError(f"--policy model needs --checkpoint DIR that exists, got {checkpoint}")
+            raise CheckpointError(f"--policy model needs --checkpoint DIR that exists, got {checkpoint}")
         from alphaspace.policies import ModelPolicy
 
         return ModelPolicy(checkpoint, constrained=constrained, grounded=grounded)
     if kind == "api":
         if not model:
-            raise DatasetError("--policy api needs --model NAME (and --api-base URL for a non-OpenAI server)")
+            raise PolicyError("setup", "--policy api needs --model NAME (and --api-base URL for a non-OpenAI server)")
         from alphaspace.baselines import ChatAPIPolicy
 
         return ChatAPIPolicy(model, api_base=api_base, api_key_env=api_key_env, encoding=encoding, timeout=timeout)
-    raise DatasetError(f"unknown policy {kind!r}; known: {', '.join(POLICIES)}")
+    raise PolicyError("setup", f"unknown policy {kind!r}; known: {', '.join(POLICIES)}")

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from alphaspace.dataset import splitmix64
-from alphaspace.errors import AlphaSpaceError, ConstraintError, DatasetError
+from alphaspace.errors import AlphaSpaceError, ConstraintError, SuiteError
 from alphaspace.tasks import Task, free_cell, phrase, sample_episode, sample_spatial_episode
 from alphaspace.world import (
     COLORS,
@@ -192,7 +192,7 @@ def _relative_episode(rng: random.Random, kind: str, spatial: bool) -> tuple[Sce
 def build_suite(name: str) -> list[Episode]:
     """The suite's episodes, rebuilt from their seeds (what the committed file holds)."""
     if name not in SUITES:
-        raise DatasetError(f"unknown suite {name!r}; known: {', '.join(SUITES)}")
+        raise SuiteError(f"unknown suite {name!r}; known: {', '.join(SUITES)}")
     episodes = []
     index = 0
     for kind, count in SUITES[name].items():
@@ -242,7 +242,7 @@ def load_suite(name_or_path: str | Path) -> LoadedSuite:
     text_name = str(name_or_path)
     path = suite_path(text_name) if text_name in SUITES else Path(name_or_path)
     if not path.is_file():
-        raise DatasetError(f"no suite {text_name!r}: known suites are {', '.join(SUITES)}, or give a JSONL path")
+        raise SuiteError(f"no suite {text_name!r}: known suites are {', '.join(SUITES)}, or give a JSONL path")
     episodes, errors = [], []
     with path.open() as handle:
         for number, line in enumerate(handle, 1):

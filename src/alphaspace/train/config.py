@@ -14,11 +14,7 @@ from typing import Any
 
 import yaml
 
-from alphaspace.errors import AlphaSpaceError
-
-
-class ConfigError(AlphaSpaceError, ValueError):
-    """A training configuration with an unknown key or a value out of range."""
+from alphaspace.errors import ConfigError
 
 
 @dataclass

@@ -13,14 +13,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from alphaspace.errors import AlphaSpaceError
+from alphaspace.errors import CheckpointError
 from alphaspace.tokens import SEMANTIC_TOKENS
 
 METADATA_FILE = "alphaspace.json"
-
-
-class CheckpointError(AlphaSpaceError, ValueError):
-    """A checkpoint or tokenizer that cannot be used as asked (no semantic tokens, another encoding, ...)."""
 
 
 @dataclass(frozen=True)

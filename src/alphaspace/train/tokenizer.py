@@ -15,7 +15,7 @@ from pathlib import Path
 from tokenizers import Regex, Tokenizer, decoders, models, pre_tokenizers, trainers
 from transformers import PreTrainedTokenizerBase, PreTrainedTokenizerFast
 
-from alphaspace.errors import AlphaSpaceError
+from alphaspace.errors import TokenizerError
 from alphaspace.tokens import SEMANTIC_TOKENS
 from alphaspace.world import COLORS, SHAPES
 
@@ -42,10 +42,6 @@ OFFLINE_CHAT_TEMPLATE = (
     "{%- endfor -%}"
     "{%- if add_generation_prompt -%}<|assistant|>{%- endif -%}"
 )
-
-
-class TokenizerError(AlphaSpaceError, ValueError):
-    """A tokenizer or checkpoint that cannot serve the semantic vocabulary."""
 
 
 def load_tokenizer(path: str | Path) -> PreTrainedTokenizerBase:
