@@ -15,30 +15,27 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from matplotlib import patches
 
+from alphaspace.shapes import MOON_OUTER_RADIUS, STAR_OUTER_RADIUS, moon_boundary, star_boundary, triangle_outline
 from alphaspace.tasks import Task
-from alphaspace.world import COLORS, CONTAINER_WALL, GRID_SIZE, LOCAL_SIZE, SHAPE_GEOMETRY, Scene, SceneObject
+from alphaspace.world import (
+    COLORS,
+    CONTAINER_WALL,
+    GRID_SIZE,
+    LOCAL_SIZE,
+    SHAPE_GEOMETRY,
+    UNIT_METRES,
+    Scene,
+    SceneObject,
+)
 
 
-def _star(cx: float, cy: float, outer: float) -> list[tuple[float, float]]:
-    points = []
-    for k in range(10):
-        radius = outer if k % 2 == 0 else outer * 0.45
-        angle = math.pi / 2 + k * math.pi / 5
-        points.append((cx + radius * math.cos(angle), cy + radius * math.sin(angle)))
-    return points
+def _units(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    return [(x / UNIT_METRES, y / UNIT_METRES) for x, y in points]
 
 
-def _crescent(cx: float, cy: float, outer: float, offset: float = 0.5) -> list[tuple[float, float]]:
-    """The outer disc minus the same disc shifted by ``offset * outer`` to the right."""
-    d = offset * outer
-    a0 = math.atan2(math.sqrt(outer**2 - d**2 / 4), d / 2)
-    b0 = math.pi - a0
-    steps = 24
-    arc = [a0 + (2 * math.pi - 2 * a0) * k / steps for k in range(steps + 1)]
-    inner = [2 * math.pi - b0 - (2 * math.pi - 2 * b0) * k / steps for k in range(steps + 1)]
-    return [(cx + outer * math.cos(a), cy + outer * math.sin(a)) for a in arc] + [
-        (cx + d + outer * math.cos(b), cy + outer * math.sin(b)) for b in inner
-    ]
+def _outline(points: list[tuple[float, float]], u: float, v: float) -> list[tuple[float, float]]:
+    """Table-frame points (x, y) in grid units around plot coordinates (u, v) = (y, x)."""
+    return [(u + y, v + x) for x, y in points]
 
 
 def _patches(obj: SceneObject, u: float, v: float) -> list[patches.Patch]:
@@ -52,14 +49,14 @@ def _patches(obj: SceneObject, u: float, v: float) -> list[patches.Patch]:
         return [patches.Rectangle((u - half, v - half), 2 * half, 2 * half, **style)]
     if obj.shape == "cylinder":
         return [patches.Circle((u, v), half, **style)]
+    # The simulator's own outlines (alphaspace.shapes), from metres to grid units.
     if obj.shape == "triangular prism":
-        r = geometry.radius
-        corners = [(u + r * math.cos(a), v + r * math.sin(a)) for a in (math.pi / 2, 7 * math.pi / 6, 11 * math.pi / 6)]
-        return [patches.Polygon(corners, closed=True, **style)]
+        corners = triangle_outline(geometry.width * UNIT_METRES)
+        return [patches.Polygon(_outline(_units(corners), u, v), closed=True, **style)]
     if obj.shape == "star":
-        return [patches.Polygon(_star(u, v, geometry.radius), closed=True, **style)]
+        return [patches.Polygon(_outline(_units(star_boundary(STAR_OUTER_RADIUS)), u, v), closed=True, **style)]
     if obj.shape == "moon":
-        return [patches.Polygon(_crescent(u, v, geometry.radius), closed=True, **style)]
+        return [patches.Polygon(_outline(_units(moon_boundary(MOON_OUTER_RADIUS)), u, v), closed=True, **style)]
     outer = patches.Rectangle((u - half, v - half), 2 * half, 2 * half, **style)
     inner_half = half - CONTAINER_WALL
     inner = patches.Rectangle(

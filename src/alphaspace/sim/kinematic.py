@@ -41,6 +41,8 @@ from alphaspace.world import (
     DEFAULT_ORIENTATION,
     FINGER_REACH,
     GRIPPER_OPENING,
+    HAND_HALF_LENGTH,
+    HAND_HALF_WIDTH,
     SHAPE_GEOMETRY,
     Plan,
     Scene,
@@ -50,7 +52,6 @@ FINGER_GAP = GRIPPER_OPENING / 2  # the open pads' inner faces
 FINGER_HALF_WIDTH = 2.1  # across the closing axis
 FINGER_THICKNESS = 5.3  # a closed finger's outer face beyond the object it holds
 FINGER_LENGTH = 9.3  # fingertips to the hand's underside
-HAND_HALF_LENGTH, HAND_HALF_WIDTH = 20.8, 6.3
 CENTRING_TOLERANCE = 1.5  # across the closing axis, the object's centre within this of the pads' centre
 MAX_STACK_DROP = 3.0
 SAMPLE_STEP = 0.5

@@ -18,11 +18,11 @@ the centre of its footprint on its bottom face, so its position is the object's 
 from __future__ import annotations
 
 import functools
-import math
 
 import mujoco
 import numpy as np
 
+from alphaspace.shapes import MOON_OUTER_RADIUS, STAR_OUTER_RADIUS, moon_outline, star_outline, triangle_outline
 from alphaspace.sim.mapping import cell_centre
 from alphaspace.sim.robot import TOOL_OFFSET, SimulationError, panda_spec
 from alphaspace.world import (
@@ -52,10 +52,6 @@ CONTACT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 TIMESTEP = 0.002
 # Friction-only solver passes after the main solve; measured unnecessary with the firm grip below.
 NOSLIP_ITERATIONS = 0
-MOON_PIECES = 8
-# Small enough that the two points facing one finger (1.53 cm apart) both land on its 1.7 cm pad.
-STAR_OUTER_RADIUS = 0.013
-MOON_OUTER_RADIUS = 0.02
 OBJECT_PREFIX = "object"
 
 
@@ -70,63 +66,6 @@ def rgba(color: tuple[int, int, int]) -> list[float]:
 def _prism(outline: list[tuple[float, float]], height: float) -> list[float]:
     """Vertices of a vertical prism over a convex outline (metres), bottom at z = 0."""
     return [v for x, y in outline for z in (0.0, height) for v in (x, y, z)]
-
-
-def star_outline(outer_radius: float) -> list[list[tuple[float, float]]]:
-    """The star's convex pieces: the inner pentagon, then one triangle per point.
-
-    One point faces +x and the two opposite points -x, the orientation of least width across the
-    fingers' closing axis: squeezed there the star cannot turn (a grip on two single points can).
-    The star is shifted along x so that its extent is centred on the body's origin."""
-    inner_radius = outer_radius * 0.382  # a regular five-pointed star
-    shift = outer_radius * (1 - math.cos(math.radians(36))) / 2
-    tips = [math.radians(72 * k) for k in range(5)]
-    inner_points = [
-        (inner_radius * math.cos(a + math.radians(36)) - shift, inner_radius * math.sin(a + math.radians(36)))
-        for a in tips
-    ]
-    pieces = [inner_points]
-    for k, angle in enumerate(tips):
-        tip = (outer_radius * math.cos(angle) - shift, outer_radius * math.sin(angle))
-        pieces.append([inner_points[k - 1], tip, inner_points[k]])
-    return pieces
-
-
-def moon_outline(outer_radius: float, pieces: int = MOON_PIECES) -> list[list[tuple[float, float]]]:
-    """A crescent: the outer disc minus a disc of 0.6 its radius shifted 0.55 radius toward +y, cut
-    into quadrilaterals between matching points of the outer and inner arcs, and moved so that its
-    centroid is the body's origin (the fingers then close across the centre of mass)."""
-    inner_radius, shift = 0.6 * outer_radius, 0.55 * outer_radius
-    centroid_y = -(inner_radius**2 * shift) / (outer_radius**2 - inner_radius**2)
-    # Where the circles meet (the horns): x^2 + y^2 = R^2 and x^2 + (y - d)^2 = r^2.
-    horn_y = (outer_radius**2 - inner_radius**2 + shift**2) / (2 * shift)
-    horn_x = math.sqrt(outer_radius**2 - horn_y**2)
-    outer_start = math.atan2(horn_y, -horn_x)  # left horn, going round through the bottom
-    outer_end = math.atan2(horn_y, horn_x) + 2 * math.pi
-    inner_start = math.atan2(horn_y - shift, -horn_x)
-    inner_end = math.atan2(horn_y - shift, horn_x) + 2 * math.pi
-    outlines = []
-    for k in range(pieces):
-        points = []
-        for t in (k / pieces, (k + 1) / pieces):
-            a = outer_start + t * (outer_end - outer_start)
-            points.append((outer_radius * math.cos(a), outer_radius * math.sin(a) - centroid_y))
-        for t in ((k + 1) / pieces, k / pieces):
-            a = inner_start + t * (inner_end - inner_start)
-            points.append((inner_radius * math.cos(a), shift + inner_radius * math.sin(a) - centroid_y))
-        outlines.append(points)
-    return outlines
-
-
-def triangle_outline(side: float) -> list[tuple[float, float]]:
-    """One side faces -x and the opposite corner points along +x, so the fingers (closing along x)
-    press a flat face and an edge; centred on its extent along x so that both fingers touch at once."""
-    circumradius = side / math.sqrt(3)
-    shift = circumradius / 4  # the extent along x is [-R/2, R]; centre it
-    return [
-        (circumradius * math.cos(math.radians(a)) - shift, circumradius * math.sin(math.radians(a)))
-        for a in (0, 120, 240)
-    ]
 
 
 def _add_object(spec: mujoco.MjSpec, index: int, obj: SceneObject, color: tuple[int, int, int]) -> None:
