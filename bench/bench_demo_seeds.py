@@ -49,8 +49,8 @@ def _judged(record: dict[str, Any], name: str, label: str, judge: str, episodes:
 def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
     """Train seed ``seed``'s model (unless its folder holds it already) and evaluate it on each suite
     not yet in its results; the results are saved after every suite, so a stopped run resumes."""
-    from alphaspace.bench.runner import evaluate
     from alphaspace.demo import DemoSettings, generate_dataset, limited_suite, train_model
+    from alphaspace.evaluation.runner import evaluate
     from alphaspace.policies import ModelPolicy
 
     folder = out / f"seed-{seed}"
@@ -167,7 +167,7 @@ def main() -> None:
     table, text = summarise(records)
     (args.out / "summary.json").write_text(json.dumps({"records": records, "table": table}, indent=1))
     (args.out / "summary.md").write_text(text + "\n")
-    from alphaspace.bench.plots import success_chart
+    from alphaspace.evaluation.plots import success_chart
 
     bars = [
         (f"tiny, min of {len(records)}\n{name} ({row['grounded']['judge']})", row["grounded"]["min"])

@@ -2,11 +2,11 @@ import json
 
 import pytest
 
-from alphaspace.bench.plots import success_chart
-from alphaspace.bench.runner import evaluate, make_policy, markdown_table, write_results
-from alphaspace.bench.suites import LoadedSuite, load_suite, suite_path
 from alphaspace.cli import main
 from alphaspace.errors import CheckpointError, DatasetError, PolicyError
+from alphaspace.evaluation.plots import success_chart
+from alphaspace.evaluation.runner import evaluate, make_policy, markdown_table, write_results
+from alphaspace.evaluation.suites import LoadedSuite, load_suite, suite_path
 
 
 def _small_suite(count=3):

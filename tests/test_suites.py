@@ -2,9 +2,9 @@ import json
 
 import pytest
 
-from alphaspace.bench.suites import SUITE_BIT, SUITES, build_suite, load_suite, suite_path, write_suite
 from alphaspace.dataset import GenerateConfig, make_sample
 from alphaspace.errors import SuiteError
+from alphaspace.evaluation.suites import SUITE_BIT, SUITES, build_suite, load_suite, suite_path, write_suite
 from alphaspace.planner import plan, plan_violations
 from alphaspace.world import get_profile
 

@@ -217,8 +217,8 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/eval"), help="folder for results.json and report.md")
 
     def run(args: argparse.Namespace) -> int:
-        from alphaspace.bench.runner import evaluate, make_policy, markdown_table, write_results
-        from alphaspace.bench.suites import load_suite
+        from alphaspace.evaluation.runner import evaluate, make_policy, markdown_table, write_results
+        from alphaspace.evaluation.suites import load_suite
 
         suites = [load_suite(name) for name in args.suite]
         policy = make_policy(

@@ -73,9 +73,9 @@ def _stage(number: int, text: str, started: float) -> None:
 
 
 def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
-    from alphaspace.bench.plots import success_chart
-    from alphaspace.bench.runner import SUITE_NOTE, evaluate, make_policy, markdown_table, write_results
-    from alphaspace.bench.suites import LoadedSuite
+    from alphaspace.evaluation.plots import success_chart
+    from alphaspace.evaluation.runner import SUITE_NOTE, evaluate, make_policy, markdown_table, write_results
+    from alphaspace.evaluation.suites import LoadedSuite
     from alphaspace.policies import ModelPolicy
 
     started = time.perf_counter()
@@ -152,7 +152,7 @@ def train_model(data: Path, run_dir: Path, settings: DemoSettings, overrides: Se
 def limited_suite(name: str, limit: int = 0) -> Any:
     """A suite by name, cut to ``limit`` of its episodes spread evenly over it (0: all): a suite lists
     its episodes kind by kind, so each kind keeps its share."""
-    from alphaspace.bench.suites import LoadedSuite, load_suite
+    from alphaspace.evaluation.suites import LoadedSuite, load_suite
 
     loaded = load_suite(name)
     if not limit or limit >= len(loaded.episodes):
@@ -164,7 +164,7 @@ def limited_suite(name: str, limit: int = 0) -> Any:
 
 def _episode_gifs(results: list[Any], out: Path) -> list[Path]:
     """A GIF of the first success and the first failure with a plan (physics, fixed camera)."""
-    from alphaspace.bench.suites import load_suite
+    from alphaspace.evaluation.suites import load_suite
     from alphaspace.sim.render import render_episode
 
     written = []

@@ -18,8 +18,8 @@ from typing import Any
 
 from tqdm import tqdm
 
-from alphaspace.baselines import Response, respond
-from alphaspace.bench.suites import LoadedSuite
+from alphaspace.evaluation.suites import LoadedSuite
+from alphaspace.policies import Response, respond
 from alphaspace.sim.parallel import iter_evaluate
 from alphaspace.tasks import TASK_KINDS
 
@@ -189,7 +189,7 @@ def make_policy(
 
         return OraclePolicy()
     if kind == "random":
-        from alphaspace.baselines import RandomPolicy
+        from alphaspace.policies import RandomPolicy
 
         return RandomPolicy()
     if kind == "model":
@@ -201,7 +201,7 @@ def make_policy(
     if kind == "api":
         if not model:
             raise PolicyError("setup", "--policy api needs --model NAME (and --api-base URL for a non-OpenAI server)")
-        from alphaspace.baselines import ChatAPIPolicy
+        from alphaspace.policies import ChatAPIPolicy
 
         return ChatAPIPolicy(model, api_base=api_base, api_key_env=api_key_env, encoding=encoding, timeout=timeout)
     raise PolicyError("setup", f"unknown policy {kind!r}; known: {', '.join(POLICIES)}")

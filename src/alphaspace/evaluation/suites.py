@@ -218,7 +218,7 @@ def build_suite(name: str) -> list[Episode]:
 
 
 def suite_path(name: str) -> Path:
-    return Path(str(resources.files("alphaspace.bench") / "data" / f"{name}.v{VERSION}.jsonl"))
+    return Path(str(resources.files("alphaspace.evaluation") / "data" / f"{name}.v{VERSION}.jsonl"))
 
 
 def write_suite(name: str, path: Path | None = None) -> Path:

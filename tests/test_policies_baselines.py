@@ -7,8 +7,8 @@ from typing import ClassVar
 import pytest
 
 from alphaspace import planner, tokens
-from alphaspace.baselines import ChatAPIPolicy, RandomPolicy, respond
-from alphaspace.bench.suites import load_suite
+from alphaspace.evaluation.suites import load_suite
+from alphaspace.policies import ChatAPIPolicy, RandomPolicy, respond
 from alphaspace.tasks import parse_instruction
 
 

@@ -1,31 +1,18 @@
-"""Baseline policies and the common way to ask any policy for answers.
-
-* ``RandomPolicy``: the floor. Well-formed, in-range, random answers (seeded by the episode, so the
-  same episode gets the same answer on any worker).
-* ``ChatAPIPolicy``: any OpenAI-compatible chat endpoint (OpenAI, a proxy to Claude, a vLLM server).
-  It sends the prompt a model gets plus the output-format instructions and parses the reply like any
-  other answer.
-
-``respond(policy, episodes)`` returns one ``Response`` per episode: the raw answer, the parsed plan,
-or the reason there is none (``format`` for an answer that does not parse, ``timeout``, ``api-error``).
-"""
+"""``ChatAPIPolicy``: any OpenAI-compatible chat endpoint (OpenAI, a proxy to Claude, a vLLM server).
+It sends the prompt a model gets plus the output-format instructions and parses the reply like any
+other answer."""
 
 from __future__ import annotations
 
-import hashlib
 import os
-import random
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
 
 from alphaspace import tokens
-from alphaspace.errors import ParseError, PolicyError
+from alphaspace.errors import PolicyError
+from alphaspace.policies.base import Episode
 from alphaspace.tasks import Task
-from alphaspace.world import GRID_SIZE, MAX_ROTATION, MAX_Z, Action, Plan, Scene
-
-Episode = tuple[Scene, Task]
+from alphaspace.world import Plan, Scene
 
 FORMAT_INSTRUCTIONS = (
     "You plan a robot arm's pick-and-place on a tabletop described with semantic tokens. Think inside "
@@ -38,72 +25,6 @@ FORMAT_INSTRUCTIONS = (
     "above the object with the gripper open, lower to grasp, close, lift clear of every object, move "
     "above the destination, lower until the object sits just above its resting place, open."
 )
-
-
-@dataclass(frozen=True)
-class Response:
-    answer: str
-    plan: Plan | None
-    error_kind: str | None = None  # format | timeout | api-error
-    error: str = ""
-
-
-def _parse(answer: str) -> Response:
-    try:
-        return Response(answer, tokens.parse_answer(answer))
-    except ParseError as error:
-        return Response(answer, None, "format", str(error))
-
-
-def respond(policy: Any, episodes: Sequence[Episode]) -> list[Response]:
-    """Ask ``policy`` about every episode. A policy with ``answer_batch`` gives text, parsed here; one
-    with only ``plan_batch`` (the oracle) gives plans, written out as its answer."""
-    if hasattr(policy, "answer_batch"):
-        results: list[Response] = []
-        for answer in policy.answer_batch(episodes):
-            if isinstance(answer, PolicyError):
-                results.append(Response("", None, answer.kind, str(answer)))
-            else:
-                results.append(_parse(answer))
-        return results
-    return [Response(tokens.encode_answer(plan), plan) for plan in policy.plan_batch(episodes)]
-
-
-def episode_digest(scene: Scene, task: Task) -> int:
-    return int.from_bytes(hashlib.blake2b((scene.to_json() + task.instruction).encode(), digest_size=8).digest(), "big")
-
-
-class RandomPolicy:
-    """Seven uniformly random in-range actions per episode."""
-
-    def __init__(self, seed: int = 0) -> None:
-        self.seed = seed
-        self.name = "random"
-
-    def _plan(self, scene: Scene, task: Task) -> Plan:
-        rng = random.Random(episode_digest(scene, task) ^ self.seed)
-        actions = tuple(
-            Action(
-                rng.randrange(GRID_SIZE),
-                rng.randrange(GRID_SIZE),
-                rng.randint(0, MAX_Z),
-                rng.randint(0, MAX_ROTATION),
-                rng.randint(0, MAX_ROTATION),
-                rng.randint(0, MAX_ROTATION),
-                rng.randint(0, 1),
-            )
-            for _ in range(tokens.STEP_COUNT)
-        )
-        return Plan(actions, "Random actions.")
-
-    def answer_batch(self, episodes: Sequence[Episode]) -> list[str]:
-        return [tokens.encode_answer(self._plan(scene, task)) for scene, task in episodes]
-
-    def plan(self, scene: Scene, task: Task) -> Plan:
-        return self._plan(scene, task)
-
-    def plan_batch(self, episodes: Sequence[Episode]) -> list[Plan]:
-        return [self._plan(scene, task) for scene, task in episodes]
 
 
 _FENCE = re.compile(r"^\s*```[a-z]*\n(.*?)\n```\s*$", re.DOTALL)

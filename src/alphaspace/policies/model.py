@@ -1,52 +1,24 @@
-"""Policies: whatever turns a (scene, task) into a plan.
-
-* ``OraclePolicy``: the planner's exact plan.
-* ``ModelPolicy``: a trained checkpoint. The prompt comes from the same encoder as in training (the
-  checkpoint records its encoding), the model answers greedily, ``tokens.parse_answer`` reads the
-  plan. With ``constrained=True`` (the default) decoding follows the answer grammar, so every answer
-  parses; ``constrained=False`` measures the raw rate. With ``grounded=True`` (the default, with the
-  grammar) the grammar is narrowed to each scene: the reasoning's tallest, source and target
-  lines quote the scene's own lines and a relative reference's choice follows from the quoted values
-  (``decoding.AnswerGrammar.grounded``); ``grounded=False`` keeps the reasoning free, to measure what
-  the model writes on its own. It takes any instruction text, not only our phrasings: an episode's
-  second item may be a ``Task`` or the instruction itself.
+"""``ModelPolicy``: a trained checkpoint. The prompt comes from the same encoder as in training (the
+checkpoint records its encoding), the model answers greedily, ``tokens.parse_answer`` reads the plan.
+With ``constrained=True`` (the default) decoding follows the answer grammar, so every answer parses;
+``constrained=False`` measures the raw rate. With ``grounded=True`` (the default, with the grammar) the
+grammar is narrowed to each scene: the reasoning's tallest, source and target lines quote the scene's
+own lines and a relative reference's choice follows from the quoted values
+(``decoding.AnswerGrammar.grounded``); ``grounded=False`` keeps the reasoning free, to measure what the
+model writes on its own. It takes any instruction text, not only our phrasings: an episode's second
+item may be a ``Task`` or the instruction itself.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 from alphaspace import planner, tokens
+from alphaspace.policies.base import Request, instruction_of
 from alphaspace.tasks import Task
 from alphaspace.world import Plan, Scene
-
-Episode = tuple[Scene, Task]
-Request = tuple[Scene, "Task | str"]  # a task, or any instruction text (ModelPolicy)
-
-
-def instruction_of(item: Task | str) -> str:
-    return item if isinstance(item, str) else item.instruction
-
-
-@runtime_checkable
-class Policy(Protocol):
-    name: str
-
-    def plan(self, scene: Scene, task: Task) -> Plan: ...
-
-    def plan_batch(self, episodes: Sequence[Episode]) -> list[Plan]: ...
-
-
-class OraclePolicy:
-    name = "oracle"
-
-    def plan(self, scene: Scene, task: Task) -> Plan:
-        return planner.plan(scene, task)
-
-    def plan_batch(self, episodes: Sequence[Episode]) -> list[Plan]:
-        return [planner.plan(scene, task) for scene, task in episodes]
 
 
 class ModelPolicy:
