@@ -1,0 +1,271 @@
+"""Grounding the answer grammar in one scene and one instruction: the reasoning's header (``Header``)
+quotes the scene's lines, copies the instruction's noun phrases and resolves relative phrases from
+the quoted values, and the height lines follow from the lines chosen."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+from alphaspace.decoding.pieces import (
+    Reasoning,
+    answer_pieces,
+    symbols,
+)
+from alphaspace.planner import height_lines, rest_on
+from alphaspace.tasks.language import PHRASE_CHARACTERS, Description, describe, name_phrases
+from alphaspace.tasks.references import MEASURES, RELATIONS
+from alphaspace.tokens import STEP_COUNT
+from alphaspace.world import CONTAINER, MAX_Z
+
+
+@dataclass(frozen=True)
+class Name:
+    """A phrase of the instruction a role may copy, read against the scene's lines (``describe``).
+
+    ``fits``: the lines it may name, for a relative phrase its candidates (None: it says no colour,
+    shape or "object" this reader knows: any line); ``relation``: the (measure, direction) a relative
+    phrase is resolved by (None: named directly); ``anchors``: the lines a "nearest to" phrase's
+    anchor may be (None: any)."""
+
+    symbols: tuple[str, ...]
+    fits: frozenset[int] | None = None
+    relation: tuple[str, str] | None = None
+    anchors: frozenset[int] | None = None
+
+
+@dataclass(frozen=True)
+class Header:
+    """The grounded reasoning's object lines, one whole line at a time (``header_options``):
+
+    * ``Tallest: <line>``;
+    * for the source, then the target: the phrase of the instruction that names it copied
+      (``Role, the red cube``: one of ``names``), then either ``: <line>`` directly, or a resolution:
+      ``, by <measure>, <min|max>:``, the candidates ``<line> <measure> <value>`` (each value the
+      line's own x, y, height, or ``|dx| + |dy|`` to the anchor line of ``distance to <line>``),
+      then ``<min|max> <best>``, and ``Role: <line>`` of the candidate with the best value.
+
+    What the copied phrase says must hold of the line it names: "the red cube" quotes a red cube's
+    line; "the left star" resolves by ``y, min`` among every star; "the cube nearest to the red
+    star" measures the distance to a red star's line. A phrase that names nothing in the scene
+    leaves the choice free. The source is graspable (not a container), the target never the source,
+    nor named by the source's phrase while another phrase or ``point`` (the instruction's named
+    point) is left: a move's target is then the point. ``values``: (x, y, height) of each line,
+    ``kinds`` its (shape, colour).
+    """
+
+    lines: tuple[tuple[str, ...], ...]
+    point: tuple[str, ...] | None
+    values: tuple[tuple[int, int, int], ...]
+    names: tuple[Name, ...] = (Name(()),)  # the phrases a role may copy; (Name(()),): none
+    kinds: tuple[tuple[str, str], ...] = ()
+
+
+_LINE_VALUES = re.compile(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s*(\d+)$")
+_LINE_KIND = re.compile(r"^<\|([a-z ]+)\|><\|([a-z]+)\|>")
+
+
+def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]]) -> Name:
+    """``phrase`` (of the instruction) as a ``Name`` over lines of ``kinds`` ((shape, colour) each)."""
+    description = describe(phrase)
+
+    def matching(said: Description | None) -> frozenset[int] | None:
+        if said is None or not (said.color or said.shape or said.graspable):
+            return None
+        return frozenset(k for k, (shape, color) in enumerate(kinds) if said.fits(shape, color))
+
+    relation = RELATIONS[description.relation] if description.relation else None
+    anchors = matching(description.anchor) if description.relation == "nearest" else None
+    return Name(symbols(f", {phrase}"), matching(description), relation, anchors)
+
+
+def grounded_pieces(
+    lines: Sequence[str], point: str | None = None, steps: int = STEP_COUNT, instruction: str = ""
+) -> list[Any]:
+    """The pieces of an answer grounded in one scene (see ``AnswerGrammar.grounded``)."""
+    if not lines:
+        raise ValueError("a grounded grammar needs the scene's lines")
+    values, kinds = [], []
+    for line in lines:
+        match, kind = _LINE_VALUES.search(line), _LINE_KIND.search(line)
+        if match is None or kind is None:
+            raise ValueError(f"not a compact scene line: {line!r}")
+        r, c, i, j, height = (int(v) for v in match.groups())
+        values.append((4 * r + i, 4 * c + j, height))
+        kinds.append((kind[1], kind[2]))
+    names = tuple(read_phrase(phrase, kinds) for phrase in name_phrases(instruction)) or (Name(()),)
+    header = Header(
+        tuple(symbols(line) for line in lines), symbols(point) if point else None, tuple(values), names, tuple(kinds)
+    )
+    free = answer_pieces(steps, grounded=True)
+    return [*free[:1], header, Reasoning(calculates=True), *free[2:]]  # the header ends with its "\n"
+
+
+class HeaderContext(NamedTuple):
+    """Where the header is: ``stage`` 0 expects the Tallest line, 1 the source, 2 the target, 3 the
+    heights. ``block``: None, or a resolution under way: (measure, direction, anchor line or -1,
+    candidates listed, done, pool, exhaustive), the candidates drawn from the pool, all of them when
+    exhaustive (the phrase said which), else two or more. ``name``: the phrase the block resolves,
+    then the source's. ``source``, ``target``, ``tallest``: the lines chosen (-1: none yet, or the
+    target is the point)."""
+
+    stage: int
+    source: int = -1
+    block: Any = None
+    name: int = -1
+    tallest: int = -1
+    target: int = -1
+
+
+HEADER_START = HeaderContext(0)
+_ROLES = {1: "Source", 2: "Target"}
+
+
+def role_names(header: Header, stage: int, source: int, used: int) -> list[tuple[int, Name, frozenset[int]]]:
+    """(index, name, lines it may name) of each phrase the role may copy: the lines the role may take
+    (the source a graspable one, the target any but the source) that the phrase fits. A phrase
+    that fits none of them is left out, and the source's phrase from the target's where another
+    phrase or the instruction's point remains (a move's target is then the point alone); when none
+    is left, every phrase, read as saying nothing."""
+    count = len(header.lines)
+    eligible = frozenset(k for k in range(count) if k != source)
+    if stage == 1:
+        graspable = frozenset(k for k in eligible if header.kinds and header.kinds[k][0] != CONTAINER)
+        eligible = graspable or eligible
+    found = []
+    for n, name in enumerate(header.names):
+        pool = eligible if name.fits is None else eligible & name.fits
+        if pool:
+            found.append((n, name, pool))
+    if stage == 2:
+        others = [item for item in found if item[0] != used]
+        if others or header.point is not None:
+            return others  # another phrase names the target, or the point does
+    return found or [(n, Name(name.symbols), eligible) for n, name in enumerate(header.names)]
+
+
+def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[str, ...], Any], ...]:
+    """The whole lines (each ending in a newline) the header allows next, each with the context after
+    it, or ``("end", source, target, heights)`` (target -1: the point) once the heights are written."""
+    stage, source, block, used, tallest, _ = context
+    count = len(header.lines)
+
+    def line(k: int) -> str:
+        return "".join(header.lines[k])
+
+    if stage == 0:  # the tallest: the line with the greatest height
+        top = max(height for _, _, height in header.values)
+        return tuple(
+            (symbols(f"\nTallest: {line(k)}\n"), HeaderContext(1, tallest=k))
+            for k in range(count)
+            if header.values[k][2] == top
+        )
+    if stage == 3:
+        return (height_option(header, context),)
+    role = _ROLES[stage]
+
+    def chosen(k: int, name: int) -> Any:
+        if stage == 1:
+            return HeaderContext(2, k, None, name, tallest)
+        return HeaderContext(3, source, None, name, tallest, k)
+
+    if block is None:
+        head = symbols(role)
+        options = []
+        for n, name, pool in role_names(header, stage, source, used):
+            direct = [(symbols(": ") + header.lines[k] + ("\n",), chosen(k, n)) for k in sorted(pool)]
+            if name.relation is None and name.fits is not None:
+                options += [(head + name.symbols + rest, after) for rest, after in direct]
+                continue
+            resolutions = []
+            if name.relation is None:  # a phrase that says nothing: any measure, two candidates or more
+                measures = [(m, d, -1) for m in MEASURES if m != "distance" for d in ("min", "max")]
+                measures += [("distance", d, k) for k in range(count) for d in ("min", "max")]
+            elif name.relation[0] == "distance":  # from each line the anchor's words fit
+                anchors = range(count) if name.anchors is None else sorted(name.anchors)
+                measures = [(*name.relation, k) for k in anchors]
+            else:
+                measures = [(*name.relation, -1)]
+            for measure, direction, anchor in measures:
+                candidates = pool - {anchor}
+                if len(candidates) < 2:
+                    continue  # fewer than two candidates: nothing to compare
+                words = measure if anchor < 0 else f"distance to {line(anchor)}"
+                exhaustive = name.relation is not None
+                block = (measure, direction, anchor, (), False, candidates, exhaustive)
+                after = HeaderContext(stage, source, block, n, tallest)
+                resolutions.append((symbols(f", by {words}, {direction}:\n"), after))
+            if name.relation is None:
+                resolutions = direct + resolutions
+            options += [(head + name.symbols + rest, after) for rest, after in resolutions or direct]
+        if stage == 2 and header.point is not None:
+            options.append((symbols(f"Target: {''.join(header.point)}\n"), HeaderContext(3, source, None, -1, tallest)))
+        return tuple(options)
+    measure, direction, anchor, candidates, done, pool, exhaustive = block
+    values = {k: _measure(header, measure, anchor, k) for k in candidates}
+    if done:
+        best = (min if direction == "min" else max)(values.values())
+        return tuple((symbols(f"{role}: {line(k)}\n"), chosen(k, used)) for k in candidates if values[k] == best)
+    options = [
+        (
+            symbols(f"{line(k)} {measure} {_measure(header, measure, anchor, k)}\n"),
+            HeaderContext(
+                stage, source, (measure, direction, anchor, (*candidates, k), False, pool, exhaustive), used, tallest
+            ),
+        )
+        for k in sorted(pool)
+        if k not in candidates
+    ]
+    if len(candidates) >= 2 and not (exhaustive and options):
+        best = (min if direction == "min" else max)(values.values())
+        after = HeaderContext(
+            stage, source, (measure, direction, anchor, candidates, True, pool, exhaustive), used, tallest
+        )
+        options.append((symbols(f"{direction} {best}\n"), after))
+    return tuple(options)
+
+
+def height_option(header: Header, context: HeaderContext) -> tuple[tuple[str, ...], Any]:
+    """The height lines (``planner.height_lines``) of the lines chosen, and ``("end", source, target,
+    values)``: the grasp height from the source's, the safe height over the tallest, the release
+    where the target says the source comes to rest (a container's floor, an object's top, the table
+    at the point)."""
+    source, tallest, target = context.source, context.tallest, context.target
+    if target < 0:
+        resting = rest_on(None)
+    else:
+        resting = rest_on(header.kinds[target][0] if header.kinds else None, header.values[target][2])
+    lines, values = height_lines(header.values[source][2], header.values[tallest][2], *resting)
+    return symbols("\n".join(lines) + "\n"), ("end", source, target, values)
+
+
+def shortest_lines(options: Sequence[tuple[tuple[str, ...], Any]], context: HeaderContext) -> list[Any]:
+    """Of ``options``, those that end the header soonest: a role line rather than a resolution, and
+    in a resolution the best value as soon as it may come (else every option)."""
+    block = context[2]
+    if context[0] in (0, 3) or (block is not None and (block[4] or len(block[3]) < 2)):
+        return list(options)  # the Tallest line, the heights, a chosen line, a second candidate: all needed
+    if block is not None:
+        shortest = [o for o in options if o[1][2] is not None and o[1][2][4]]  # the best value
+    else:
+        shortest = [o for o in options if o[1][2] is None]  # the role's line itself
+    return shortest or list(options)
+
+
+# The most symbols the header may still write once the budget is spent: the line under way, a second
+# candidate, the best value, the source's line, the target's line (the longest header line each), and
+# the three height lines.
+_LONGEST_LINE = "<|triangular prism|><|maroon|><|24-24|><|local-3-3|> 30"
+HEADER_OVERRUN = 5 * len(symbols(f"Target, {'x' * PHRASE_CHARACTERS}, by distance to {_LONGEST_LINE}, max:\n")) + len(
+    symbols("\n".join(height_lines(MAX_Z, MAX_Z, "floor", MAX_Z)[0]) + "\n")
+)
+
+
+def _measure(header: Header, measure: str, anchor: int, k: int) -> int:
+    x, y, height = header.values[k]
+    if measure == "distance":
+        ax, ay, _ = header.values[anchor]
+        return abs(x - ax) + abs(y - ay)
+    return {"x": x, "y": y, "height": height}[measure]

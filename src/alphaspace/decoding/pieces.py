@@ -1,0 +1,106 @@
+"""The answer grammar's pieces and symbols: a literal run, a choice of one symbol, a bounded number,
+a quote of one of several runs, a run cited from what the answer wrote before, the reasoning, the end;
+``answer_pieces`` lays them out as ``tokens.encode_answer`` writes an answer."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import Any
+
+from alphaspace.planner import STEP_AT
+from alphaspace.tokens import COARSE_TOKENS, LOCAL_TOKENS, SEMANTIC_TOKENS, STEP_COUNT
+from alphaspace.world import MAX_ROTATION, MAX_Z
+
+THINK_OPEN, THINK_CLOSE = "<think>", "</think>"
+SEMANTIC = set(SEMANTIC_TOKENS)
+COARSE, LOCAL = set(COARSE_TOKENS), set(LOCAL_TOKENS)
+SEMANTIC_SPLIT = re.compile("(" + "|".join(re.escape(t) for t in sorted(SEMANTIC_TOKENS, key=len, reverse=True)) + ")")
+
+
+def symbols(text: str) -> tuple[str, ...]:
+    """``text`` as grammar symbols: each semantic token whole, every other character alone."""
+    out: list[str] = []
+    for part in SEMANTIC_SPLIT.split(text):
+        if part in SEMANTIC:
+            out.append(part)
+        else:
+            out.extend(part)
+    return tuple(out)
+
+
+# Pieces of the grammar: a literal run of symbols, a choice of one symbol, a bounded number, a quote of
+# one of several runs, a run cited from what the answer wrote before, the reasoning, the end.
+@dataclass(frozen=True)
+class Literal:
+    symbols: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Choice:
+    options: frozenset[str]
+
+
+@dataclass(frozen=True)
+class Number:
+    high: int
+
+
+@dataclass(frozen=True)
+class Quote:
+    """One of ``options`` (symbol runs), copied whole."""
+
+    options: tuple[tuple[str, ...], ...]
+
+
+@dataclass(frozen=True)
+class Cited:
+    """A run the answer wrote before: ``cells`` (a cited cell: ``<|r-c|>", "<|local-i-j|>``; ``at``:
+    the source's or the target's alone, else either) or ``values`` (a value the reasoning computed);
+    ``fallback`` when there is none."""
+
+    kind: str
+    fallback: Any = None
+    at: str | None = None
+
+
+@dataclass(frozen=True)
+class Reasoning:
+    """Free reasoning up to ``</think>``. ``calculates``: a line's chain ``... = expression = value``
+    must give the expression's value (:func:`evaluate`), and the values are remembered."""
+
+    calculates: bool = False
+
+
+@dataclass(frozen=True)
+class End:
+    pass
+
+
+CELL_SEPARATOR = symbols('", "')
+
+
+def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
+    """The answer's pieces; ``grounded``: each step's cell is the one the reasoning chose for it (the
+    source's for the grasp, the target's for the release: ``planner.STEP_AT``) and its Z one the
+    reasoning computed."""
+    coarse, local = Choice(frozenset(COARSE_TOKENS)), Choice(frozenset(LOCAL_TOKENS))
+    pieces: list[Any] = [Literal((THINK_OPEN,)), Reasoning(), Literal(symbols("\n\n"))]  # Reasoning ends at </think>
+    for k in range(1, steps + 1):
+        pieces.append(Literal(symbols(f'Step {k}: ["')))
+        at = STEP_AT[k - 1] if steps == len(STEP_AT) else None
+        pieces += [Cited("cells", at=at)] if grounded else [coarse, Literal(CELL_SEPARATOR), local]
+        pieces.append(Literal(symbols('", ')))
+        for position, high in enumerate((MAX_Z, MAX_ROTATION, MAX_ROTATION, MAX_ROTATION)):
+            number = Number(high)
+            pieces += [Cited("values", number) if grounded and position == 0 else number, Literal(symbols(", "))]
+        pieces += [Number(1), Literal(symbols("]\n" if k < steps else "]"))]
+    pieces.append(End())
+    return pieces
+
+
+def cell_run(option: tuple[str, ...]) -> tuple[str, ...]:
+    """A quoted line's cell as a step writes it: ``<|r-c|>", "<|local-i-j|>``."""
+    coarse = next(s for s in option if s in COARSE)
+    local = next(s for s in option if s in LOCAL)
+    return (coarse, *CELL_SEPARATOR, local)

@@ -1,0 +1,299 @@
+"""Fast greedy decoding for Qwen2 models on the CPU."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from alphaspace.decoding.grammar import AnswerGrammar, State
+from alphaspace.decoding.processor import per_row
+
+
+class Qwen2Decoder:
+    """Greedy decoding for a Hugging Face Qwen2 model with a preallocated key/value cache.
+
+    Same weights and same arithmetic as ``Qwen2ForCausalLM`` (tests check the logits), without the
+    per-step overhead of ``generate``; with a grammar, runs of forced tokens go through the model in
+    one forward pass at batch size 1.
+    """
+
+    SUPPORTED = ("qwen2",)
+
+    def __init__(self, model: Any, lookahead: int = 8) -> None:
+        import torch
+
+        self.lookahead = lookahead  # speculated tokens per step at batch 1 (0: none)
+        self.reference: list[int] = []  # example answers' tokens, a second source of drafts
+        self.accepted = 0  # speculated tokens kept, over this decoder's life
+        self.forwards = 0  # forward passes, over this decoder's life
+
+        config = model.config
+        if config.model_type not in self.SUPPORTED:
+            raise ValueError(f"Qwen2Decoder needs a Qwen2 model, got {config.model_type!r}")
+        self.heads = config.num_attention_heads
+        self.kv_heads = config.num_key_value_heads
+        self.head_dim = getattr(config, "head_dim", None) or config.hidden_size // self.heads
+        self.eps = config.rms_norm_eps
+        inner = model.model
+        self.embed = inner.embed_tokens.weight.detach()
+        self.layers = []
+        for layer in inner.layers:
+            attention = layer.self_attn
+            projections = (attention.q_proj, attention.k_proj, attention.v_proj)
+            weight = torch.cat([p.weight for p in projections]).detach()
+            bias = torch.cat([p.bias if p.bias is not None else torch.zeros(p.out_features) for p in projections])
+            mlp = layer.mlp
+            self.layers.append(
+                (
+                    layer.input_layernorm.weight.detach(),
+                    weight,
+                    bias.detach(),
+                    attention.o_proj.weight.detach(),
+                    layer.post_attention_layernorm.weight.detach(),
+                    torch.cat([mlp.gate_proj.weight, mlp.up_proj.weight]).detach(),
+                    mlp.down_proj.weight.detach(),
+                )
+            )
+        self.norm = inner.norm.weight.detach()
+        self.head = model.lm_head.weight.detach()
+        parameters = getattr(config, "rope_parameters", None) or {}
+        theta = parameters.get("rope_theta", getattr(config, "rope_theta", 10000.0))
+        if parameters.get("rope_type", "default") != "default":
+            raise ValueError(f"Qwen2Decoder supports the default rotary embedding, got {parameters.get('rope_type')!r}")
+        self.inverse_frequency = 1.0 / (
+            theta ** (torch.arange(0, self.head_dim, 2, dtype=torch.float32) / self.head_dim)
+        )
+        self.max_positions = 0
+        self.cos = self.sin = torch.empty(0)
+
+    def _rotary(self, length: int) -> None:
+        import torch
+
+        if length <= self.max_positions:
+            return
+        positions = torch.arange(length, dtype=torch.float32)
+        frequencies = torch.outer(positions, self.inverse_frequency)
+        angles = torch.cat([frequencies, frequencies], dim=-1)
+        self.cos, self.sin = angles.cos().to(self.embed.dtype), angles.sin().to(self.embed.dtype)
+        self.max_positions = length
+
+    def _forward(
+        self, ids: Any, positions: Any, column: int, key_valid: Any, caches: list[Any], every: bool = False
+    ) -> Any:
+        """Logits of the last column (``every``: of all columns) for ``ids`` (B, T) written at cache
+        columns ``column``..``column+T``."""
+        import torch
+        import torch.nn.functional as F
+
+        batch, width = ids.shape
+        self.forwards += 1
+        x = F.embedding(ids, self.embed)
+        cos = self.cos[positions].unsqueeze(1)
+        sin = self.sin[positions].unsqueeze(1)
+        q_size, rotated = self.heads * self.head_dim, self.heads + self.kv_heads
+        end = column + width
+        if width == 1 and key_valid is None:
+            mask = None
+        else:
+            causal = torch.ones(width, end, dtype=torch.bool).tril(column)
+            mask = causal.unsqueeze(0).unsqueeze(0)
+            if key_valid is not None:
+                # A padding column attends to itself, so that no row is fully masked (NaN).
+                itself = torch.zeros(width, end, dtype=torch.bool)
+                itself[:, column:end] = torch.eye(width, dtype=torch.bool)
+                mask = (mask & key_valid[:, None, None, :end]) | itself
+        for (norm_in, qkv_weight, qkv_bias, out_weight, norm_post, gate_up, down), (keys, values) in zip(
+            self.layers, caches, strict=True
+        ):
+            hidden = F.rms_norm(x, (x.shape[-1],), norm_in, self.eps)
+            # q, k and v side by side are heads + 2 kv_heads heads; one rotary call turns q and k together.
+            qkv = F.linear(hidden, qkv_weight, qkv_bias).view(batch, width, rotated + self.kv_heads, self.head_dim)
+            qkv = qkv.transpose(1, 2)
+            qk = _rope(qkv[:, :rotated], cos, sin)
+            q, k = qk[:, : self.heads], qk[:, self.heads :]
+            keys[:, :, column:end] = k
+            values[:, :, column:end] = qkv[:, rotated:]
+            attended = F.scaled_dot_product_attention(
+                q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
+            )
+            x = x + F.linear(attended.transpose(1, 2).reshape(batch, width, q_size), out_weight)
+            hidden = F.rms_norm(x, (x.shape[-1],), norm_post, self.eps)
+            gate, up = F.linear(hidden, gate_up).chunk(2, dim=-1)
+            x = x + F.linear(F.silu(gate) * up, down)
+        last = x if every else x[:, -1]
+        return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
+
+    def generate(
+        self,
+        prompts: Sequence[Sequence[int]],
+        max_new_tokens: int,
+        eos_ids: set[int],
+        pad_id: int,
+        grammar: AnswerGrammar | Sequence[AnswerGrammar] | None = None,
+    ) -> list[list[int]]:
+        """Greedy continuations of ``prompts`` (token ids, left-padded together), at most
+        ``max_new_tokens`` each, ending at an end token (not included). ``grammar``: one for every
+        prompt, one per prompt, or None (unconstrained)."""
+        import torch
+
+        grammars = per_row(grammar, len(prompts))
+        if len(prompts) == 1 and self.lookahead:
+            return [self._generate_one(list(prompts[0]), max_new_tokens, eos_ids, grammars[0])]
+        batch = len(prompts)
+        longest = max(len(p) for p in prompts)
+        total = longest + max_new_tokens + 1
+        self._rotary(total)
+        pads = [longest - len(p) for p in prompts]
+        ids = torch.tensor([[pad_id] * pad + list(p) for pad, p in zip(pads, prompts, strict=True)], dtype=torch.long)
+        key_valid = None
+        if any(pads):
+            key_valid = torch.ones(batch, total, dtype=torch.bool)
+            for row, pad in enumerate(pads):
+                key_valid[row, :pad] = False
+        offsets = torch.tensor(pads, dtype=torch.long).unsqueeze(1)
+        caches = [
+            (
+                torch.zeros(batch, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
+                torch.zeros(batch, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
+            )
+            for _ in self.layers
+        ]
+        outputs: list[list[int]] = [[] for _ in range(batch)]
+        done = [False] * batch
+        states = [g.start for g in grammars] if grammar is not None else []
+        with torch.inference_mode():
+            positions = (torch.arange(longest).unsqueeze(0) - offsets).clamp(min=0)
+            logits = self._forward(ids, positions, 0, key_valid, caches)
+            column = longest
+            while not all(done):
+                chosen: list[list[int]] = []
+                for row in range(batch):
+                    if done[row]:
+                        chosen.append([pad_id])
+                        continue
+                    run = self._choose(logits[row], states, row, grammars[row], batch == 1)
+                    budget = max_new_tokens - len(outputs[row])
+                    run = run[:budget]
+                    for position, token in enumerate(run):
+                        if token in eos_ids:
+                            run = run[:position]
+                            done[row] = True
+                            break
+                    outputs[row].extend(run)
+                    if len(outputs[row]) >= max_new_tokens:
+                        done[row] = True
+                    chosen.append(run or [pad_id])
+                if all(done):
+                    break
+                step = torch.tensor(chosen, dtype=torch.long)
+                width = step.shape[1]
+                positions = (torch.arange(column, column + width).unsqueeze(0) - offsets).clamp(min=0)
+                logits = self._forward(step, positions, column, key_valid, caches)
+                column += width
+        return outputs
+
+    def _generate_one(
+        self, prompt: list[int], max_new_tokens: int, eos_ids: set[int], grammar: AnswerGrammar | None
+    ) -> list[int]:
+        """Batch 1 with prompt-lookup speculation: the tokens that followed the latest earlier
+        occurrence of the last few tokens are proposed, checked in one forward pass, and kept while
+        they equal the greedy (constrained) choice. The output is the plain greedy one; the answer
+        repeats itself (cells, heights, the orientation) so most steps take several tokens."""
+        import torch
+
+        total = len(prompt) + max_new_tokens + self.lookahead + 2
+        self._rotary(total)
+        caches = [
+            (
+                torch.zeros(1, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
+                torch.zeros(1, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
+            )
+            for _ in self.layers
+        ]
+        sequence, output = list(prompt), []
+        states = [grammar.start] if grammar is not None else []
+        with torch.inference_mode():
+            ids = torch.tensor([sequence], dtype=torch.long)
+            logits = self._forward(ids, torch.arange(len(sequence)).unsqueeze(0), 0, None, caches)[0]
+            column = len(sequence)
+            while len(output) < max_new_tokens:
+                run = self._choose(logits, states, 0, grammar, True)
+                for position, token in enumerate(run):
+                    if token in eos_ids:
+                        return (output + run[:position])[:max_new_tokens]
+                draft = draft_lookup(sequence + run, self.lookahead, self.reference)
+                feed = run + draft
+                width = len(feed)
+                positions = torch.arange(column, column + width).unsqueeze(0)
+                every = self._forward(torch.tensor([feed], dtype=torch.long), positions, column, None, caches, True)[0]
+                sequence += run
+                output += run
+                column += len(run)
+                index = len(run) - 1
+                for token in draft:
+                    expected = self._greedy(every[index], states[0] if states else None, grammar)
+                    if expected != token or expected in eos_ids or len(output) >= max_new_tokens:
+                        break
+                    if grammar is not None:
+                        states[0] = grammar.advance(states[0], token)
+                    sequence.append(token)
+                    output.append(token)
+                    column += 1
+                    index += 1
+                    self.accepted += 1
+                logits = every[index]
+        return output[:max_new_tokens]
+
+    @staticmethod
+    def _greedy(logits: Any, state: State | None, grammar: AnswerGrammar | None) -> int:
+        """The greedy token within the grammar (an end token once the answer is complete)."""
+        if grammar is None or state is None:
+            return int(logits.argmax())
+        allowed = grammar.allowed(state)
+        return allowed[0] if len(allowed) == 1 else allowed[int(logits[grammar.allowed_index(state)].argmax())]
+
+    @staticmethod
+    def _choose(
+        logits: Any, states: list[State], row: int, grammar: AnswerGrammar | None, fast_forward: bool
+    ) -> list[int]:
+        """The next token of ``row`` (greedy, within the grammar) and, at batch 1, the forced run after it."""
+        if grammar is None:
+            return [int(logits.argmax())]
+        token = Qwen2Decoder._greedy(logits, states[row], grammar)
+        run = [token]
+        state = grammar.advance(states[row], token) if not grammar.is_final(states[row]) else states[row]
+        if fast_forward:
+            while not grammar.is_final(state):
+                forced = grammar.allowed(state)
+                if len(forced) != 1:
+                    break
+                run.append(forced[0])
+                state = grammar.advance(state, forced[0])
+            if grammar.is_final(state):
+                run.extend(sorted(grammar.eos_ids)[:1])
+        states[row] = state
+        return run
+
+
+def draft_lookup(sequence: list[int], length: int, reference: Sequence[int] = ()) -> list[int]:
+    """The ``length`` tokens that followed the latest earlier occurrence of ``sequence``'s last 3
+    (else 2, else 1) tokens in ``sequence``, or else their first occurrence in ``reference`` (example
+    answers: the fixed phrases of the format); empty when there is none."""
+    for size in (3, 2, 1):
+        if len(sequence) <= size:
+            continue
+        tail = sequence[-size:]
+        for start in range(len(sequence) - size - 1, -1, -1):
+            if sequence[start : start + size] == tail:
+                return sequence[start + size : start + size + length]
+        for start in range(len(reference) - size):
+            if list(reference[start : start + size]) == tail:
+                return list(reference[start + size : start + size + length])
+    return []
+
+
+def _rope(x: Any, cos: Any, sin: Any) -> Any:
+    import torch
+
+    first, second = x.chunk(2, dim=-1)
+    return x * cos + torch.cat([-second, first], dim=-1) * sin
