@@ -286,7 +286,12 @@ def test_constrained_answers_always_parse_and_unconstrained_ones_are_raw(checkpo
     plans = policy.plan_batch(batch)  # an untrained model, yet every answer parses
     assert all(len(plan.actions) == 7 for plan in plans)
     assert policy.plan(*batch[0]) == plans[0]
-    raw = ModelPolicy(checkpoint, constrained=False, max_new_tokens=60)
+    # Unconstrained, with a budget a whole answer fits in: the untrained model's raw text, which the
+    # grammar would not have let through.
+    raw = ModelPolicy(checkpoint, constrained=False, max_new_tokens=1000)
+    for answer in raw.answer_batch(batch):
+        with pytest.raises(ParseError):
+            tokens.parse_answer(answer)
     with pytest.raises(ParseError):
         raw.plan_batch(batch)
 
