@@ -17,30 +17,47 @@ from alphaspace.world import Plan, Scene
 Episode = tuple[Scene, Task, Plan | list[Any]]
 
 
-def _run(item: tuple[Episode, str]) -> Outcome:
+CHUNK = 4  # episodes handed to a worker at a time
+
+
+def _run(item: tuple[Episode, str]) -> tuple[Outcome, int]:
+    """The episode's outcome, and the id of the process that judged it."""
     (scene, task, plan), judge = item
     if judge == "kinematic":
         from alphaspace.sim.kinematic import kinematic_execute
 
-        return kinematic_execute(scene, task, plan)
+        return kinematic_execute(scene, task, plan), os.getpid()
     from alphaspace.sim.execute import execute
 
-    return execute(scene, task, plan)
+    return execute(scene, task, plan), os.getpid()
 
 
-def iter_evaluate(episodes: Iterable[Episode], workers: int | None = None, judge: str = "physics") -> Iterator[Outcome]:
-    """Outcomes of ``episodes`` in order, computed by ``workers`` processes (default: all cores)."""
+def iter_evaluate(
+    episodes: Iterable[Episode], workers: int | None = None, judge: str = "physics", processes: list[int] | None = None
+) -> Iterator[Outcome]:
+    """Outcomes of ``episodes`` in order, computed by ``workers`` processes (default: all cores), in
+    chunks of ``CHUNK``. ``processes``, when given, receives the id of the process that judged each."""
     if judge not in ("physics", "kinematic"):
         raise ValueError(f"judge must be 'physics' or 'kinematic', got {judge!r}")
     items = ((episode, judge) for episode in episodes)
     workers = workers or os.cpu_count() or 1
     if workers == 1:
-        yield from map(_run, items)
+        results: Iterable[tuple[Outcome, int]] = map(_run, items)
+        yield from _outcomes(results, processes)
         return
     # Spawned workers start clean (no inherited MuJoCo or GL state), with the process defaults.
     with multiprocessing.get_context("spawn").Pool(workers, initializer=configure_process) as pool:
-        yield from pool.imap(_run, items, chunksize=4)
+        yield from _outcomes(pool.imap(_run, items, chunksize=CHUNK), processes)
 
 
-def evaluate(episodes: Iterable[Episode], workers: int | None = None, judge: str = "physics") -> list[Outcome]:
-    return list(iter_evaluate(episodes, workers, judge))
+def _outcomes(results: Iterable[tuple[Outcome, int]], processes: list[int] | None) -> Iterator[Outcome]:
+    for outcome, process in results:
+        if processes is not None:
+            processes.append(process)
+        yield outcome
+
+
+def evaluate(
+    episodes: Iterable[Episode], workers: int | None = None, judge: str = "physics", processes: list[int] | None = None
+) -> list[Outcome]:
+    return list(iter_evaluate(episodes, workers, judge, processes))
