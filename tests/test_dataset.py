@@ -94,33 +94,46 @@ def test_refuses_to_overwrite_and_bad_config(tmp_path):
         read_info(tmp_path)
 
 
-def test_interrupted_run_leaves_no_dataset(tmp_path):
+@pytest.mark.parametrize("workers", [1, 2])
+def test_interrupted_run_leaves_no_dataset(tmp_path, workers):
     out = tmp_path / "big"
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "alphaspace.cli",
-            "generate",
-            "--out",
-            str(out),
-            "--samples",
-            "200000",
-            "--workers",
-            "1",
-        ],
-        stderr=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-    )
-    deadline = time.time() + 60
+    command = [sys.executable, "-m", "alphaspace.cli", "generate", "--out", str(out), "--samples", "200000"]
+    command += ["--shard-size", "500", "--workers", str(workers)]
+    process = subprocess.Popen(command, stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+    deadline = time.time() + 120
     while not any(tmp_path.glob(".big.partial-*/data/*.parquet")) and time.time() < deadline:
+        assert process.poll() is None, "generate stopped before writing a shard"
         time.sleep(0.2)
+    assert any(tmp_path.glob(".big.partial-*/data/*.parquet")), "no shard was written in time"
     process.send_signal(signal.SIGINT)
     process.wait(timeout=60)
     assert process.returncode != 0
     assert not out.exists()
-    assert not list(tmp_path.glob(".big.partial-*"))  # cleaned up on the way out
+    assert not list(tmp_path.glob(".big.*"))  # cleaned up on the way out
     os.kill(os.getpid(), 0)
+
+
+def test_a_failed_overwrite_keeps_the_old_dataset(tmp_path, monkeypatch):
+    """A failure between ``--overwrite``'s two renames (old out of the way, new into place) puts the
+    old dataset back."""
+    out = tmp_path / "data"
+    generate(GenerateConfig(samples=6, seed=1), out, workers=1, progress=False)
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    real_replace, calls = os.replace, []
+
+    def replace(source, destination):
+        calls.append((Path(source).name, Path(destination).name))
+        if len(calls) == 2:  # the new dataset into place
+            raise OSError("disk full")
+        real_replace(source, destination)
+
+    monkeypatch.setattr(dataset.os, "replace", replace)
+    with pytest.raises(OSError, match="disk full"):
+        generate(GenerateConfig(samples=6, seed=2), out, workers=1, overwrite=True, progress=False)
+    monkeypatch.undo()
+    assert calls[0][0] == "data" and calls[1][1] == "data"
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data"]  # no partial or old folder left
 
 
 def test_push_to_hub_uploads_the_folder(tmp_path, monkeypatch):

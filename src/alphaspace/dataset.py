@@ -403,7 +403,11 @@ def generate(
         if out.exists():
             trash = out.parent / f".{out.name}.old-{os.getpid()}"
             os.replace(out, trash)
-            os.replace(temporary, out)
+            try:
+                os.replace(temporary, out)
+            except BaseException:
+                os.replace(trash, out)  # the old dataset stays where it was
+                raise
             shutil.rmtree(trash, ignore_errors=True)
         else:
             os.replace(temporary, out)
