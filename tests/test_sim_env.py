@@ -21,6 +21,18 @@ def test_reset_is_seeded_and_observations_fit_the_space():
     env.close()
 
 
+def test_the_hard_profile_keeps_every_object_in_the_observation():
+    env = gymnasium.make("alphaspace/Manipulation-v0", kind="stack", profile="hard")
+    observation, _ = env.reset(seed=3)
+    scene = env.unwrapped.scene
+    assert len(scene.objects) >= 8 and env.observation_space.contains(observation)
+    present = observation["objects"][:, 0]
+    assert present.sum() == len(scene.objects) and present[: len(scene.objects)].all()
+    heights = [obj.height for obj in scene.objects]
+    assert observation["objects"][: len(scene.objects), 6].tolist() == heights
+    env.close()
+
+
 def test_oracle_actions_earn_the_reward():
     env = gymnasium.make("alphaspace/Manipulation-v0", kind="place")
     env.reset(seed=3)

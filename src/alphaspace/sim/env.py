@@ -19,13 +19,15 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from alphaspace.errors import SceneError
 from alphaspace.sim.checks import ROBOT, judge
 from alphaspace.sim.execute import Simulation
 from alphaspace.sim.outcome import MAX_STEPS
 from alphaspace.tasks import TASK_KINDS, Task, sample_episode
-from alphaspace.world import COLORS, GRID_SIZE, MAX_ROTATION, MAX_Z, SHAPES, Scene, get_profile
+from alphaspace.world import COLORS, GRID_SIZE, MAX_ROTATION, MAX_Z, PROFILES, SHAPES, Scene, get_profile
 
-MAX_OBJECTS = 7
+# Rows of the observation's object table: enough for any profile's scenes (``hard``: 10).
+MAX_OBJECTS = max(profile.max_objects for profile in PROFILES.values())
 OBJECT_FEATURES = ("present", "color", "shape", "x", "y", "z", "height")
 
 
@@ -74,6 +76,8 @@ class ManipulationEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             self.scene, self.task = sample_episode(rng, kind, self.profile, self.unique)
         assert self.scene is not None and self.task is not None
         self.task.check(self.scene)
+        if len(self.scene.objects) > MAX_OBJECTS:
+            raise SceneError(f"the scene has {len(self.scene.objects)} objects; the observation holds {MAX_OBJECTS}")
         if self._camera is not None:
             self._camera.close()
             self._camera = None
@@ -125,8 +129,6 @@ class ManipulationEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         objects = np.zeros((MAX_OBJECTS, len(OBJECT_FEATURES)), dtype=np.float32)
         colors, shapes = list(COLORS), list(SHAPES)
         for row, (obj, pose) in enumerate(zip(self.scene.objects, self.simulation.final_poses(), strict=True)):
-            if row >= MAX_OBJECTS:
-                break
             objects[row] = (1, colors.index(obj.color), shapes.index(obj.shape), *pose.position, obj.height)
         task = self.task
         cell = task.target_cell or (-1, -1)
