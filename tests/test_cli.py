@@ -30,3 +30,17 @@ def test_errors_are_reported_not_raised(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert main(["generate", "--out", str(tmp_path / "x"), "--samples", "0"]) == 2
     assert "--samples must be at least 1" in capsys.readouterr().err
+
+
+def test_render_reports_a_bad_episode_file(tmp_path, capsys):
+    missing = tmp_path / "missing.json"
+    out = str(tmp_path / "scene.png")
+    assert main(["render", "--episode", str(missing), "--out", out]) == 2
+    assert f"--episode {missing}: No such file" in capsys.readouterr().err
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"scene": ')
+    assert main(["render", "--episode", str(broken), "--out", out]) == 2
+    assert "is not JSON" in capsys.readouterr().err
+    broken.write_text('{"scene": {"objects": []}}')
+    assert main(["render", "--episode", str(broken), "--out", out]) == 2
+    assert "with 'scene' and 'task'" in capsys.readouterr().err

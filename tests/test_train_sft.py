@@ -4,6 +4,7 @@ import json
 from pathlib import Path
 
 import pytest
+import trl  # noqa: F401  (a hard dependency: a broken install fails here, not skipped)
 
 from alphaspace import tokens
 from alphaspace.tokens import FORMAT_VERSION
@@ -11,8 +12,6 @@ from alphaspace.train.config import ConfigError, load_config
 from alphaspace.train.model import CheckpointError
 from alphaspace.world import COLORS
 from train_helpers import TINY_ARCHITECTURE, tiny_checkpoint, tiny_dataset
-
-pytest.importorskip("trl")
 
 
 def _config(dataset, out, *extra):

@@ -7,6 +7,7 @@ import argparse
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from alphaspace.errors import AlphaSpaceError
 from alphaspace.runtime import configure_process
@@ -261,20 +262,18 @@ def add_render(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--fps", type=int, default=10, help="frames per simulated second in a GIF")
 
     def run(args: argparse.Namespace) -> int:
-        import json
         import random
 
         from alphaspace.planner import plan, published_plan
         from alphaspace.sim.render import render_episode, render_scene
-        from alphaspace.tasks import Task, sample_episode
-        from alphaspace.world import Scene, get_profile
+        from alphaspace.tasks import sample_episode
+        from alphaspace.world import get_profile
 
         width, _, height = args.size.partition("x")
         if not (width.isdigit() and height.isdigit()):
             raise SystemExit(f"alphaspace render: --size looks like 640x480, got {args.size!r}")
         if args.episode:
-            data = json.loads(args.episode.read_text())
-            scene, task = Scene.from_dict(data["scene"]), Task.from_dict(data["task"])
+            scene, task = _read_episode(args.episode)
         else:
             scene, task = sample_episode(random.Random(args.seed), args.kind, get_profile(args.profile))
         print(f"task: {task.instruction or task.kind}")
@@ -289,6 +288,31 @@ def add_render(sub: argparse._SubParsersAction) -> None:
         return 0
 
     parser.set_defaults(run=run)
+
+
+def _read_episode(path: Path) -> tuple[Any, Any]:
+    """The (scene, task) of an episode file ``{"scene": ..., "task": ...}``, or a ``TaskError`` that
+    names the file and what is wrong with it."""
+    import json
+
+    from alphaspace.errors import TaskError
+    from alphaspace.tasks import Task
+    from alphaspace.world import Scene
+
+    try:
+        data = json.loads(path.read_text())
+    except OSError as error:
+        raise TaskError(f"--episode {path}: {error.strerror or error}") from None
+    except ValueError as error:
+        raise TaskError(f"--episode {path} is not JSON: {error}") from None
+    if not isinstance(data, dict) or "scene" not in data or "task" not in data:
+        raise TaskError(f"--episode {path} must hold an object with 'scene' and 'task'")
+    try:
+        scene, task = Scene.from_dict(data["scene"]), Task.from_dict(data["task"])
+    except (KeyError, TypeError) as error:
+        raise TaskError(f"--episode {path}: malformed scene or task ({type(error).__name__}: {error})") from None
+    task.check(scene)
+    return scene, task
 
 
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
