@@ -39,3 +39,22 @@ def test_demo_runs_end_to_end(tmp_path, capsys):
     for name in ("scenes.png", "success.png", "success.gif", "failure.gif"):
         assert (out / name).stat().st_size > 1000, name
     assert "not EB-Manipulation" in (out / "report.md").read_text()
+
+
+def test_the_demo_finds_its_config_outside_a_checkout(tmp_path):
+    """The configs ship with the package: found from any folder, and every one is in the wheel's data."""
+    import fnmatch
+    import subprocess
+    import sys
+    import tomllib
+    from pathlib import Path
+
+    code = "from alphaspace.demo import default_config; print(default_config())"
+    found = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True)
+    path = Path(found.stdout.strip())
+    assert path.is_file() and path.name == "cpu-tiny.yaml" and path.parent.parent.name == "alphaspace"
+    package = path.parent.parent
+    patterns = tomllib.loads((package.parent.parent / "pyproject.toml").read_text())["tool"]["setuptools"]
+    shipped = patterns["package-data"]["alphaspace"]
+    configs = [p.relative_to(package).as_posix() for p in (package / "configs").rglob("*.yaml")]
+    assert configs and all(any(fnmatch.fnmatch(c, pattern) for pattern in shipped) for c in configs)

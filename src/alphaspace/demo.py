@@ -45,7 +45,7 @@ class DemoSettings:
     # wall-clock budget instead.
     train_steps: int | None = None
     train_minutes: float | None = None
-    config: Path | None = None  # default: configs/cpu-tiny.yaml beside the package
+    config: Path | None = None  # default: the packaged configs/cpu-tiny.yaml
     # (suite, judge): physics for the 24-episode suites, the kinematic judge for the large ones.
     suites: tuple[tuple[str, str], ...] = (
         ("eb-spatial-24", "physics"),
@@ -60,12 +60,13 @@ class DemoSettings:
 
 
 def default_config() -> Path:
-    here = Path(__file__).resolve()
-    for folder in (Path.cwd(), *here.parents):
-        candidate = folder / "configs" / "cpu-tiny.yaml"
-        if candidate.is_file():
-            return candidate
-    raise FileNotFoundError("configs/cpu-tiny.yaml not found; run from the repository or pass --config")
+    """``configs/cpu-tiny.yaml`` as the package ships it (a checkout's ``configs/`` links there)."""
+    from importlib import resources
+
+    path = Path(str(resources.files("alphaspace") / "configs" / "cpu-tiny.yaml"))
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: reinstall alphaspace, or pass --config")
+    return path
 
 
 def _stage(number: int, text: str, started: float) -> None:
