@@ -131,3 +131,38 @@ def test_scenes_build_with_a_body_per_object():
 def test_a_scene_that_cannot_be_built_is_a_clear_error():
     with pytest.raises(SimulationError, match="needs a Scene"):
         build_spec({"objects": []})  # type: ignore[arg-type]
+
+
+def test_a_move_to_the_wrong_cell_fails():
+    oracle = plan(SCENE, MOVE).actions
+    off = [*oracle[:4], *(Action(a.x + 20, a.y, a.z, a.roll, a.pitch, a.yaw, a.gripper) for a in oracle[4:])]
+    outcome = execute(SCENE, MOVE, Plan(tuple(off)))
+    assert not outcome.success and outcome.statuses() == ["reached"] * 7
+    assert outcome.check == "object_at_cell" and "stands 20.0 units from [55, 40]" in outcome.reason
+
+
+def test_a_toppled_stack_fails():
+    """Grasped by its bottom edge only, the cube is carried too low: it knocks the cylinder over."""
+    oracle = plan(SCENE, STACK).actions
+    low = [oracle[0], *(Action(a.x, a.y, 5, a.roll, a.pitch, a.yaw, a.gripper) for a in oracle[1:3]), *oracle[3:]]
+    outcome = execute(SCENE, STACK, Plan(tuple(low)))
+    assert not outcome.success and "collided" in outcome.statuses()
+    assert "the green cylinder no longer stands on the table (tilt" in outcome.reason
+    assert outcome.final_poses[2].tilt > 45
+
+
+def test_an_object_that_leaves_the_closed_fingers_is_dropped():
+    from alphaspace.sim.outcome import DROPPED
+    from alphaspace.sim.scene import object_body_name
+
+    simulation = Simulation(SCENE)
+    oracle = plan(SCENE, MOVE).actions
+    feedback = [simulation.step(list(a.__dict__.values()), k) for k, a in enumerate(oracle[:4], start=1)]
+    assert [f.status for f in feedback] == ["reached"] * 4 and simulation.held == 0
+    joint = simulation.model.body(object_body_name(0)).jntadr[0]
+    address = simulation.model.jnt_qposadr[joint]
+    simulation.data.qpos[address : address + 3] += (0.0, 0.15, 0.0)  # knocked out of the fingers
+    mujoco.mj_forward(simulation.model, simulation.data)
+    after = simulation.step(list(oracle[4].__dict__.values()), 5)
+    assert after.status == DROPPED and "Dropped the red cube" in after.message
+    assert simulation.held is None
