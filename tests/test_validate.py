@@ -91,3 +91,27 @@ def test_published_parquet(tmp_path):
     pq.write_table(pa.Table.from_pylist([{c: r[c] for c in columns} for r in rows]), tmp_path / "published.parquet")
     report = validate_path(tmp_path / "published.parquet", limit=15)
     assert report.rows == 15 and report.rows_breaking_physics == 15
+
+
+def test_split_overlap_and_row_count_are_found_alike_by_any_worker_count(tmp_path):
+    config = GenerateConfig(samples=300, shard_size=60, validation_fraction=0.1, test_fraction=0.1, seed=4)
+    generate(config, tmp_path / "ds", workers=1, progress=False)
+    clean = [validate_path(tmp_path / "ds", workers=w).to_dict() for w in (1, 2)]
+    assert clean[0] == clean[1] and clean[0]["rows"] == 300 and not clean[0]["violations"]
+    data = tmp_path / "ds" / "data"
+    train_file = sorted(data.glob("train-*.parquet"))[0]
+    validation_file = sorted(data.glob("validation-*.parquet"))[0]
+    train = pq.read_table(train_file)
+    leaked = train.to_pylist()[:2]  # two training scenes copied into validation, one row dropped from train
+    validation = pq.read_table(validation_file)
+    rows = validation.to_pylist()
+    for k, row in enumerate(leaked):
+        rows[k] = {**rows[k], **{c: row[c] for c in ("scene", "task", "Conversation", "solution", "Object")}}
+    pq.write_table(validation.from_pylist(rows, schema=validation.schema), validation_file)
+    pq.write_table(train.slice(1), train_file)
+    reports = [validate_path(tmp_path / "ds", workers=w) for w in (1, 2)]
+    assert reports[0].to_dict() == reports[1].to_dict()
+    report = reports[0]
+    assert report.violations["split-overlap"] == 1  # the first leaked row's train copy was dropped
+    assert report.violations["row-count"] == 1 and report.rows == 299
+    assert "records 300 samples, the files hold 299" in report.describe()
