@@ -170,7 +170,7 @@ def main() -> None:
     from alphaspace.evaluation.plots import success_chart
 
     bars = [
-        (f"tiny, min of {len(records)}\n{name} ({row['grounded']['judge']})", row["grounded"]["min"])
+        (f"{name}\n({row['grounded']['judge']})\ntiny, min of {len(records)}", row["grounded"]["min"])
         for name, row in table.items()
     ]
     title = "The demo's model over seeds (minimum, grounded)"
