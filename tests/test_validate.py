@@ -1,4 +1,5 @@
 import json
+import random
 
 import pyarrow.parquet as pq
 import pytest
@@ -115,3 +116,55 @@ def test_split_overlap_and_row_count_are_found_alike_by_any_worker_count(tmp_pat
     assert report.violations["split-overlap"] == 1  # the first leaked row's train copy was dropped
     assert report.violations["row-count"] == 1 and report.rows == 299
     assert "records 300 samples, the files hold 299" in report.describe()
+
+
+def test_the_published_layout_is_read_as_the_published_generator_writes_it(tmp_path):
+    """Rows written by our code in the published layout: token-keyed one-entry Source_Obj /
+    Target_Obj lists, "color-shape" Object keys, and moves onto another object's position."""
+    from alphaspace.planner import published_plan
+    from alphaspace.tasks import Task
+    from alphaspace.validate import published_reference, published_row, published_scene, published_task
+    from alphaspace.world import Scene, SceneObject
+
+    # One row from the format facts: a cyan star at [25, 62], height 9, is <|6-15|><|local-1-2|>.
+    scene = Scene((SceneObject("cyan", "star", 25, 62, 9), SceneObject("violet", "container", 70, 20, 6)))
+    assert published_reference(scene.objects[0]) == [{"<|cyan|><|star|>": ["<|6-15|><|local-1-2|>", 9]}]
+    row = {
+        "Source_Obj": json.dumps(published_reference(scene.objects[0])),
+        "Target_Obj": json.dumps(published_reference(scene.objects[1])),
+        "Object": json.dumps([{"cyan-star": [25, 62, 9]}, {"violet-container": [70, 20, 6]}]),
+        "instruction": "Pick up the cyan star and place it into the violet container",
+    }
+    assert published_scene(row["Object"]) == Scene(scene.objects, "paper")
+    task = published_task(published_scene(row["Object"]), row)
+    assert (task.kind, task.source, task.target) == ("place", 0, 1)
+
+    config = GenerateConfig(samples=60, profile="paper", heights="published", seed=5)
+    rows = [published_row(make_sample(config, i, kind)) for i, kind in enumerate(kind_schedule(config))]
+    # A move as the published generator makes one: onto another object's position, x, y and height.
+    move = next(make_sample(config, i, "move") for i in range(100))
+    moved = Scene.from_json(move["scene"])
+    source, other = 0, 1
+    point = (moved.objects[other].x, moved.objects[other].y)
+    onto = Task("move", source, target_cell=point)
+    rng = random.Random(0)
+    rows.append(
+        {
+            **published_row(move),
+            "Source_Obj": published_reference(moved.objects[source]),
+            "Target_Obj": published_reference(moved.objects[other]),
+            "instruction": f"Move the {moved.objects[source].name} to [{point[0]}, {point[1]}, "
+            f"{moved.objects[other].height}]",
+            "solution": published_plan(moved, onto, rng).to_lists(),
+            "Conversation": None,
+        }
+    )
+    path = tmp_path / "published.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    first = json.loads(path.read_text().splitlines()[0])
+    assert next(iter(first["Source_Obj"][0])).startswith("<|") and "-" in next(iter(first["Object"][0]))
+    report = validate_path(path)
+    assert report.rows == 61 and "malformed-row" not in report.violations, report.describe()
+    assert report.violations["move-target-occupied"] == 1
+    assert report.violations["grasp-height"] > 40  # the published rules grasp at Z 0
+    assert "move-target-occupied: 1 rows" in report.describe()

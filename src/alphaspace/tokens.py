@@ -110,6 +110,11 @@ def encode_desk(scene: Scene, instruction: str) -> str:
     return f"{DESK_SYSTEM}\nObject heights: {heights}\nTask: {instruction}\n<desk>\n" + "\n".join(rows) + "\n</desk>"
 
 
+def cell_tokens(x: int, y: int) -> str:
+    """A point's cell as semantic tokens: ``<|r-c|><|local-i-j|>``."""
+    return f"{_COARSE_OF[x][y]}{_LOCAL_OF[x][y]}"
+
+
 def compact_line(obj: SceneObject) -> str:
     """An object as the compact encoding writes it: ``<|shape|><|color|><|r-c|><|local-i-j|> height``."""
     return f"<|{obj.shape}|><|{obj.color}|>{_COARSE_OF[obj.x][obj.y]}{_LOCAL_OF[obj.x][obj.y]} {obj.height}"

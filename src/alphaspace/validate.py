@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 from collections import Counter, defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -25,6 +26,7 @@ from alphaspace import planner, tokens
 from alphaspace.dataset import SPLITS, read_info
 from alphaspace.errors import AlphaSpaceError, DatasetError
 from alphaspace.tasks import Task, parse_instruction
+from alphaspace.tasks.language import find_point
 from alphaspace.world import Action, Plan, Scene, SceneObject, get_profile
 
 PHYSICAL_KINDS = (
@@ -216,28 +218,78 @@ def published_scene(objects: Any) -> Scene:
     return Scene(tuple(result), "paper")
 
 
-def _resolve_key(scene: Scene, label: str) -> int:
-    label = label.strip().lower()
-    for index, obj in enumerate(scene.objects):
-        if label in (obj.key, obj.name, f"{obj.color}_{obj.shape}"):
-            return index
-    raise DatasetError(f"no object in the scene matches {label!r}")
+_CELLS = re.compile(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>")
+_TOKENS = re.compile(r"<\|([a-z]+)\|><\|([a-z ]+)\|>")
+EMPTY_KEY = "<|empty|>"  # our extension: the Target_Obj of a move to a free cell
+
+
+def published_reference(obj: SceneObject | None, cell: tuple[int, int] | None = None) -> list[dict[str, Any]]:
+    """``Source_Obj`` / ``Target_Obj`` as the published generator writes them: a one-element list of
+    ``{"<|color|><|shape|>": ["<|r-c|><|local-i-j|>", height]}``; for a move to a free ``cell`` (which
+    the published generator never writes), ``{"<|empty|>": [cell tokens, 0]}``."""
+    if obj is None:
+        assert cell is not None
+        return [{EMPTY_KEY: [tokens.cell_tokens(*cell), 0]}]
+    return [{f"<|{obj.color}|><|{obj.shape}|>": [tokens.cell_tokens(obj.x, obj.y), obj.height]}]
+
+
+def _resolve_reference(scene: Scene, value: Any, column: str) -> int | None:
+    """The object ``value`` (a ``Source_Obj`` / ``Target_Obj`` entry) names: by its tokens, cell and
+    height in the published layout, by its key or name in a plain label; None for ``<|empty|>``."""
+    value = _load_json_field(value) if isinstance(value, str) and value.strip().startswith("[") else value
+    if isinstance(value, list):
+        if len(value) != 1 or not isinstance(value[0], dict) or len(value[0]) != 1:
+            raise DatasetError(f"{column} must be a one-element list of one-key mappings, got {value!r}")
+        ((key, where),) = value[0].items()
+        if not isinstance(where, list | tuple) or len(where) != 2:
+            raise DatasetError(f"{column}: {key} must map to [cell tokens, height], got {where!r}")
+        cells, height = _CELLS.fullmatch(str(where[0])), where[1]
+        if cells is None or not isinstance(height, int):
+            raise DatasetError(f"{column}: {key} must map to ['<|r-c|><|local-i-j|>', height], got {where!r}")
+        r, c, i, j = (int(v) for v in cells.groups())
+        x, y = 4 * r + i, 4 * c + j
+        if key == EMPTY_KEY:
+            return None
+        named = _TOKENS.fullmatch(str(key))
+        if named is None:
+            raise DatasetError(f"{column}: {key!r} is not <|color|><|shape|>")
+        for index, obj in enumerate(scene.objects):
+            if (obj.color, obj.shape, obj.x, obj.y, obj.height) == (*named.groups(), x, y, height):
+                return index
+        raise DatasetError(f"{column}: no {named[1]} {named[2]} of height {height} at [{x}, {y}] in Object")
+    label = str(value).strip().lower()
+    names = [(obj.key, obj.name, f"<|{obj.color}|><|{obj.shape}|>") for obj in scene.objects]
+    found = [i for i, labels in enumerate(names) if label in labels]
+    if len(found) != 1:
+        raise DatasetError(f"{column}: {len(found)} objects in the scene match {label!r}, not one")
+    return found[0]
 
 
 def published_task(scene: Scene, row: dict[str, Any]) -> Task:
+    """The task of a published row: the source and the target object from ``Source_Obj`` and
+    ``Target_Obj`` (or, without them, from the instruction). A move names its point in the
+    instruction (``Move the silver cube to [98, 96, 22]``: x, y and the height of what stands there;
+    the published generator's ``Target_Obj`` is then the object at that point)."""
     source, target = row.get("Source_Obj"), row.get("Target_Obj")
+    instruction = str(row.get("instruction", ""))
     if source is None or target is None:
-        return parse_instruction(scene, str(row.get("instruction", "")))
-    source_index = _resolve_key(scene, str(source))
-    target_value = _load_json_field(target) if str(target).strip().startswith("[") else target
-    if isinstance(target_value, list | tuple):
-        if len(target_value) != 2 or not all(isinstance(v, int) for v in target_value):
-            raise DatasetError(f"a move target must be [x, y], got {target!r}")
-        task = Task("move", source_index, target_cell=(target_value[0], target_value[1]))
+        return parse_instruction(scene, instruction)
+    source_index = _resolve_reference(scene, source, "Source_Obj")
+    if source_index is None:
+        raise DatasetError("Source_Obj names no object")
+    point = find_point(instruction)  # a move names its point; place and stack name none
+    target_value = _load_json_field(target) if isinstance(target, str) and target.strip().startswith("[") else target
+    if isinstance(target_value, list) and len(target_value) == 2 and all(isinstance(v, int) for v in target_value):
+        point, target_index = (target_value[0], target_value[1]), None  # a plain [x, y] target
     else:
-        target_index = _resolve_key(scene, str(target))
+        target_index = _resolve_reference(scene, target, "Target_Obj")
+    if point is not None:
+        task = Task("move", source_index, target_cell=point, instruction=instruction)
+    elif target_index is None:
+        raise DatasetError(f"Target_Obj names no object and the instruction {instruction!r} names no point")
+    else:
         kind = "place" if scene.objects[target_index].is_container else "stack"
-        task = Task(kind, source_index, target_index)
+        task = Task(kind, source_index, target_index, instruction=instruction)
     task.check(scene)
     return task
 
@@ -325,11 +377,34 @@ def validate_path(path: Path, limit: int | None = None, workers: int | None = No
     return validate_published(path, limit)
 
 
+def published_row(row: dict[str, Any]) -> dict[str, Any]:
+    """One of our dataset rows in the published generator's exact layout (REFERENCE: ``Source_Obj``
+    and ``Target_Obj`` token-keyed one-entry lists, ``Object`` keyed ``color-shape``), our columns
+    dropped. A move's ``Target_Obj`` is the object standing at its point, or ``<|empty|>`` there."""
+    scene = Scene.from_json(row["scene"])
+    task = Task.from_dict(json.loads(row["task"]))
+    if task.kind == "move":
+        assert task.target_cell is not None
+        standing = [o for o in scene.objects if (o.x, o.y) == task.target_cell]
+        target = published_reference(standing[0] if standing else None, task.target_cell)
+    else:
+        assert task.target is not None
+        target = published_reference(scene.objects[task.target])
+    return {
+        "Source_Obj": published_reference(scene.objects[task.source]),
+        "Target_Obj": target,
+        "Thinking": row["Thinking"],
+        "Object": [{o.key: [o.x, o.y, o.height]} for o in scene.objects],
+        "instruction": row["instruction"],
+        "solution": row["solution"],
+        "Conversation": row["Conversation"],
+    }
+
+
 def write_published(rows: list[dict[str, Any]], path: Path) -> None:
-    """Rows of our format as a published-format JSONL file (the published columns only)."""
-    columns = ("Source_Obj", "Target_Obj", "Thinking", "Object", "instruction", "solution", "Conversation")
+    """Rows of our format as a published-format JSONL file (``published_row``), written atomically."""
     temporary = path.with_name(path.name + ".partial")
     with temporary.open("w") as handle:
         for row in rows:
-            handle.write(json.dumps({c: row[c] for c in columns}) + "\n")
+            handle.write(json.dumps(published_row(row)) + "\n")
     os.replace(temporary, path)
