@@ -31,7 +31,11 @@ def poses(**changes):
 
 
 def test_each_kind_has_its_own_named_check():
-    assert {"place": object_in_container, "stack": object_on_target, "move": object_at_cell} == CHECKS
+    from alphaspace.tasks.kinds import get_kind
+
+    expected = {"place": object_in_container, "stack": object_on_target, "move": object_at_cell}
+    for name, check in expected.items():
+        assert CHECKS[get_kind(name).check_name] is check
 
 
 def test_place_inside_the_walls():

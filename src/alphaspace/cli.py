@@ -251,7 +251,9 @@ def add_render(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--out", type=Path, required=True, help="a .png (scene) or, with --plan, a .gif (episode)")
     parser.add_argument("--episode", type=Path, help="JSON file with {'scene': ..., 'task': ...} (default: sample one)")
-    parser.add_argument("--kind", choices=("place", "stack", "move"), default="place", help="task kind to sample")
+    from alphaspace.tasks.kinds import task_kinds
+
+    parser.add_argument("--kind", choices=task_kinds(), default="place", help="task kind to sample")
     parser.add_argument("--profile", choices=("paper", "default"), default="default")
     parser.add_argument("--seed", type=int, default=0, help="seed of the sampled scene")
     parser.add_argument(

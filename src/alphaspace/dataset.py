@@ -32,7 +32,8 @@ from tqdm import tqdm
 
 from alphaspace import planner, tokens
 from alphaspace.errors import AlphaSpaceError, DatasetError
-from alphaspace.tasks import TASK_KINDS, Task, phrase, sample_episode, sample_spatial_episode
+from alphaspace.tasks import Task, phrase, sample_episode, sample_spatial_episode
+from alphaspace.tasks.kinds import task_kinds
 from alphaspace.world import CONTAINER, Scene, get_profile
 
 PAPER_MIX = {"place": 100_000, "stack": 120_000, "move": 40_000}
@@ -88,10 +89,10 @@ class GenerateConfig:
     def check(self) -> None:
         if self.samples < 1:
             raise DatasetError(f"--samples must be at least 1, got {self.samples}")
-        unknown = set(self.mix) - set(TASK_KINDS)
+        unknown = set(self.mix) - set(task_kinds())
         if unknown or not self.mix or any(v < 0 for v in self.mix.values()) or sum(self.mix.values()) == 0:
             raise DatasetError(
-                f"--mix needs non-negative weights for {', '.join(TASK_KINDS)} with a positive total, got {self.mix}"
+                f"--mix needs non-negative weights for {', '.join(task_kinds())} with a positive total, got {self.mix}"
             )
         for name in ("unique_fraction", "spatial_fraction", "relative_fraction", "sequence_fraction"):
             if not 0.0 <= getattr(self, name) <= 1.0:
@@ -146,14 +147,13 @@ def task_counts(samples: int, mix: dict[str, int]) -> dict[str, int]:
 
 def kind_schedule(config: GenerateConfig) -> list[str]:
     counts = task_counts(config.samples, config.mix)
-    schedule = [kind for kind in TASK_KINDS for _ in range(counts.get(kind, 0))]
+    schedule = [kind for kind in task_kinds() for _ in range(counts.get(kind, 0))]
     random.Random(sample_seed(config.seed, -1 & _MASK64)).shuffle(schedule)
     return schedule
 
 
 def target_label(scene: Scene, task: Task) -> str:
-    if task.kind == "move":
-        assert task.target_cell is not None
+    if task.target_cell is not None:  # a point target (move)
         return f"[{task.target_cell[0]}, {task.target_cell[1]}]"
     assert task.target is not None
     return scene.objects[task.target].key

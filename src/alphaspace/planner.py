@@ -31,6 +31,7 @@ from __future__ import annotations
 import random
 
 from alphaspace.tasks import Task
+from alphaspace.tasks.kinds import get_kind
 from alphaspace.tasks.language import direct_names, name_phrases
 from alphaspace.tasks.references import Reference
 from alphaspace.tokens import compact_line, compact_order, point_line
@@ -62,13 +63,8 @@ STEP_NAMES = (
 
 
 def destination(scene: Scene, task: Task) -> tuple[int, int]:
-    """Fine (x, y) where the source object should end up."""
-    if task.kind == "move":
-        assert task.target_cell is not None
-        return task.target_cell
-    assert task.target is not None
-    target = scene.objects[task.target]
-    return target.x, target.y
+    """Fine (x, y) where the source object should end up (the task kind's ``destination``)."""
+    return get_kind(task.kind).destination(scene, task)
 
 
 def rest_on(target_shape: str | None, target_height: int = 0) -> tuple[str, int]:
@@ -82,12 +78,8 @@ def rest_on(target_shape: str | None, target_height: int = 0) -> tuple[str, int]
 
 
 def resting(scene: Scene, task: Task) -> tuple[str, int]:
-    """``rest_on`` for ``task``'s target."""
-    if task.kind == "move":
-        return rest_on(None)
-    assert task.target is not None
-    target = scene.objects[task.target]
-    return rest_on(target.shape, target.height)
+    """``rest_on`` for ``task``'s target (the task kind's ``resting``)."""
+    return get_kind(task.kind).resting(scene, task)
 
 
 def rest_height(scene: Scene, task: Task) -> int:
@@ -106,7 +98,7 @@ def plan(scene: Scene, task: Task) -> Plan:
 
     lines = [f"Tallest: {compact_line(tallest)}"]
     lines += role_lines(scene, task, "Source", task.source, task.source_ref)
-    if task.kind == "move":
+    if get_kind(task.kind).target == "point":
         # The compact prompt's own target line (tokens.target_line), copied like an object's.
         lines.append(f"Target: {point_line(dest_x, dest_y)}")
     else:
@@ -198,10 +190,11 @@ def published_plan(scene: Scene, task: Task, rng: random.Random) -> Plan:
     dest_x, dest_y = destination(scene, task)
     low = source.height + 10
     approach_z, lift_z = rng.randint(low, max(low, 15)), rng.randint(low, max(low, 15))
-    if task.kind == "stack":
+    target = get_kind(task.kind).target
+    if target == "object":
         assert task.target is not None
         release_z = scene.objects[task.target].height + 1
-    elif task.kind == "place":
+    elif target == "container":
         assert task.target is not None
         release_z = scene.objects[task.target].height
     else:

@@ -123,10 +123,9 @@ def check_row(row: dict[str, Any]) -> list[tuple[str, str]]:
         task.check(scene)
     except AlphaSpaceError as error:
         return [*problems, ("task", str(error))]
-    if task.kind == "move":
-        assert task.target_cell is not None
-        if not profile.is_free(scene, *task.target_cell, scene.objects[task.source].shape, task.source):
-            problems.append(("move-target-occupied", f"the move target {list(task.target_cell)} is not free"))
+    source_shape = scene.objects[task.source].shape
+    if task.target_cell is not None and not profile.is_free(scene, *task.target_cell, source_shape, task.source):
+        problems.append(("move-target-occupied", f"the move target {list(task.target_cell)} is not free"))
     decode = tokens.decode_desk if row["encoding"] == "desk" else tokens.decode_compact
     try:
         decoded, instruction = decode(prompt, scene.profile)
@@ -306,8 +305,7 @@ def check_published_row(row: dict[str, Any]) -> list[tuple[str, str]]:
     except (TypeError, ValueError) as error:
         return [("out-of-range", str(error))]
     problems = [(message.split(":", 1)[0], message) for message in get_profile("paper").violations(scene)]
-    if task.kind == "move":
-        assert task.target_cell is not None
+    if task.target_cell is not None:  # a point target (move)
         paper = get_profile("paper")
         if not paper.is_free(scene, *task.target_cell, scene.objects[task.source].shape, task.source):
             problems.append(("move-target-occupied", f"the move target {list(task.target_cell)} is on another object"))
@@ -383,8 +381,7 @@ def published_row(row: dict[str, Any]) -> dict[str, Any]:
     dropped. A move's ``Target_Obj`` is the object standing at its point, or ``<|empty|>`` there."""
     scene = Scene.from_json(row["scene"])
     task = Task.from_dict(json.loads(row["task"]))
-    if task.kind == "move":
-        assert task.target_cell is not None
+    if task.target_cell is not None:  # a point target (move)
         standing = [o for o in scene.objects if (o.x, o.y) == task.target_cell]
         target = published_reference(standing[0] if standing else None, task.target_cell)
     else:

@@ -21,7 +21,7 @@ from tqdm import tqdm
 from alphaspace.evaluation.suites import LoadedSuite
 from alphaspace.policies import Response, respond
 from alphaspace.sim.parallel import iter_evaluate
-from alphaspace.tasks import TASK_KINDS
+from alphaspace.tasks.kinds import task_kinds
 
 JUDGES = ("physics", "kinematic")
 
@@ -127,15 +127,14 @@ def evaluate(
 
 def markdown_table(results: Sequence[EvalResult]) -> str:
     """One row per (suite, policy): success overall and by task kind, lost episodes, step failures, speed."""
-    lines = [
-        "| suite | policy | judge | success | place | stack | move | format errors | other lost "
-        "| unreachable steps | collision steps | plans/s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    names = task_kinds()
+    columns = ["suite", "policy", "judge", "success", *names, "format errors", "other lost"]
+    columns += ["unreachable steps", "collision steps", "plans/s"]
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for result in results:
         s = result.summary()
         kinds = []
-        for kind in TASK_KINDS:
+        for kind in names:
             k = s["by_kind"].get(kind)
             kinds.append(f"{k['successes']}/{k['episodes']}" if k else "–")
         other = sum(v for key, v in s["lost_episodes"].items() if key != "format") + s["suite_lines_lost"]

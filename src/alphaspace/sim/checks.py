@@ -14,13 +14,14 @@ the object's bottom face and ``touching`` lists what the object is in contact wi
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from alphaspace.tasks import Task
+from alphaspace.tasks.kinds import get_kind
 from alphaspace.world import CONTAINER_WALL, SHAPE_GEOMETRY, Scene
 
 MOVE_TOLERANCE = 2.0  # units (1 cm) between the object's bottom centre and the target cell's centre
@@ -128,14 +129,15 @@ def object_at_cell(scene: Scene, task: Task, poses: list[ObjectPose]) -> Verdict
 
 
 CHECKS: dict[str, Callable[[Scene, Task, list[ObjectPose]], Verdict]] = {
-    "place": object_in_container,
-    "stack": object_on_target,
-    "move": object_at_cell,
-}
+    "object_in_container": object_in_container,
+    "object_on_target": object_on_target,
+    "object_at_cell": object_at_cell,
+}  # the built-in kinds' checks by name; a task kind's ``success`` says which it uses
 
 
-def judge(scene: Scene, task: Task, poses: list[ObjectPose]) -> tuple[bool, str, str]:
-    """(success, the check's name, why) for ``task`` given the final ``poses``."""
-    check = CHECKS[task.kind]
-    success, reason = check(scene, task, poses)
-    return success, check.__name__, reason
+def judge(scene: Scene, task: Task, poses: list[ObjectPose], trajectory: Sequence[Any] = ()) -> tuple[bool, str, str]:
+    """(success, the check's name, why) for ``task`` given the final ``poses`` and the executed
+    steps' feedback (``trajectory``), by the task kind's ``success``."""
+    kind = get_kind(task.kind)
+    success, reason = kind.success(scene, task, poses, trajectory)
+    return success, kind.check_name, reason

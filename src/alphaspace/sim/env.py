@@ -23,7 +23,8 @@ from alphaspace.errors import SceneError
 from alphaspace.sim.checks import ROBOT, judge
 from alphaspace.sim.execute import Simulation
 from alphaspace.sim.outcome import MAX_STEPS
-from alphaspace.tasks import TASK_KINDS, Task, sample_episode
+from alphaspace.tasks import Task, sample_episode
+from alphaspace.tasks.kinds import task_kinds
 from alphaspace.world import COLORS, GRID_SIZE, MAX_ROTATION, MAX_Z, PROFILES, SHAPES, Scene, get_profile
 
 # Rows of the observation's object table: enough for any profile's scenes (``hard``: 10).
@@ -42,8 +43,8 @@ class ManipulationEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         max_steps: int = MAX_STEPS,
         render_mode: str | None = None,
     ) -> None:
-        if kind is not None and kind not in TASK_KINDS:
-            raise ValueError(f"kind must be one of {', '.join(TASK_KINDS)} or None, got {kind!r}")
+        if kind is not None and kind not in task_kinds():
+            raise ValueError(f"kind must be one of {', '.join(task_kinds())} or None, got {kind!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.kind = kind
@@ -72,7 +73,7 @@ class ManipulationEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             self.scene, self.task = options["scene"], options["task"]
         else:
             rng = random.Random(int(self.np_random.integers(2**63)))
-            kind = options.get("kind", self.kind) or rng.choice(TASK_KINDS)
+            kind = options.get("kind", self.kind) or rng.choice(task_kinds())
             self.scene, self.task = sample_episode(rng, kind, self.profile, self.unique)
         assert self.scene is not None and self.task is not None
         self.task.check(self.scene)
@@ -133,7 +134,7 @@ class ManipulationEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         task = self.task
         cell = task.target_cell or (-1, -1)
         target = -1 if task.target is None else task.target
-        task_vector = np.array([TASK_KINDS.index(task.kind), task.source, target, *cell], dtype=np.int64)
+        task_vector = np.array([task_kinds().index(task.kind), task.source, target, *cell], dtype=np.int64)
         return {"prompt": encode_desk(self.scene, task.instruction), "objects": objects, "task": task_vector}
 
     def render(self) -> np.ndarray | None:

@@ -374,5 +374,5 @@ def execute(
         feedback.append(simulation.step(raw, number))
     simulation.withdraw_and_settle()
     poses = simulation.final_poses()
-    success, check, reason = judge(scene, task, poses)
+    success, check, reason = judge(scene, task, poses, feedback)
     return Outcome(success, check, reason, tuple(feedback), tuple(poses), float(simulation.data.time))

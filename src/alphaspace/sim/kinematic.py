@@ -251,5 +251,5 @@ def kinematic_execute(scene: Scene, task: Task, plan: Plan | list[Any]) -> Outco
             world.release()
         feedback.append(StepFeedback(number, values, status, message))
     poses = world.poses()
-    success, check, reason = judge(scene, task, poses)
+    success, check, reason = judge(scene, task, poses, feedback)
     return Outcome(success, check, reason, tuple(feedback), tuple(poses), 0.0, judge="kinematic")

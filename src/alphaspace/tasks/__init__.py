@@ -1,10 +1,12 @@
 """Task kinds, the tasks themselves, and sampling of (scene, task) episodes.
 
-* place: put a graspable object into a container.
-* stack: put a graspable object on top of another graspable object. "Stack the A and the B in
-  sequence" (EB-Manipulation's wording, and the published generator's) names the base first: B goes
-  on top of A.
-* move: put a graspable object down at a free fine cell [x, y].
+Each kind is one module registered in ``alphaspace.tasks.kinds`` (``task_kinds()``, ``get_kind``):
+
+* place (``tasks.place``): put a graspable object into a container.
+* stack (``tasks.stack``): put a graspable object on top of another graspable object. "Stack the A and
+  the B in sequence" (EB-Manipulation's wording, and the published generator's) names the base first:
+  B goes on top of A.
+* move (``tasks.move``): put a graspable object down at a free fine cell [x, y].
 
 Instructions are language over a task (``alphaspace.tasks.language``): many frames, request forms and
 coordinate formats, objects named directly or by relative references (``alphaspace.tasks.references``).
@@ -17,20 +19,20 @@ from dataclasses import dataclass
 from typing import Any
 
 from alphaspace.errors import ConstraintError, TaskError
-from alphaspace.tasks import language
+from alphaspace.tasks import language, move, place, stack  # noqa: F401  (the built-in kinds register)
+from alphaspace.tasks.kinds import get_kind, task_kinds
 from alphaspace.tasks.references import Reference
 from alphaspace.world import (
     COLORS,
     CONTAINER,
     GRASPABLE_SHAPES,
-    GRID_SIZE,
     SHAPES,
     Scene,
     SceneProfile,
     place_objects,
 )
 
-TASK_KINDS = ("place", "stack", "move")
+TASK_KINDS = task_kinds()  # the built-in kinds; what is registered now: task_kinds()
 MIN_MOVE_DISTANCE = 8  # a move target lies at least this far from where the object stands
 
 
@@ -51,8 +53,7 @@ class Task:
     family: str = ""
 
     def __post_init__(self) -> None:
-        if self.kind not in TASK_KINDS:
-            raise TaskError(f"unknown task kind {self.kind!r}; allowed: {', '.join(TASK_KINDS)}")
+        get_kind(self.kind)  # TaskError for a kind nobody registered
         if self.target_cell is not None:
             object.__setattr__(self, "target_cell", tuple(self.target_cell))
 
@@ -66,20 +67,10 @@ class Task:
             raise TaskError(f"the source must be graspable, got the {source.name}")
         if self.source_ref is not None and self.source_ref.resolve(scene) != self.source:
             raise TaskError(f"'{self.source_ref.words(scene)}' names another object than the {source.name}")
-        if self.kind == "move":
-            cell = self.target_cell
-            if cell is None or len(cell) != 2 or not all(isinstance(v, int) and 0 <= v < GRID_SIZE for v in cell):
-                raise TaskError(f"a move needs a target cell [x, y] in [0, {GRID_SIZE - 1}], got {cell!r}")
-            if self.target_ref is not None:
-                raise TaskError("a move's target is a point, not a referenced object")
+        get_kind(self.kind).check_target(scene, self)
+        if self.target is None:
             return
-        if self.target is None or not 0 <= self.target < count or self.target == self.source:
-            raise TaskError(f"target index {self.target!r} must be another object in [0, {count - 1}]")
         target = scene.objects[self.target]
-        if self.kind == "place" and not target.is_container:
-            raise TaskError(f"a place target must be a container, got the {target.name}")
-        if self.kind == "stack" and target.is_container:
-            raise TaskError(f"a stack target must not be a container, got the {target.name}")
         if self.target_ref is not None and self.target_ref.resolve(scene, exclude=self.source) != self.target:
             raise TaskError(f"'{self.target_ref.words(scene)}' names another object than the {target.name}")
 
@@ -174,7 +165,7 @@ def _identities(rng: random.Random, kind: str, profile: SceneProfile, unique: bo
     graspable = list(GRASPABLE_SHAPES)
     rng.shuffle(graspable)
     shapes = [graspable.pop()]  # the source
-    shapes.append(CONTAINER if kind == "place" else graspable.pop() if kind == "stack" else None)  # type: ignore[arg-type]
+    shapes.append(get_kind(kind).target_shape(rng, graspable))  # type: ignore[arg-type]
     if shapes[-1] is None:
         shapes.pop()
     while len(shapes) < count:
@@ -210,8 +201,7 @@ def sample_episode(
     the instruction names the source or target by a relative reference (where the scene allows a
     clear one); ``held_out``: the instruction comes from a held-out family.
     """
-    if kind not in TASK_KINDS:
-        raise TaskError(f"unknown task kind {kind!r}; allowed: {', '.join(TASK_KINDS)}")
+    point = get_kind(kind).target == "point"
     for _ in range(attempts):
         identities = _identities(rng, kind, profile, unique)
         order = list(range(len(identities)))
@@ -221,7 +211,7 @@ def sample_episode(
         except ConstraintError:
             continue  # these objects did not fit: draw another set
         source = order.index(0)
-        if kind != "move":
+        if not point:
             task = Task(kind, source, order.index(1))
         else:
             cell = free_cell(rng, scene, source, profile)

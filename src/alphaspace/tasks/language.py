@@ -126,9 +126,20 @@ def is_held_out(family: str) -> bool:
     return any(part in HELD_OUT for part in family.split("/")[1:])
 
 
-def _parts(table: dict[str, str], held_out: bool | None) -> list[str]:
-    """Names in ``table``: training ones (False), held-out ones (True) or all (None)."""
-    return [name for name in table if held_out is None or (name in HELD_OUT) == held_out]
+def _parts(table: dict[str, str], held_out: bool | None, held: frozenset[str] = HELD_OUT) -> list[str]:
+    """Names in ``table``: training ones (False), held-out ones (``held``: True) or all (None)."""
+    return [name for name in table if held_out is None or (name in held) == held_out]
+
+
+def kind_frames(kind: str) -> tuple[dict[str, str], frozenset[str]]:
+    """The instruction frames of ``kind`` and those of them held out: ``FRAMES``' for the built-in
+    kinds, else the registered kind's own (``TaskKind.frames``)."""
+    if kind in FRAMES:
+        return FRAMES[kind], HELD_OUT
+    from alphaspace.tasks.kinds import get_kind
+
+    registered = get_kind(kind)
+    return registered.frames, HELD_OUT | registered.held_out_frames
 
 
 @dataclass(frozen=True)
@@ -176,7 +187,8 @@ def compose(
     form and coordinate format any; otherwise every part is a training one. ``frame`` and
     ``request`` fix those parts (then it ends with a full stop, in sentence case)."""
     fixed = frame is not None or request is not None
-    frame = frame or rng.choice(_parts(FRAMES[kind], held_out))
+    frames, held = kind_frames(kind)
+    frame = frame or rng.choice(_parts(frames, held_out, held))
     # A frame that opens with the target's preposition ("into the box, put ...") only reads well alone.
     requests = [
         r
@@ -186,12 +198,12 @@ def compose(
     request = request or rng.choice(requests)
     family = f"{kind}/{frame}/{request}"
     values = {"source": source, "target": target or ""}
-    if kind == "move":
+    if "{point}" in frames[frame]:
         assert point is not None
         style = rng.choice(_parts(COORDINATES, None if held_out else False))
         values["point"] = format_point(*point, style)
         family += f"/{style}"
-    body = FRAMES[kind][frame].format(**values)
+    body = frames[frame].format(**values)
     text = REQUESTS[request].format(frame=body, Frame=body[0].upper() + body[1:])
     if fixed:
         return Phrasing(text if text.endswith("?") else text + ".", family)

@@ -1,0 +1,132 @@
+"""The task-kind interface and its registry.
+
+A task kind is one subclass of ``TaskKind`` in one module (``alphaspace.tasks.place``, ``.stack``,
+``.move``), registered with ``register``. It says, for its tasks:
+
+* ``target``: what the target is: a ``container``, another graspable ``object``, or a ``point``;
+* ``steps``: how many steps a plan may have (``range``);
+* ``check_target``: whether a task's target makes sense in a scene (``TaskError`` when not);
+* ``target_shape``: the target's shape when a scene is sampled for it (None for a point);
+* ``destination`` and ``resting``: where the source goes and where it comes to rest there (the
+  oracle's plan and the grounded grammar's height lines);
+* ``success``: the physics and kinematic judges' verdict on the final poses, with the trajectory the
+  plan went through (``check_name`` names the check).
+
+Everything that lists kinds asks ``task_kinds()``: tasks, the planner, the judges, the CLI's choices,
+the evaluation runner's columns, the suites and the demo. Adding a kind is one module that
+registers it, plus its tests.
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, ClassVar
+
+from alphaspace.errors import TaskError
+
+if TYPE_CHECKING:
+    from alphaspace.tasks import Task
+    from alphaspace.world import Scene
+
+TARGETS = ("container", "object", "point")
+
+
+class TaskKind:
+    """One kind of task; subclass it, set ``name`` and ``target``, and ``register`` an instance."""
+
+    name: ClassVar[str] = ""
+    target: ClassVar[str] = "object"
+    steps: ClassVar[range] = range(7, 8)
+    check_name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    # Where the kind stands in ``task_kinds()`` (then registration order): the built-in kinds' order
+    # fixes the dataset's kind schedule, so it does not depend on the order modules are imported.
+    order: ClassVar[int] = 100
+    # The kind's instruction frames ({source}, {target}, {point}), for a kind whose frames are not in
+    # ``language.FRAMES`` (the built-in kinds' are, where the instruction reader needs them all);
+    # ``held_out_frames`` of them are the paraphrase suites' only.
+    frames: ClassVar[dict[str, str]] = {}
+    held_out_frames: ClassVar[frozenset[str]] = frozenset()
+
+    def check_target(self, scene: Scene, task: Task) -> None:
+        """Raise ``TaskError`` unless ``task``'s target fits this kind in ``scene``."""
+        if self.target == "point":
+            cell = task.target_cell
+            from alphaspace.world import GRID_SIZE
+
+            if cell is None or len(cell) != 2 or not all(isinstance(v, int) and 0 <= v < GRID_SIZE for v in cell):
+                raise TaskError(f"a {self.name} needs a target cell [x, y] in [0, {GRID_SIZE - 1}], got {cell!r}")
+            if task.target_ref is not None:
+                raise TaskError(f"a {self.name}'s target is a point, not a referenced object")
+            return
+        count = len(scene.objects)
+        if task.target is None or not 0 <= task.target < count or task.target == task.source:
+            raise TaskError(f"target index {task.target!r} must be another object in [0, {count - 1}]")
+        target = scene.objects[task.target]
+        if self.target == "container" and not target.is_container:
+            raise TaskError(f"a {self.name} target must be a container, got the {target.name}")
+        if self.target == "object" and target.is_container:
+            raise TaskError(f"a {self.name} target must not be a container, got the {target.name}")
+
+    def target_shape(self, rng: random.Random, graspable: list[str]) -> str | None:
+        """The target's shape for a sampled scene (``graspable``: the shapes still unused, shuffled;
+        take one by popping it), or None when the target is a point."""
+        from alphaspace.world import CONTAINER
+
+        if self.target == "point":
+            return None
+        return CONTAINER if self.target == "container" else graspable.pop()
+
+    def destination(self, scene: Scene, task: Task) -> tuple[int, int]:
+        """Fine (x, y) where the source should end up."""
+        if self.target == "point":
+            assert task.target_cell is not None
+            return task.target_cell
+        assert task.target is not None
+        target = scene.objects[task.target]
+        return target.x, target.y
+
+    def resting(self, scene: Scene, task: Task) -> tuple[str, int]:
+        """Where the source comes to rest, as the release line names it, and that height
+        (``planner.rest_on``)."""
+        from alphaspace.planner import rest_on
+
+        if self.target == "point":
+            return rest_on(None)
+        assert task.target is not None
+        target = scene.objects[task.target]
+        return rest_on(target.shape, target.height)
+
+    def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
+        """(success, why) from the final ``poses`` (``sim.checks.ObjectPose``) and the steps'
+        feedback the plan went through."""
+        raise NotImplementedError
+
+
+REGISTRY: dict[str, TaskKind] = {}
+
+
+def register(kind: TaskKind) -> TaskKind:
+    """Add ``kind`` to the registry (a name already there is replaced: a kind's module re-imported)."""
+    if not kind.name or kind.target not in TARGETS:
+        raise TaskError(f"a task kind needs a name and a target in {TARGETS}, got {kind.name!r}, {kind.target!r}")
+    REGISTRY[kind.name] = kind
+    return kind
+
+
+def unregister(name: str) -> None:
+    REGISTRY.pop(name, None)
+
+
+def task_kinds() -> tuple[str, ...]:
+    """The registered kinds' names, by their ``order``, then in registration order."""
+    names = list(REGISTRY)
+    return tuple(sorted(names, key=lambda name: (REGISTRY[name].order, names.index(name))))
+
+
+def get_kind(name: str) -> TaskKind:
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise TaskError(f"unknown task kind {name!r}; allowed: {', '.join(task_kinds())}") from None

@@ -1,0 +1,95 @@
+"""A task kind is one module implementing ``TaskKind``: a toy kind defined only here (``lift``: carry
+an object high and set it down at a point) is sampled, worded, planned, judged and tabulated by the
+same code as the built-in kinds once it is registered."""
+
+import math
+import random
+from typing import ClassVar
+
+import pytest
+
+from alphaspace import planner
+from alphaspace.dataset import GenerateConfig, generate, load
+from alphaspace.errors import TaskError
+from alphaspace.evaluation.runner import EvalResult, markdown_table
+from alphaspace.sim.checks import TABLE
+from alphaspace.sim.kinematic import kinematic_execute
+from alphaspace.tasks import Task, sample_episode
+from alphaspace.tasks.kinds import TaskKind, get_kind, register, task_kinds, unregister
+from alphaspace.world import Action, Plan, get_profile
+
+LIFT_HEIGHT = 40
+
+
+class Lift(TaskKind):
+    name = "lift"
+    target = "point"
+    check_name = "carried_high_to_the_point"
+    summary = "carry a graspable object at least 40 units high and set it down at a point"
+    frames: ClassVar[dict[str, str]] = {
+        "lift-to": "lift {source} high and set it down at {point}",
+        "raise": "raise {source} over to {point}",
+    }
+    held_out_frames = frozenset({"raise"})
+
+    def success(self, scene, task, poses, trajectory=()):
+        source = poses[task.source]
+        highest = max((step.action[2] for step in trajectory if len(step.action) > 2), default=0)
+        distance = math.hypot(source.position[0] - task.target_cell[0], source.position[1] - task.target_cell[1])
+        if highest < LIFT_HEIGHT:
+            return False, f"the gripper rose to {highest}, under {LIFT_HEIGHT}"
+        if tuple(source.touching) != (TABLE,) or distance > 2:
+            return False, f"the {source.name} is {distance:.1f} units from the point"
+        return True, f"the {source.name} was lifted to {highest} and stands at the point"
+
+
+@pytest.fixture
+def lift():
+    kind = register(Lift())
+    yield kind
+    unregister("lift")
+
+
+def _high(plan):
+    """The oracle's plan with its carrying steps raised to the lift height."""
+    return Plan(
+        tuple(
+            Action(a.x, a.y, max(a.z, LIFT_HEIGHT) if k in (0, 3, 4) else a.z, a.roll, a.pitch, a.yaw, a.gripper)
+            for k, a in enumerate(plan.actions)
+        )
+    )
+
+
+def test_a_registered_kind_is_listed_checked_planned_and_judged(lift):
+    assert task_kinds() == ("place", "stack", "move", "lift") and get_kind("lift") is lift
+    scene, task = sample_episode(random.Random(3), "lift", get_profile("default"))
+    assert task.kind == "lift" and task.target is None and task.target_cell is not None
+    assert task.instruction.lower().startswith(("lift", "please lift", "could you lift", "can you lift", "i "))
+    with pytest.raises(TaskError, match="a lift needs a target cell"):
+        Task("lift", task.source, target_cell=None).check(scene)
+    plan = planner.plan(scene, task)
+    assert (plan.actions[-1].x, plan.actions[-1].y) == task.target_cell and "Target: [" in plan.reasoning
+    low = kinematic_execute(scene, task, plan)
+    high = kinematic_execute(scene, task, _high(plan))
+    assert low.check == high.check == "carried_high_to_the_point"
+    assert high.success, high.describe()
+    assert not low.success or max(a.z for a in plan.actions) >= LIFT_HEIGHT
+
+
+def test_a_registered_kind_reaches_the_dataset_and_the_report(lift, tmp_path):
+    config = GenerateConfig(samples=24, mix={"lift": 1, "move": 1}, seed=2)
+    generate(config, tmp_path / "ds", workers=1, progress=False)
+    rows = load(tmp_path / "ds")["train"]
+    assert set(rows["task_kind"]) == {"lift", "move"}
+    families = {f for f, k in zip(rows["family"], rows["task_kind"], strict=True) if k == "lift"}
+    assert families and all(f.split("/")[1] == "lift-to" for f in families)  # "raise" is held out
+    table = markdown_table([EvalResult("toy", "oracle", "kinematic", [])])
+    assert " | move | lift | " in table.splitlines()[0]
+
+
+def test_an_unregistered_kind_is_refused():
+    assert "lift" not in task_kinds()
+    with pytest.raises(TaskError, match="unknown task kind 'lift'"):
+        Task("lift", 0, target_cell=(1, 1))
+    with pytest.raises(TaskError, match="needs a name and a target"):
+        register(type("Nameless", (TaskKind,), {})())
