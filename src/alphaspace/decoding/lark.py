@@ -1,0 +1,173 @@
+"""The answer grammar as a Lark grammar for llguidance (vLLM's structured outputs, any engine that
+takes Lark), so that a served model decodes under the same format.
+
+* ``answer_lark(tokenizer)``: the plain answer grammar: ``<think>`` free reasoning ``</think>``,
+  a blank line, then the seven steps with in-range values.
+* ``grounded_lark(tokenizer, lines, point, instruction)``: the per-scene grounded grammar where Lark
+  can express it: the ``Tallest:`` line is one of the tallest objects' lines; ``Source`` and
+  ``Target`` copy one of the instruction's noun phrases (or none) and quote a scene line (the
+  target another line, or the named point), directly or after a resolution whose candidate lines
+  carry their own values; the three height lines are the ones the chosen lines give; the grasp steps
+  take the source's cell, the release steps the target's, and each Z one of the three heights.
+
+What only our engine (``AnswerGrammar``) checks: that the copied phrase describes the line it names,
+that a resolution lists every candidate with the phrase's own measure and picks the best value, the
+sums of further reasoning lines, and a Z taken from such a sum. Our engine stays the reference; this
+export is a superset of what it accepts except for that last case (tests check both directions on
+oracle answers and on the contradictions it can express).
+
+llguidance reads ``<...>`` tokens as special tokens, which a Lark grammar names outside terminals:
+``<think>``, ``<|cube|>``; a token whose name holds a space is named by its id (``<[971]>``), so the
+grammar is built for one tokenizer.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Sequence
+from typing import Any
+
+from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN
+from alphaspace.planner import STEP_AT, height_lines, rest_on
+from alphaspace.tasks.language import name_phrases
+from alphaspace.tokens import COARSE_TOKENS, LOCAL_TOKENS, SEMANTIC_TOKENS, STEP_COUNT
+from alphaspace.world import CONTAINER
+
+_NUMBERS = {
+    "Z": r"/(0|[1-9][0-9]?|100)/",
+    "ROTATION": r"/(0|[1-9][0-9]?|1[01][0-9]|120)/",
+    "GRIPPER": r"/[01]/",
+}
+_TEXT = r"/[^<]+/"  # reasoning text between semantic tokens
+_TOKEN = r"<\|[^|]+\|>|<[a-z/]+>"
+
+
+def _token(token: str, tokenizer: Any) -> str:
+    """A special token as Lark names it for llguidance."""
+    if " " not in token:
+        return token
+    token_id = tokenizer.convert_tokens_to_ids(token)
+    if token_id is None or token_id == tokenizer.unk_token_id:
+        raise ValueError(f"the tokenizer has no token {token!r}")
+    return f"<[{token_id}]>"
+
+
+def _text(text: str, tokenizer: Any) -> str:
+    """``text`` (plain characters and semantic tokens) as a sequence of Lark items."""
+    items, position = [], 0
+    for match in re.finditer(_TOKEN, text):
+        if match.start() > position:
+            items.append(json.dumps(text[position : match.start()]))
+        items.append(_token(match.group(), tokenizer))
+        position = match.end()
+    if position < len(text):
+        items.append(json.dumps(text[position:]))
+    return " ".join(items) if items else '""'
+
+
+def _alternatives(options: Sequence[str]) -> str:
+    return " | ".join(dict.fromkeys(options))
+
+
+def _common(tokenizer: Any) -> list[str]:
+    reasoning = [_token(t, tokenizer) for t in SEMANTIC_TOKENS if t not in (THINK_OPEN, THINK_CLOSE)]
+    rules = [
+        f"reasoning: (TEXT | semantic)*\nsemantic: {_alternatives(reasoning)}\nTEXT: {_TEXT}",
+        f"coarse: {_alternatives([_token(t, tokenizer) for t in COARSE_TOKENS])}",
+        f"local: {_alternatives([_token(t, tokenizer) for t in LOCAL_TOKENS])}",
+    ]
+    rules += [f"{name}: {pattern}" for name, pattern in _NUMBERS.items()]
+    return rules
+
+
+def _step(k: int, steps: int, cell: str, z: str) -> str:
+    end = "]\\n" if k < steps else "]"
+    return f'"Step {k}: [\\"" {cell} "\\", " {z} ", " ROTATION ", " ROTATION ", " ROTATION ", " GRIPPER "{end}"'
+
+
+def answer_lark(tokenizer: Any, steps: int = STEP_COUNT) -> str:
+    """The plain answer grammar (``answer_pieces``) in Lark."""
+    cell = 'coarse "\\", \\"" local'
+    body = " ".join(_step(k, steps, cell, "Z") for k in range(1, steps + 1))
+    start = f'start: {THINK_OPEN} reasoning {THINK_CLOSE} "\\n\\n" {body}'
+    return "\n".join([start, *_common(tokenizer)]) + "\n"
+
+
+def _values(line: str) -> tuple[int, int, int, str]:
+    found = re.search(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s*(\d+)$", line)
+    shape = re.match(r"^<\|([a-z ]+)\|>", line)
+    if found is None or shape is None:
+        raise ValueError(f"not a compact scene line: {line!r}")
+    r, c, i, j, height = (int(v) for v in found.groups())
+    return 4 * r + i, 4 * c + j, height, shape[1]
+
+
+def _cell(line: str, tokenizer: Any) -> str:
+    found = re.search(r"(<\|\d+-\d+\|>)(<\|local-\d+-\d+\|>)", line)
+    assert found is not None
+    return f'{_token(found[1], tokenizer)} "\\", \\"" {_token(found[2], tokenizer)}'
+
+
+def grounded_lark(
+    tokenizer: Any, lines: Sequence[str], point: str | None = None, instruction: str = "", steps: int = STEP_COUNT
+) -> str:
+    """The grounded grammar of one scene (``lines``: its compact lines; ``point``: the named point's
+    line, ``tokens.named_point_line``) in Lark, as far as Lark can express it (module docstring)."""
+    if not lines:
+        raise ValueError("a grounded grammar needs the scene's lines")
+    values = [_values(line) for line in lines]
+    count = len(lines)
+    rules = [f"line{k}: {_text(line, tokenizer)}" for k, line in enumerate(lines)]
+    phrases = name_phrases(instruction)
+    copy = f'(", " ({_alternatives([json.dumps(p) for p in phrases])}))?' if phrases else ""
+    # A resolution's candidates: each line with its own value of the measure.
+    measures = []
+    for measure, column in (("x", 0), ("y", 1), ("height", 2)):
+        rules.append(
+            f"cand_{measure}: " + _alternatives([f'line{k} " {measure} {values[k][column]}\\n"' for k in range(count)])
+        )
+        measures.append(f'"{measure}, " DIRECTION ":\\n" cand_{measure}+')
+    for a in range(count):
+        distances = [abs(values[k][0] - values[a][0]) + abs(values[k][1] - values[a][1]) for k in range(count)]
+        rules.append(
+            f"cand_d{a}: " + _alternatives([f'line{k} " distance {distances[k]}\\n"' for k in range(count) if k != a])
+        )
+        measures.append(f'"distance to " line{a} ", " DIRECTION ":\\n" cand_d{a}+')
+    rules.append(f'resolution: ", by " ({" | ".join(measures)}) DIRECTION " " VALUE "\\n"')
+    rules += ['DIRECTION: "min" | "max"', "VALUE: /(0|[1-9][0-9]*)/"]
+    top = max(v[2] for v in values)
+    rules.append(
+        "tallest: " + _alternatives([f'"\\nTallest: " line{k} "\\n"' for k in range(count) if values[k][2] == top])
+    )
+    for role in ("Source", "Target"):
+        for k in range(count):
+            rules.append(
+                f'{role.lower()}{k}: "{role}" {copy} ": " line{k} "\\n"'
+                f' | "{role}" {copy} resolution "{role}: " line{k} "\\n"'
+            )
+    pairs = []
+    for s in range(count):
+        if values[s][3] == CONTAINER:
+            continue
+        targets: list[int | None] = [t for t in range(count) if t != s]
+        if point is not None:
+            targets.append(None)
+        for t in targets:
+            shape = None if t is None else values[t][3]
+            resting = rest_on(shape, 0 if t is None else values[t][2])
+            heights, zs = height_lines(values[s][2], top, *resting)
+            target = f"target{t}" if t is not None else f'"Target: " {_text(point or "", tokenizer)} "\\n"'
+            target_cell = _cell(lines[t] if t is not None else point or "", tokenizer)
+            z = "(" + _alternatives([f'"{v}"' for v in zs]) + ")"
+            cells = {"source": _cell(lines[s], tokenizer), "target": target_cell}
+            body = " ".join(
+                _step(k, steps, cells[STEP_AT[k - 1]] if steps == len(STEP_AT) else 'coarse "\\", \\"" local', z)
+                for k in range(1, steps + 1)
+            )
+            name = f"pair{s}_{'p' if t is None else t}"
+            head = " ".join(json.dumps(h + "\n") for h in heights)
+            rules.append(f'{name}: tallest source{s} {target} {head} reasoning {THINK_CLOSE} "\\n\\n" {body}')
+            pairs.append(name)
+    start = f"start: {THINK_OPEN} ({' | '.join(pairs)})"
+    return "\n".join([start, *rules, *_common(tokenizer)]) + "\n"
