@@ -88,7 +88,7 @@ def evaluate(
     with tqdm(total=len(episodes), desc=f"{suite.name}: {name} plans", unit="ep", disable=not progress) as bar:
         for start in range(0, len(episodes), batch_size):
             batch = episodes[start : start + batch_size]
-            responses.extend(respond(policy, [(e.scene, e.task) for e in batch]))
+            responses.extend(respond(policy, batch))
             bar.update(len(batch))
     plan_seconds = time.perf_counter() - started
     jobs = [(e.scene, e.task, r.plan) for e, r in zip(episodes, responses, strict=True) if r.plan is not None]

@@ -32,11 +32,10 @@ import random
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 from alphaspace.dataset import splitmix64
 from alphaspace.errors import AlphaSpaceError, ConstraintError, SuiteError
-from alphaspace.tasks import Task, free_cell, phrase, sample_episode, sample_spatial_episode
+from alphaspace.tasks import Episode, Task, free_cell, phrase, sample_episode, sample_spatial_episode
 from alphaspace.world import (
     COLORS,
     CONTAINER,
@@ -60,32 +59,6 @@ SUITES: dict[str, dict[str, int]] = {
     "paraphrase-900": {"place": 300, "stack": 300, "move": 300},
 }
 HARD_PROFILE = get_profile("hard")
-
-
-@dataclass(frozen=True)
-class Episode:
-    suite: str
-    episode: int
-    seed: int
-    scene: Scene
-    task: Task
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "suite": self.suite,
-            "version": VERSION,
-            "episode": self.episode,
-            "seed": self.seed,
-            "scene": self.scene.to_dict(),
-            "task": self.task.to_dict(),
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> Episode:
-        scene = Scene.from_dict(data["scene"])
-        task = Task.from_dict(data["task"])
-        task.check(scene)
-        return cls(str(data["suite"]), int(data["episode"]), int(data["seed"]), scene, task)
 
 
 def suite_seed(name: str, index: int) -> int:
@@ -212,7 +185,7 @@ def build_suite(name: str) -> list[Episode]:
                 task = task.with_instruction(phrase(scene, task, rng, held_out=True))
             else:
                 scene, task = sample_episode(rng, kind, get_profile("default"), unique=name == "unique")
-            episodes.append(Episode(name, index, seed, scene, task))
+            episodes.append(Episode(scene, task, name, index, seed))
             index += 1
     return episodes
 
@@ -225,7 +198,9 @@ def write_suite(name: str, path: Path | None = None) -> Path:
     path = path or suite_path(name)
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_name(path.name + ".partial")
-    temporary.write_text("".join(json.dumps(e.to_dict(), separators=(",", ":")) + "\n" for e in build_suite(name)))
+    temporary.write_text(
+        "".join(json.dumps(e.to_dict(VERSION), separators=(",", ":")) + "\n" for e in build_suite(name))
+    )
     temporary.replace(path)
     return path
 

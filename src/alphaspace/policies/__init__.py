@@ -11,7 +11,7 @@ returns one ``Response`` per episode, with the reason when there is no plan.
 
 from alphaspace.errors import PolicyError
 from alphaspace.policies.api import FORMAT_INSTRUCTIONS, ChatAPIPolicy
-from alphaspace.policies.base import Episode, Policy, Request, Response, instruction_of, respond
+from alphaspace.policies.base import Episode, EpisodeLike, Policy, Request, Response, instruction_of, respond
 from alphaspace.policies.model import ModelPolicy
 from alphaspace.policies.oracle import OraclePolicy
 from alphaspace.policies.random import RandomPolicy, episode_digest
@@ -20,6 +20,7 @@ __all__ = [
     "FORMAT_INSTRUCTIONS",
     "ChatAPIPolicy",
     "Episode",
+    "EpisodeLike",
     "ModelPolicy",
     "OraclePolicy",
     "Policy",

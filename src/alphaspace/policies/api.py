@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 from alphaspace import tokens
 from alphaspace.errors import PolicyError
-from alphaspace.policies.base import Episode
+from alphaspace.policies.base import EpisodeLike
 from alphaspace.tasks import Task
 from alphaspace.world import Plan, Scene
 
@@ -87,7 +87,7 @@ class ChatAPIPolicy:
         fenced = _FENCE.match(content)
         return fenced.group(1) if fenced else content
 
-    def answer_batch(self, episodes: Sequence[Episode]) -> list[str | PolicyError]:
+    def answer_batch(self, episodes: Sequence[EpisodeLike]) -> list[str | PolicyError]:
         results: list[str | PolicyError] = []
         for scene, task in episodes:
             try:
@@ -99,5 +99,5 @@ class ChatAPIPolicy:
     def plan(self, scene: Scene, task: Task) -> Plan:
         return tokens.parse_answer(self.answer(scene, task))
 
-    def plan_batch(self, episodes: Sequence[Episode]) -> list[Plan]:
+    def plan_batch(self, episodes: Sequence[EpisodeLike]) -> list[Plan]:
         return [self.plan(scene, task) for scene, task in episodes]

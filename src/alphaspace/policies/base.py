@@ -13,10 +13,11 @@ from typing import Any, Protocol, runtime_checkable
 
 from alphaspace import tokens
 from alphaspace.errors import ParseError, PolicyError
-from alphaspace.tasks import Task
+from alphaspace.tasks import Episode, Task
 from alphaspace.world import Plan, Scene
 
-Episode = tuple[Scene, Task]
+# An episode (``tasks.Episode``) or a (scene, task) pair: both unpack as ``scene, task``.
+EpisodeLike = Episode | tuple[Scene, Task]
 Request = tuple[Scene, "Task | str"]  # a task, or any instruction text (ModelPolicy)
 
 
@@ -30,7 +31,7 @@ class Policy(Protocol):
 
     def plan(self, scene: Scene, task: Task) -> Plan: ...
 
-    def plan_batch(self, episodes: Sequence[Episode]) -> list[Plan]: ...
+    def plan_batch(self, episodes: Sequence[EpisodeLike]) -> list[Plan]: ...
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,7 @@ def _parse(answer: str) -> Response:
         return Response(answer, None, "format", str(error))
 
 
-def respond(policy: Any, episodes: Sequence[Episode]) -> list[Response]:
+def respond(policy: Any, episodes: Sequence[EpisodeLike]) -> list[Response]:
     """Ask ``policy`` about every episode. A policy with ``answer_batch`` gives text, parsed here; one
     with only ``plan_batch`` (the oracle) gives plans, written out as its answer."""
     if hasattr(policy, "answer_batch"):

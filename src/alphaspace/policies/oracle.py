@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from alphaspace import planner
-from alphaspace.policies.base import Episode
+from alphaspace.policies.base import EpisodeLike
 from alphaspace.tasks import Task
 from alphaspace.world import Plan, Scene
 
@@ -16,5 +16,5 @@ class OraclePolicy:
     def plan(self, scene: Scene, task: Task) -> Plan:
         return planner.plan(scene, task)
 
-    def plan_batch(self, episodes: Sequence[Episode]) -> list[Plan]:
+    def plan_batch(self, episodes: Sequence[EpisodeLike]) -> list[Plan]:
         return [planner.plan(scene, task) for scene, task in episodes]

@@ -8,7 +8,7 @@ import random
 from collections.abc import Sequence
 
 from alphaspace import tokens
-from alphaspace.policies.base import Episode
+from alphaspace.policies.base import EpisodeLike
 from alphaspace.tasks import Task
 from alphaspace.world import GRID_SIZE, MAX_ROTATION, MAX_Z, Action, Plan, Scene
 
@@ -40,11 +40,11 @@ class RandomPolicy:
         )
         return Plan(actions, "Random actions.")
 
-    def answer_batch(self, episodes: Sequence[Episode]) -> list[str]:
+    def answer_batch(self, episodes: Sequence[EpisodeLike]) -> list[str]:
         return [tokens.encode_answer(self._plan(scene, task)) for scene, task in episodes]
 
     def plan(self, scene: Scene, task: Task) -> Plan:
         return self._plan(scene, task)
 
-    def plan_batch(self, episodes: Sequence[Episode]) -> list[Plan]:
+    def plan_batch(self, episodes: Sequence[EpisodeLike]) -> list[Plan]:
         return [self._plan(scene, task) for scene, task in episodes]

@@ -14,13 +14,14 @@ from alphaspace.sim.outcome import Outcome
 from alphaspace.tasks import Task
 from alphaspace.world import Plan, Scene
 
-Episode = tuple[Scene, Task, Plan | list[Any]]
+# What a judge runs: a scene, its task and a plan (an Episode's scene and task with a policy's plan).
+Job = tuple[Scene, Task, Plan | list[Any]]
 
 
 CHUNK = 4  # episodes handed to a worker at a time
 
 
-def _run(item: tuple[Episode, str]) -> tuple[Outcome, int]:
+def _run(item: tuple[Job, str]) -> tuple[Outcome, int]:
     """The episode's outcome, and the id of the process that judged it."""
     (scene, task, plan), judge = item
     if judge == "kinematic":
@@ -33,7 +34,7 @@ def _run(item: tuple[Episode, str]) -> tuple[Outcome, int]:
 
 
 def iter_evaluate(
-    episodes: Iterable[Episode], workers: int | None = None, judge: str = "physics", processes: list[int] | None = None
+    episodes: Iterable[Job], workers: int | None = None, judge: str = "physics", processes: list[int] | None = None
 ) -> Iterator[Outcome]:
     """Outcomes of ``episodes`` in order, computed by ``workers`` processes (default: all cores), in
     chunks of ``CHUNK``. ``processes``, when given, receives the id of the process that judged each."""
@@ -58,6 +59,6 @@ def _outcomes(results: Iterable[tuple[Outcome, int]], processes: list[int] | Non
 
 
 def evaluate(
-    episodes: Iterable[Episode], workers: int | None = None, judge: str = "physics", processes: list[int] | None = None
+    episodes: Iterable[Job], workers: int | None = None, judge: str = "physics", processes: list[int] | None = None
 ) -> list[Outcome]:
     return list(iter_evaluate(episodes, workers, judge, processes))

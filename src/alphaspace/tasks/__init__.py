@@ -15,6 +15,7 @@ coordinate formats, objects named directly or by relative references (``alphaspa
 from __future__ import annotations
 
 import random
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -117,6 +118,37 @@ class Task:
             references[1],
             str(data.get("family", "")),
         )
+
+
+@dataclass(frozen=True)
+class Episode:
+    """A scene and a task: what a policy answers, a judge scores and a suite lists. ``suite``,
+    ``episode`` and ``seed`` say where it comes from (a suite's name, its index and seed there).
+    It unpacks as ``scene, task``."""
+
+    scene: Scene
+    task: Task
+    suite: str = ""
+    episode: int = 0
+    seed: int = 0
+
+    def __iter__(self) -> Iterator[Any]:
+        return iter((self.scene, self.task))
+
+    def to_dict(self, version: int | None = None) -> dict[str, Any]:
+        """A suite line (``version``: the suite format's, where it has one)."""
+        data: dict[str, Any] = {"suite": self.suite}
+        if version is not None:
+            data["version"] = version
+        data |= {"episode": self.episode, "seed": self.seed, "scene": self.scene.to_dict(), "task": self.task.to_dict()}
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Episode:
+        scene = Scene.from_dict(data["scene"])
+        task = Task.from_dict(data["task"])
+        task.check(scene)
+        return cls(scene, task, str(data["suite"]), int(data["episode"]), int(data["seed"]))
 
 
 def phrase(
