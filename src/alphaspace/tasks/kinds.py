@@ -43,11 +43,12 @@ class TaskKind:
     # Where the kind stands in ``task_kinds()`` (then registration order): the built-in kinds' order
     # fixes the dataset's kind schedule, so it does not depend on the order modules are imported.
     order: ClassVar[int] = 100
-    # The kind's instruction frames ({source}, {target}, {point}), for a kind whose frames are not in
-    # ``language.FRAMES`` (the built-in kinds' are, where the instruction reader needs them all);
-    # ``held_out_frames`` of them are the paraphrase suites' only.
+    # The kind's instruction frames ({source}, {target}, {point}); ``held_out_frames`` of them are the
+    # paraphrase suite's only, never a dataset's. The instruction reader (``language``) knows the
+    # built-in kinds' frames; another kind's are composed, not read back.
     frames: ClassVar[dict[str, str]] = {}
     held_out_frames: ClassVar[frozenset[str]] = frozenset()
+    opening_target_frames: ClassVar[tuple[str, ...]] = ()  # frames that open with the target ("into the box, put")
 
     def check_target(self, scene: Scene, task: Task) -> None:
         """Raise ``TaskError`` unless ``task``'s target fits this kind in ``scene``."""

@@ -22,57 +22,16 @@ import re
 from dataclasses import dataclass
 
 from alphaspace.errors import TaskError
+from alphaspace.tasks.move import MOVE
+from alphaspace.tasks.place import PLACE
 from alphaspace.tasks.references import EXTREME_RELATIONS, PAIR_RELATIONS, RELATIONS, Reference, direct_name
+from alphaspace.tasks.stack import STACK
 from alphaspace.world import COLORS, CONTAINER, GRID_SIZE, SHAPES, Scene
 
-# Frames by kind: {source}, {target}, {point}. Lower case; the request form capitalises.
-FRAMES: dict[str, dict[str, str]] = {
-    "place": {
-        "pick-place": "pick up {source} and place it into {target}",
-        "put-into": "put {source} into {target}",
-        "place-in": "place {source} in {target}",
-        "pick-drop": "pick up {source} and drop it into {target}",
-        "move-into": "move {source} into {target}",
-        "put-inside": "put {source} inside {target}",
-        "drop-in": "drop {source} in {target}",
-        "into-put": "into {target}, put {source}",
-        # held out
-        "grab-put": "grab {source} and put it in {target}",
-        "take-place": "take {source} and place it in {target}",
-        "get-into": "get {source} into {target}",
-        "deposit": "deposit {source} in {target}",
-    },
-    "stack": {
-        "stack-on-top": "stack {source} on top of {target}",
-        # EB-Manipulation's wording: the first-named object is the base.
-        "in-sequence": "stack {target} and {source} in sequence",
-        "put-on-top": "put {source} on top of {target}",
-        "place-onto": "place {source} onto {target}",
-        "set-on": "set {source} on {target}",
-        "stack-onto": "stack {source} onto {target}",
-        "put-on": "put {source} on {target}",
-        "onto-stack": "onto {target}, stack {source}",
-        # held out
-        "grab-put-on": "grab {source} and put it on top of {target}",
-        "pile": "pile {source} on {target}",
-        "take-set": "take {source} and set it on {target}",
-        "balance": "balance {source} on top of {target}",
-    },
-    "move": {
-        "move-to": "move {source} to {point}",
-        "put-down-at": "put {source} down at {point}",
-        "pick-set-down": "pick up {source} and set it down at {point}",
-        "place-at": "place {source} at {point}",
-        "slide": "slide {source} to {point}",
-        "bring": "bring {source} to {point}",
-        # held out
-        "relocate": "relocate {source} to {point}",
-        "grab-drop": "grab {source} and drop it at {point}",
-        "shift": "shift {source} over to {point}",
-        "take-leave": "take {source} and leave it at {point}",
-    },
-}
-OPENING_TARGET = ("into-put", "onto-stack")
+# Frames by kind: {source}, {target}, {point}. Lower case; the request form capitalises. Each kind's
+# module holds its own (``TaskKind.frames``; those in ``held_out_frames`` are the paraphrase suite's).
+FRAMES: dict[str, dict[str, str]] = {kind.name: dict(kind.frames) for kind in (PLACE, STACK, MOVE)}
+OPENING_TARGET = tuple(name for kind in (PLACE, STACK, MOVE) for name in kind.opening_target_frames)
 REQUESTS: dict[str, str] = {
     "plain": "{Frame}",
     "please": "Please {frame}",
@@ -99,18 +58,7 @@ COORDINATES: dict[str, str] = {
 }
 HELD_OUT = frozenset(
     {
-        "grab-put",
-        "take-place",
-        "get-into",
-        "deposit",
-        "grab-put-on",
-        "pile",
-        "take-set",
-        "balance",
-        "relocate",
-        "grab-drop",
-        "shift",
-        "take-leave",
+        *(name for kind in (PLACE, STACK, MOVE) for name in kind.held_out_frames),
         "would-you",
         "like",
         "kindly",

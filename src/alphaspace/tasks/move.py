@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from alphaspace.tasks.kinds import TaskKind, register
 
@@ -17,6 +17,21 @@ class Move(TaskKind):
     order = 2
     target = "point"
     check_name = "object_at_cell"
+    frames: ClassVar[dict[str, str]] = {
+        "move-to": "move {source} to {point}",
+        "put-down-at": "put {source} down at {point}",
+        "pick-set-down": "pick up {source} and set it down at {point}",
+        "place-at": "place {source} at {point}",
+        "slide": "slide {source} to {point}",
+        "bring": "bring {source} to {point}",
+        # held out
+        "relocate": "relocate {source} to {point}",
+        "grab-drop": "grab {source} and drop it at {point}",
+        "shift": "shift {source} over to {point}",
+        "take-leave": "take {source} and leave it at {point}",
+    }
+    held_out_frames = frozenset({"relocate", "grab-drop", "shift", "take-leave"})
+    opening_target_frames = ()
     summary = "put a graspable object down at a free point [x, y] of the table"
 
     def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from alphaspace.tasks.kinds import TaskKind, register
 
@@ -17,6 +17,23 @@ class Place(TaskKind):
     order = 0
     target = "container"
     check_name = "object_in_container"
+    frames: ClassVar[dict[str, str]] = {
+        "pick-place": "pick up {source} and place it into {target}",
+        "put-into": "put {source} into {target}",
+        "place-in": "place {source} in {target}",
+        "pick-drop": "pick up {source} and drop it into {target}",
+        "move-into": "move {source} into {target}",
+        "put-inside": "put {source} inside {target}",
+        "drop-in": "drop {source} in {target}",
+        "into-put": "into {target}, put {source}",
+        # held out
+        "grab-put": "grab {source} and put it in {target}",
+        "take-place": "take {source} and place it in {target}",
+        "get-into": "get {source} into {target}",
+        "deposit": "deposit {source} in {target}",
+    }
+    held_out_frames = frozenset({"grab-put", "take-place", "get-into", "deposit"})
+    opening_target_frames = ("into-put",)
     summary = "put a graspable object into a container"
 
     def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
