@@ -14,7 +14,7 @@ from alphaspace.errors import TaskError
 from alphaspace.evaluation.runner import EvalResult, markdown_table
 from alphaspace.sim.checks import TABLE
 from alphaspace.sim.kinematic import kinematic_execute
-from alphaspace.tasks import Task, sample_episode
+from alphaspace.tasks import Task, sample_episode, sample_spatial_episode
 from alphaspace.tasks.kinds import TaskKind, get_kind, register, task_kinds, unregister
 from alphaspace.world import Action, Plan, get_profile
 
@@ -65,6 +65,8 @@ def test_a_registered_kind_is_listed_checked_planned_and_judged(lift):
     scene, task = sample_episode(random.Random(3), "lift", get_profile("default"))
     assert task.kind == "lift" and task.target is None and task.target_cell is not None
     assert task.instruction.lower().startswith(("lift", "please lift", "could you lift", "can you lift", "i "))
+    spatial_scene, spatial = sample_spatial_episode(random.Random(4), "lift", get_profile("default"))
+    assert spatial.kind == "lift" and spatial.source_ref is not None and len(spatial_scene.objects) == 4
     with pytest.raises(TaskError, match="a lift needs a target cell"):
         Task("lift", task.source, target_cell=None).check(scene)
     plan = planner.plan(scene, task)

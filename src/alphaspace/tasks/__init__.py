@@ -269,13 +269,11 @@ def sample_spatial_episode(
     margin. ``eb_wording``: EB's own sentences ("Pick up the left object and place it into the rear
     container.", "Stack the front cube and the right star in sequence."), else any training family.
     """
-    if kind not in TASK_KINDS:
-        raise TaskError(f"unknown task kind {kind!r}; allowed: {', '.join(TASK_KINDS)}")
+    task_kind = get_kind(kind)
     for _ in range(attempts):
         first, second, *others = rng.sample(list(GRASPABLE_SHAPES), len(GRASPABLE_SHAPES))
-        shapes = {"place": [first, first, CONTAINER, CONTAINER], "stack": [first, first, second, second]}.get(
-            kind, [first, first, *others[:2]]
-        )
+        target_shape = {"container": CONTAINER, "object": second}.get(task_kind.target)
+        shapes = [first, first, target_shape, target_shape] if target_shape else [first, first, *others[:2]]
         identities = []
         for shape in shapes:
             color = rng.choice([c for c in COLORS if (c, shape) not in {(i[0], i[1]) for i in identities}])
@@ -288,20 +286,19 @@ def sample_spatial_episode(
         except ConstraintError:
             continue
         source = order.index(rng.randrange(2))
-        group = "object" if kind == "place" and rng.random() < 0.7 else first
-        source_ref = _pair_reference(rng, scene, source, group)
-        if kind == "move":
+        source_ref = _pair_reference(rng, scene, source, task_kind.spatial_source_group(rng, first))
+        if target_shape is None:
             cell = free_cell(rng, scene, source, profile)
             if source_ref is None or cell is None:
                 continue
             task = Task(kind, source, target_cell=cell, source_ref=source_ref)
         else:
             target = order.index(rng.randrange(2, 4))
-            target_ref = _pair_reference(rng, scene, target, CONTAINER if kind == "place" else second, source)
+            target_ref = _pair_reference(rng, scene, target, target_shape, source)
             if source_ref is None or target_ref is None:
                 continue
             task = Task(kind, source, target, source_ref=source_ref, target_ref=target_ref)
-        frame = {"place": "pick-place", "stack": "in-sequence"}.get(kind) if eb_wording else None
+        frame = task_kind.eb_frame if eb_wording else None
         return scene, task.with_instruction(phrase(scene, task, rng, frame=frame, request="plain" if frame else None))
     raise ConstraintError(f"no spatial {kind} episode with clear references in {attempts} attempts")
 

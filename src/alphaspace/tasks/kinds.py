@@ -48,7 +48,9 @@ class TaskKind:
     # built-in kinds' frames; another kind's are composed, not read back.
     frames: ClassVar[dict[str, str]] = {}
     held_out_frames: ClassVar[frozenset[str]] = frozenset()
-    opening_target_frames: ClassVar[tuple[str, ...]] = ()  # frames that open with the target ("into the box, put")
+    opening_target_frames: ClassVar[tuple[str, ...]] = ()
+    # EB-Manipulation's own sentence for the kind (a frame name), where it has one.
+    eb_frame: ClassVar[str | None] = None  # frames that open with the target ("into the box, put")
 
     def check_target(self, scene: Scene, task: Task) -> None:
         """Raise ``TaskError`` unless ``task``'s target fits this kind in ``scene``."""
@@ -78,6 +80,11 @@ class TaskKind:
         if self.target == "point":
             return None
         return CONTAINER if self.target == "container" else graspable.pop()
+
+    def spatial_source_group(self, rng: random.Random, shape: str) -> str:
+        """What an EB-like spatial scene names its source among: its ``shape`` ("the left cube"), or
+        ``object`` ("the left object")."""
+        return shape
 
     def destination(self, scene: Scene, task: Task) -> tuple[int, int]:
         """Fine (x, y) where the source should end up."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import random
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -35,6 +36,10 @@ class Place(TaskKind):
     held_out_frames = frozenset({"grab-put", "take-place", "get-into", "deposit"})
     opening_target_frames = ("into-put",)
     summary = "put a graspable object into a container"
+    eb_frame = "pick-place"
+
+    def spatial_source_group(self, rng: random.Random, shape: str) -> str:
+        return "object" if rng.random() < 0.7 else shape  # EB's place episodes say "the left object"
 
     def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
         from alphaspace.sim.checks import object_in_container

@@ -38,6 +38,7 @@ class Stack(TaskKind):
     held_out_frames = frozenset({"grab-put-on", "pile", "take-set", "balance"})
     opening_target_frames = ("onto-stack",)
     summary = "put a graspable object on top of another graspable object"
+    eb_frame = "in-sequence"
 
     def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
         from alphaspace.sim.checks import object_on_target
