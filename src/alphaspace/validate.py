@@ -22,10 +22,11 @@ from typing import Any
 
 import pyarrow.parquet as pq
 
-from alphaspace import planner, tokens
+from alphaspace import tokens
 from alphaspace.dataset import SPLITS, read_info
 from alphaspace.errors import AlphaSpaceError, DatasetError
 from alphaspace.tasks import Task, parse_instruction
+from alphaspace.tasks.kinds import get_kind
 from alphaspace.tasks.language import find_point
 from alphaspace.world import Action, Plan, Scene, SceneObject, get_profile
 
@@ -139,7 +140,7 @@ def check_row(row: dict[str, Any]) -> list[tuple[str, str]]:
         return [*problems, ("parse", str(error))]
     if plan.to_lists() != [list(step) for step in solution]:
         problems.append(("solution-mismatch", "the answer's steps differ from the solution column"))
-    return problems + planner.plan_violations(scene, task, plan)
+    return problems + get_kind(task.kind).violations(scene, task, plan)
 
 
 def _check_file(path: str) -> tuple[Report, list[tuple[str, str, int]]]:
@@ -320,7 +321,7 @@ def check_published_row(row: dict[str, Any]) -> list[tuple[str, str]]:
                     problems.append(("solution-mismatch", "the answer's steps differ from the solution column"))
             except AlphaSpaceError as error:
                 problems.append(("parse", str(error)))
-    return problems + planner.plan_violations(scene, task, plan)
+    return problems + get_kind(task.kind).violations(scene, task, plan)
 
 
 def read_published(path: Path) -> Iterator[dict[str, Any]]:

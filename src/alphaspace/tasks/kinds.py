@@ -9,6 +9,9 @@ A task kind is one subclass of ``TaskKind`` in one module (``alphaspace.tasks.pl
 * ``target_shape``: the target's shape when a scene is sampled for it (None for a point);
 * ``destination`` and ``resting``: where the source goes and where it comes to rest there (the
   oracle's plan and the grounded grammar's height lines);
+* ``violations``: the physical rules a plan breaks, as ``validate`` reports them;
+* ``frames``, ``held_out_frames``, ``opening_target_frames``, ``eb_frame``: its phrasings;
+  ``spatial_source_group``: how an EB-like spatial scene names its source;
 * ``success``: the physics and kinematic judges' verdict on the final poses, with the trajectory the
   plan went through (``check_name`` names the check).
 
@@ -105,6 +108,13 @@ class TaskKind:
         assert task.target is not None
         target = scene.objects[task.target]
         return rest_on(target.shape, target.height)
+
+    def violations(self, scene: Scene, task: Task, plan: Any) -> list[tuple[str, str]]:
+        """The physical rules ``plan`` breaks, as ``validate`` reports them by kind: those of a
+        seven-step pick and place (``planner.plan_violations``) unless the kind plans otherwise."""
+        from alphaspace.planner import plan_violations
+
+        return plan_violations(scene, task, plan)
 
     def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
         """(success, why) from the final ``poses`` (``sim.checks.ObjectPose``) and the steps'
