@@ -4,7 +4,8 @@ A task kind is one subclass of ``TaskKind`` in one module (``alphaspace.tasks.pl
 ``.move``), registered with ``register``. It says, for its tasks:
 
 * ``target``: what the target is: a ``container``, another graspable ``object``, or a ``point``;
-* ``steps``: how many steps a plan may have (``range``);
+* ``steps``: how many steps a plan may have (``range``; seven for every built-in kind, which the
+  answer format and its grammar still assume);
 * ``check_target``: whether a task's target makes sense in a scene (``TaskError`` when not);
 * ``target_shape``: the target's shape when a scene is sampled for it (None for a point);
 * ``destination`` and ``resting``: where the source goes and where it comes to rest there (the
@@ -15,9 +16,10 @@ A task kind is one subclass of ``TaskKind`` in one module (``alphaspace.tasks.pl
 * ``success``: the physics and kinematic judges' verdict on the final poses, with the trajectory the
   plan went through (``check_name`` names the check).
 
-Everything that lists kinds asks ``task_kinds()``: tasks, the planner, the judges, the CLI's choices,
-the evaluation runner's columns, the suites and the demo. Adding a kind is one module that
-registers it, plus its tests.
+What lists or tells kinds apart asks the registry: ``Task``, episode sampling, the planner, the
+physics and kinematic judges, ``validate``, the dataset's mix and kind schedule, ``render --kind``,
+the Gymnasium env and the evaluation report's columns. The fixed suites and the demo name their own
+kinds' episode counts. Adding a kind is one module that registers it, plus its tests.
 """
 
 from __future__ import annotations
@@ -51,9 +53,11 @@ class TaskKind:
     # built-in kinds' frames; another kind's are composed, not read back.
     frames: ClassVar[dict[str, str]] = {}
     held_out_frames: ClassVar[frozenset[str]] = frozenset()
+    # Frames that open with the target ("into {target}, put {source}"): they take a request form
+    # only at their end.
     opening_target_frames: ClassVar[tuple[str, ...]] = ()
     # EB-Manipulation's own sentence for the kind (a frame name), where it has one.
-    eb_frame: ClassVar[str | None] = None  # frames that open with the target ("into the box, put")
+    eb_frame: ClassVar[str | None] = None
 
     def check_target(self, scene: Scene, task: Task) -> None:
         """Raise ``TaskError`` unless ``task``'s target fits this kind in ``scene``."""
