@@ -29,10 +29,13 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from alphaspace.errors import TaskError
+from alphaspace.world import CONTAINER, GRID_SIZE
 
 if TYPE_CHECKING:
     from alphaspace.tasks import Task
     from alphaspace.world import Scene
+
+# planner and sim.checks import tasks, so the methods that use them import them when called.
 
 TARGETS = ("container", "object", "point")
 
@@ -63,8 +66,6 @@ class TaskKind:
         """Raise ``TaskError`` unless ``task``'s target fits this kind in ``scene``."""
         if self.target == "point":
             cell = task.target_cell
-            from alphaspace.world import GRID_SIZE
-
             if cell is None or len(cell) != 2 or not all(isinstance(v, int) and 0 <= v < GRID_SIZE for v in cell):
                 raise TaskError(f"a {self.name} needs a target cell [x, y] in [0, {GRID_SIZE - 1}], got {cell!r}")
             if task.target_ref is not None:
@@ -82,8 +83,6 @@ class TaskKind:
     def target_shape(self, rng: random.Random, graspable: list[str]) -> str | None:
         """The target's shape for a sampled scene (``graspable``: the shapes still unused, shuffled;
         take one by popping it), or None when the target is a point."""
-        from alphaspace.world import CONTAINER
-
         if self.target == "point":
             return None
         return CONTAINER if self.target == "container" else graspable.pop()
@@ -122,8 +121,13 @@ class TaskKind:
 
     def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
         """(success, why) from the final ``poses`` (``sim.checks.ObjectPose``) and the steps'
-        feedback the plan went through."""
-        raise NotImplementedError
+        feedback the plan went through: by default the check ``sim.checks.CHECKS`` holds under
+        ``check_name``, which reads the poses alone."""
+        from alphaspace.sim.checks import CHECKS
+
+        if self.check_name not in CHECKS:
+            raise TaskError(f"the {self.name} kind names no check of sim.checks.CHECKS and defines no success")
+        return CHECKS[self.check_name](scene, task, list(poses))
 
 
 REGISTRY: dict[str, TaskKind] = {}

@@ -2,14 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import ClassVar
 
 from alphaspace.tasks.kinds import TaskKind, register
-
-if TYPE_CHECKING:
-    from alphaspace.tasks import Task
-    from alphaspace.world import Scene
 
 
 class Move(TaskKind):
@@ -33,11 +28,6 @@ class Move(TaskKind):
     held_out_frames = frozenset({"relocate", "grab-drop", "shift", "take-leave"})
     opening_target_frames = ()
     summary = "put a graspable object down at a free point [x, y] of the table"
-
-    def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
-        from alphaspace.sim.checks import object_at_cell
-
-        return object_at_cell(scene, task, list(poses))
 
 
 MOVE = register(Move())

@@ -3,14 +3,9 @@
 from __future__ import annotations
 
 import random
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import ClassVar
 
 from alphaspace.tasks.kinds import TaskKind, register
-
-if TYPE_CHECKING:
-    from alphaspace.tasks import Task
-    from alphaspace.world import Scene
 
 
 class Place(TaskKind):
@@ -40,11 +35,6 @@ class Place(TaskKind):
 
     def spatial_source_group(self, rng: random.Random, shape: str) -> str:
         return "object" if rng.random() < 0.7 else shape  # EB's place episodes say "the left object"
-
-    def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
-        from alphaspace.sim.checks import object_in_container
-
-        return object_in_container(scene, task, list(poses))
 
 
 PLACE = register(Place())

@@ -4,14 +4,9 @@ top of A."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import ClassVar
 
 from alphaspace.tasks.kinds import TaskKind, register
-
-if TYPE_CHECKING:
-    from alphaspace.tasks import Task
-    from alphaspace.world import Scene
 
 
 class Stack(TaskKind):
@@ -39,11 +34,6 @@ class Stack(TaskKind):
     opening_target_frames = ("onto-stack",)
     summary = "put a graspable object on top of another graspable object"
     eb_frame = "in-sequence"
-
-    def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
-        from alphaspace.sim.checks import object_on_target
-
-        return object_on_target(scene, task, list(poses))
 
 
 STACK = register(Stack())
