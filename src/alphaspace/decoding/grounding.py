@@ -81,20 +81,22 @@ def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]]) -> Name:
     return Name(symbols(f", {phrase}"), matching(description), relation, anchors)
 
 
+def line_values(line: str) -> tuple[tuple[int, int, int], tuple[str, str]]:
+    """A compact scene line's (x, y, height) and (shape, colour); ``ValueError`` for another text."""
+    match, kind = _LINE_VALUES.search(line), _LINE_KIND.search(line)
+    if match is None or kind is None:
+        raise ValueError(f"not a compact scene line: {line!r}")
+    r, c, i, j, height = (int(v) for v in match.groups())
+    return (4 * r + i, 4 * c + j, height), (kind[1], kind[2])
+
+
 def grounded_pieces(
     lines: Sequence[str], point: str | None = None, steps: int = STEP_COUNT, instruction: str = ""
 ) -> list[Any]:
     """The pieces of an answer grounded in one scene (see ``AnswerGrammar.grounded``)."""
     if not lines:
         raise ValueError("a grounded grammar needs the scene's lines")
-    values, kinds = [], []
-    for line in lines:
-        match, kind = _LINE_VALUES.search(line), _LINE_KIND.search(line)
-        if match is None or kind is None:
-            raise ValueError(f"not a compact scene line: {line!r}")
-        r, c, i, j, height = (int(v) for v in match.groups())
-        values.append((4 * r + i, 4 * c + j, height))
-        kinds.append((kind[1], kind[2]))
+    values, kinds = zip(*(line_values(line) for line in lines), strict=True)
     names = tuple(read_phrase(phrase, kinds) for phrase in name_phrases(instruction)) or (Name(()),)
     header = Header(
         tuple(symbols(line) for line in lines), symbols(point) if point else None, tuple(values), names, tuple(kinds)

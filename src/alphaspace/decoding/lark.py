@@ -28,6 +28,7 @@ import re
 from collections.abc import Sequence
 from typing import Any
 
+from alphaspace.decoding.grounding import line_values
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN
 from alphaspace.planner import STEP_AT, height_lines, rest_on
 from alphaspace.tasks.language import name_phrases
@@ -95,12 +96,9 @@ def answer_lark(tokenizer: Any, steps: int = STEP_COUNT) -> str:
 
 
 def _values(line: str) -> tuple[int, int, int, str]:
-    found = re.search(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s*(\d+)$", line)
-    shape = re.match(r"^<\|([a-z ]+)\|>", line)
-    if found is None or shape is None:
-        raise ValueError(f"not a compact scene line: {line!r}")
-    r, c, i, j, height = (int(v) for v in found.groups())
-    return 4 * r + i, 4 * c + j, height, shape[1]
+    """x, y, height and shape of a compact scene line (``grounding.line_values``)."""
+    (x, y, height), (shape, _) = line_values(line)
+    return x, y, height, shape
 
 
 def _cell(line: str, tokenizer: Any) -> str:
