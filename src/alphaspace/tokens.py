@@ -117,7 +117,7 @@ def cell_tokens(x: int, y: int) -> str:
 
 def compact_line(obj: SceneObject) -> str:
     """An object as the compact encoding writes it: ``<|shape|><|color|><|r-c|><|local-i-j|> height``."""
-    return f"<|{obj.shape}|><|{obj.color}|>{_COARSE_OF[obj.x][obj.y]}{_LOCAL_OF[obj.x][obj.y]} {obj.height}"
+    return f"<|{obj.shape}|><|{obj.color}|>{cell_tokens(obj.x, obj.y)} {obj.height}"
 
 
 def compact_order(scene: Scene) -> list[int]:
@@ -128,7 +128,7 @@ def compact_order(scene: Scene) -> list[int]:
 def point_line(x: int, y: int) -> str:
     """A point of the table as the compact encoding writes it: ``[x, y] <|r-c|><|local-i-j|> 0``, its
     cells then its height (the table's, 0), so that it reads like an object's line."""
-    return f"[{x}, {y}] {_COARSE_OF[x][y]}{_LOCAL_OF[x][y]} 0"
+    return f"[{x}, {y}] {cell_tokens(x, y)} 0"
 
 
 def named_point_line(instruction: str) -> str | None:

@@ -220,7 +220,6 @@ def published_scene(objects: Any) -> Scene:
 
 _CELLS = re.compile(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>")
 _TOKENS = re.compile(r"<\|([a-z]+)\|><\|([a-z ]+)\|>")
-EMPTY_KEY = "<|empty|>"  # our extension: the Target_Obj of a move to a free cell
 
 
 def published_reference(obj: SceneObject | None, cell: tuple[int, int] | None = None) -> list[dict[str, Any]]:
@@ -229,14 +228,19 @@ def published_reference(obj: SceneObject | None, cell: tuple[int, int] | None = 
     the published generator never writes), ``{"<|empty|>": [cell tokens, 0]}``."""
     if obj is None:
         assert cell is not None
-        return [{EMPTY_KEY: [tokens.cell_tokens(*cell), 0]}]
+        return [{tokens.EMPTY_TOKEN: [tokens.cell_tokens(*cell), 0]}]  # our extension
     return [{f"<|{obj.color}|><|{obj.shape}|>": [tokens.cell_tokens(obj.x, obj.y), obj.height]}]
 
 
+def _listed(value: Any) -> Any:
+    """A ``Source_Obj`` / ``Target_Obj`` value with a JSON list read (a plain label stays text)."""
+    return _load_json_field(value) if isinstance(value, str) and value.strip().startswith("[") else value
+
+
 def _resolve_reference(scene: Scene, value: Any, column: str) -> int | None:
-    """The object ``value`` (a ``Source_Obj`` / ``Target_Obj`` entry) names: by its tokens, cell and
-    height in the published layout, by its key or name in a plain label; None for ``<|empty|>``."""
-    value = _load_json_field(value) if isinstance(value, str) and value.strip().startswith("[") else value
+    """The object ``value`` (a ``Source_Obj`` / ``Target_Obj`` entry, ``_listed``) names: by its
+    tokens, cell and height in the published layout, by its key or name in a plain label; None for
+    ``<|empty|>``."""
     if isinstance(value, list):
         if len(value) != 1 or not isinstance(value[0], dict) or len(value[0]) != 1:
             raise DatasetError(f"{column} must be a one-element list of one-key mappings, got {value!r}")
@@ -248,7 +252,7 @@ def _resolve_reference(scene: Scene, value: Any, column: str) -> int | None:
             raise DatasetError(f"{column}: {key} must map to ['<|r-c|><|local-i-j|>', height], got {where!r}")
         r, c, i, j = (int(v) for v in cells.groups())
         x, y = 4 * r + i, 4 * c + j
-        if key == EMPTY_KEY:
+        if key == tokens.EMPTY_TOKEN:
             return None
         named = _TOKENS.fullmatch(str(key))
         if named is None:
@@ -274,15 +278,15 @@ def published_task(scene: Scene, row: dict[str, Any]) -> Task:
     instruction = str(row.get("instruction", ""))
     if source is None or target is None:
         return parse_instruction(scene, instruction)
-    source_index = _resolve_reference(scene, source, "Source_Obj")
+    source_index = _resolve_reference(scene, _listed(source), "Source_Obj")
     if source_index is None:
         raise DatasetError("Source_Obj names no object")
     point = find_point(instruction)  # a move names its point; place and stack name none
-    target_value = _load_json_field(target) if isinstance(target, str) and target.strip().startswith("[") else target
+    target_value = _listed(target)
     if isinstance(target_value, list) and len(target_value) == 2 and all(isinstance(v, int) for v in target_value):
         point, target_index = (target_value[0], target_value[1]), None  # a plain [x, y] target
     else:
-        target_index = _resolve_reference(scene, target, "Target_Obj")
+        target_index = _resolve_reference(scene, target_value, "Target_Obj")
     if point is not None:
         task = Task("move", source_index, target_cell=point, instruction=instruction)
     elif target_index is None:
