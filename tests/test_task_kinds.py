@@ -50,32 +50,28 @@ def lift():
     unregister("lift")
 
 
-def _high(plan):
-    """The oracle's plan with its carrying steps raised to the lift height."""
-    return Plan(
-        tuple(
-            Action(a.x, a.y, max(a.z, LIFT_HEIGHT) if k in (0, 3, 4) else a.z, a.roll, a.pitch, a.yaw, a.gripper)
-            for k, a in enumerate(plan.actions)
-        )
-    )
+def _capped(plan, top):
+    """``plan`` with no step higher than ``top``."""
+    return Plan(tuple(Action(a.x, a.y, min(a.z, top), a.roll, a.pitch, a.yaw, a.gripper) for a in plan.actions))
 
 
 def test_a_registered_kind_is_listed_checked_planned_and_judged(lift):
     assert task_kinds() == ("place", "stack", "move", "lift") and get_kind("lift") is lift
     scene, task = sample_episode(random.Random(3), "lift", get_profile("default"))
     assert task.kind == "lift" and task.target is None and task.target_cell is not None
-    assert task.instruction.lower().startswith(("lift", "please lift", "could you lift", "can you lift", "i "))
+    assert task.family.split("/")[:2] == ["lift", "lift-to"] and " high and set it down at " in task.instruction
     spatial_scene, spatial = sample_spatial_episode(random.Random(4), "lift", get_profile("default"))
     assert spatial.kind == "lift" and spatial.source_ref is not None and len(spatial_scene.objects) == 4
     with pytest.raises(TaskError, match="a lift needs a target cell"):
         Task("lift", task.source, target_cell=None).check(scene)
     plan = planner.plan(scene, task)
     assert (plan.actions[-1].x, plan.actions[-1].y) == task.target_cell and "Target: [" in plan.reasoning
-    low = kinematic_execute(scene, task, plan)
-    high = kinematic_execute(scene, task, _high(plan))
+    assert max(a.z for a in plan.actions) >= LIFT_HEIGHT  # this scene's oracle carries it high enough
+    high = kinematic_execute(scene, task, plan)
+    low = kinematic_execute(scene, task, _capped(plan, LIFT_HEIGHT - 1))
     assert low.check == high.check == "carried_high_to_the_point"
     assert high.success, high.describe()
-    assert not low.success or max(a.z for a in plan.actions) >= LIFT_HEIGHT
+    assert not low.success and f"rose to {LIFT_HEIGHT - 1}, under {LIFT_HEIGHT}" in low.reason  # the trajectory
 
 
 def test_a_registered_kind_reaches_the_dataset_and_the_report(lift, tmp_path):

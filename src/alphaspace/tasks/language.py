@@ -22,6 +22,7 @@ import re
 from dataclasses import dataclass
 
 from alphaspace.errors import TaskError
+from alphaspace.tasks.kinds import get_kind
 from alphaspace.tasks.move import MOVE
 from alphaspace.tasks.place import PLACE
 from alphaspace.tasks.references import EXTREME_RELATIONS, PAIR_RELATIONS, RELATIONS, Reference, direct_name
@@ -31,7 +32,6 @@ from alphaspace.world import COLORS, CONTAINER, GRID_SIZE, SHAPES, Scene
 # Frames by kind: {source}, {target}, {point}. Lower case; the request form capitalises. Each kind's
 # module holds its own (``TaskKind.frames``; those in ``held_out_frames`` are the paraphrase suite's).
 FRAMES: dict[str, dict[str, str]] = {kind.name: dict(kind.frames) for kind in (PLACE, STACK, MOVE)}
-OPENING_TARGET = tuple(name for kind in (PLACE, STACK, MOVE) for name in kind.opening_target_frames)
 REQUESTS: dict[str, str] = {
     "plain": "{Frame}",
     "please": "Please {frame}",
@@ -79,17 +79,6 @@ def _parts(table: dict[str, str], held_out: bool | None, held: frozenset[str] = 
     return [name for name in table if held_out is None or (name in held) == held_out]
 
 
-def kind_frames(kind: str) -> tuple[dict[str, str], frozenset[str]]:
-    """The instruction frames of ``kind`` and those of them held out: ``FRAMES``' for the built-in
-    kinds, else the registered kind's own (``TaskKind.frames``)."""
-    if kind in FRAMES:
-        return FRAMES[kind], HELD_OUT
-    from alphaspace.tasks.kinds import get_kind
-
-    registered = get_kind(kind)
-    return registered.frames, HELD_OUT | registered.held_out_frames
-
-
 @dataclass(frozen=True)
 class Phrasing:
     text: str
@@ -135,13 +124,14 @@ def compose(
     form and coordinate format any; otherwise every part is a training one. ``frame`` and
     ``request`` fix those parts (then it ends with a full stop, in sentence case)."""
     fixed = frame is not None or request is not None
-    frames, held = kind_frames(kind)
-    frame = frame or rng.choice(_parts(frames, held_out, held))
+    task_kind = get_kind(kind)
+    frames = task_kind.frames
+    frame = frame or rng.choice(_parts(frames, held_out, HELD_OUT | task_kind.held_out_frames))
     # A frame that opens with the target's preposition ("into the box, put ...") only reads well alone.
     requests = [
         r
         for r in _parts(REQUESTS, None if held_out else False)
-        if frame not in OPENING_TARGET or r in ("plain", "please-end")
+        if frame not in task_kind.opening_target_frames or r in ("plain", "please-end")
     ]
     request = request or rng.choice(requests)
     family = f"{kind}/{frame}/{request}"
