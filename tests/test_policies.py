@@ -438,7 +438,7 @@ def test_a_moves_target_is_its_point_not_the_sources_phrase_again(grammar, token
             continue
         grounded = _grounded(grammar, scene, task)
         lines = _lines(tokens.encode_answer(planner.plan(scene, task)))
-        source = next(line for line in lines if line.startswith(("Source,", "Source (")))  # "Source (cube), <phrase>..."
+        source = next(line for line in lines if line.startswith(("Source,", "Source (")))  # "Source (cube), ..."
         at = next(k for k, line in enumerate(lines) if line.startswith("Target: ["))
         head = "\n".join(lines[:at]) + "\n"
         assert _walk(grounded, tokenizer, head + lines[at] + "\n") is not None

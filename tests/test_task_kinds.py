@@ -12,6 +12,7 @@ from alphaspace import planner
 from alphaspace.dataset import GenerateConfig, generate, load
 from alphaspace.errors import TaskError
 from alphaspace.evaluation.runner import EvalResult, markdown_table
+from alphaspace.policies import RandomPolicy
 from alphaspace.sim.checks import TABLE
 from alphaspace.sim.kinematic import kinematic_execute
 from alphaspace.tasks import Task, sample_episode, sample_spatial_episode
@@ -83,6 +84,45 @@ def test_a_registered_kind_reaches_the_dataset_and_the_report(lift, tmp_path):
     assert families and all(f.split("/")[1] == "lift-to" for f in families)  # "raise" is held out
     table = markdown_table([EvalResult("toy", "oracle", "kinematic", [])])
     assert " | move | lift | " in table.splitlines()[0]
+
+
+class Hover(Lift):
+    """A lift whose plan ends with one more step, over the point: eight steps, its own plan."""
+
+    name = "hover"
+    steps = range(8, 10)
+    check_name = "carried_high_to_the_point"
+
+    def plan(self, scene, task):
+        made = planner.pick_and_place(scene, task)
+        last = made.actions[-1]
+        over = Action(last.x, last.y, LIFT_HEIGHT, last.roll, last.pitch, last.yaw, last.gripper)
+        return Plan((*made.actions, over), made.reasoning)
+
+
+@pytest.fixture
+def hover():
+    kind = register(Hover())
+    yield kind
+    unregister("hover")
+
+
+def test_a_kind_plans_its_own_steps_and_its_range_is_checked(hover):
+    scene, task = sample_episode(random.Random(5), "hover", get_profile("default"))
+    plan = planner.plan(scene, task)
+    assert len(plan.actions) == 8 and plan.actions[-1].z == LIFT_HEIGHT
+    assert all(8 <= len(RandomPolicy(seed).plan(scene, task).actions) <= 9 for seed in range(6))
+    seven = planner.pick_and_place(scene, task)
+    assert hover.violations(scene, task, seven) == [("steps", "7 steps, expected 8 to 9")]
+    hover.steps = range(9, 10)  # a plan outside the kind's own range is the kind's bug
+    try:
+        with pytest.raises(TaskError, match="planned 8 steps, outside its range"):
+            planner.plan(scene, task)
+    finally:
+        del hover.steps
+    with pytest.raises(TaskError, match="steps must be a non-empty range"):
+        register(type("Stepless", (Lift,), {"name": "stepless", "steps": range(0)})())
+    assert "stepless" not in task_kinds()
 
 
 def test_an_unregistered_kind_is_refused():

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import random
 
+from alphaspace.errors import TaskError
 from alphaspace.tasks import Task
 from alphaspace.tasks.kinds import get_kind
 from alphaspace.tasks.language import describe, direct_names, name_phrases
@@ -88,8 +89,19 @@ def rest_height(scene: Scene, task: Task) -> int:
 
 
 def plan(scene: Scene, task: Task) -> Plan:
-    """The oracle's plan for ``task`` in ``scene``, with a reasoning that states every value it uses."""
+    """The oracle's plan for ``task`` in ``scene``, with a reasoning that states every value it uses:
+    the plan of the task's kind (``TaskKind.plan``), whose step count must be in the kind's range."""
     task.check(scene)
+    kind = get_kind(task.kind)
+    made = kind.plan(scene, task)
+    if len(made.actions) not in kind.steps:
+        raise TaskError(f"the {kind.name} kind planned {len(made.actions)} steps, outside its range {kind.steps}")
+    return made
+
+
+def pick_and_place(scene: Scene, task: Task) -> Plan:
+    """The seven-step pick and place of ``task``'s source onto its destination (``destination``):
+    approach, lower, grasp, lift, carry over the destination, lower, release."""
     source = scene.objects[task.source]
     tallest = scene.objects[compact_order(scene)[0]]
     heights, (grasp_z, safe_z, release_z) = height_lines(source.height, tallest.height, *resting(scene, task))

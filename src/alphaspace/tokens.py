@@ -58,7 +58,8 @@ def format_mismatch(recorded: object) -> str | None:
         return None
     return (
         f"prompt format {recorded}; this version writes format {FORMAT_VERSION} "
-        "(roles headed by the object's kind, stacks 'in sequence' base first, relative references resolved in the reasoning, reasoning from "
+        "(roles headed by the object's kind, stacks 'in sequence' base first, relative references resolved "
+        "in the reasoning, reasoning from "
         "the tallest object, move targets as cells, scene lines shape first)"
     )
 

@@ -41,8 +41,9 @@ class Header:
     """The grounded reasoning's object lines, one whole line at a time (``header_options``):
 
     * ``Tallest: <line>``;
-    * for the source, then the target: the phrase of the instruction that names it copied
-      (``Role (cube), the red cube``: one of ``names``, ``planner.phrase_head``), then either ``: <line>`` directly, or a resolution:
+    * for the source, then the target: the phrase of the instruction that names it copied, headed
+      by the kind it names (``Role (cube), the red cube``: one of ``names``, ``planner.phrase_head``),
+      then either ``: <line>`` directly, or a resolution:
       ``, by <measure>, <min|max>:``, the candidates ``<line> <measure> <value>`` (each value the
       line's own x, y, height, or ``|dx| + |dy|`` to the anchor line of ``distance to <line>``),
       then ``<min|max> <best>``, and ``Role: <line>`` of the candidate with the best value.

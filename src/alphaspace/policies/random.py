@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from alphaspace import tokens
 from alphaspace.policies.base import EpisodeLike
 from alphaspace.tasks import Task
+from alphaspace.tasks.kinds import get_kind
 from alphaspace.world import GRID_SIZE, MAX_ROTATION, MAX_Z, Action, Plan, Scene
 
 
@@ -18,7 +19,8 @@ def episode_digest(scene: Scene, task: Task) -> int:
 
 
 class RandomPolicy:
-    """Seven uniformly random in-range actions per episode."""
+    """Uniformly random in-range actions per episode, as many as the task's kind plans (``TaskKind.steps``;
+    a count drawn from it when it allows several)."""
 
     def __init__(self, seed: int = 0) -> None:
         self.seed = seed
@@ -26,6 +28,8 @@ class RandomPolicy:
 
     def _plan(self, scene: Scene, task: Task) -> Plan:
         rng = random.Random(episode_digest(scene, task) ^ self.seed)
+        steps = get_kind(task.kind).steps
+        count = steps[0] if len(steps) == 1 else rng.choice(steps)
         actions = tuple(
             Action(
                 rng.randrange(GRID_SIZE),
@@ -36,7 +40,7 @@ class RandomPolicy:
                 rng.randint(0, MAX_ROTATION),
                 rng.randint(0, 1),
             )
-            for _ in range(tokens.STEP_COUNT)
+            for _ in range(count)
         )
         return Plan(actions, "Random actions.")
 

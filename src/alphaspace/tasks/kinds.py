@@ -4,8 +4,11 @@ A task kind is one subclass of ``TaskKind`` in one module (``alphaspace.tasks.pl
 ``.move``), registered with ``register``. It says, for its tasks:
 
 * ``target``: what the target is: a ``container``, another graspable ``object``, or a ``point``;
-* ``steps``: how many steps a plan may have (``range``; seven for every built-in kind, which the
-  answer format and its grammar still assume);
+* ``steps``: how many steps a plan may have (``range``): the oracle's plan must have a count in it,
+  ``validate`` reports a plan outside it, the random policy draws that many actions (seven for
+  every built-in kind, which the answer format and its grammar still assume);
+* ``plan``: the oracle's plan with its reasoning (by default the seven-step pick and place onto
+  ``destination``, ``planner.pick_and_place``);
 * ``check_target``: whether a task's target makes sense in a scene (``TaskError`` when not);
 * ``target_shape``: the target's shape when a scene is sampled for it (None for a point);
 * ``destination`` and ``resting``: where the source goes and where it comes to rest there (the
@@ -112,11 +115,21 @@ class TaskKind:
         target = scene.objects[task.target]
         return rest_on(target.shape, target.height)
 
+    def plan(self, scene: Scene, task: Task) -> Any:
+        """The oracle's ``Plan`` (``world.Plan``) for a checked ``task`` of this kind: by default the
+        seven-step pick and place (``planner.pick_and_place``)."""
+        from alphaspace.planner import pick_and_place
+
+        return pick_and_place(scene, task)
+
     def violations(self, scene: Scene, task: Task, plan: Any) -> list[tuple[str, str]]:
-        """The physical rules ``plan`` breaks, as ``validate`` reports them by kind: those of a
-        seven-step pick and place (``planner.plan_violations``) unless the kind plans otherwise."""
+        """The physical rules ``plan`` breaks, as ``validate`` reports them by kind: a step count
+        outside ``steps``, else those of a seven-step pick and place (``planner.plan_violations``)
+        unless the kind plans otherwise."""
         from alphaspace.planner import plan_violations
 
+        if len(plan.actions) not in self.steps:
+            return [("steps", f"{len(plan.actions)} steps, expected {_counts(self.steps)}")]
         return plan_violations(scene, task, plan)
 
     def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
@@ -137,8 +150,14 @@ def register(kind: TaskKind) -> TaskKind:
     """Add ``kind`` to the registry (a name already there is replaced: a kind's module re-imported)."""
     if not kind.name or kind.target not in TARGETS:
         raise TaskError(f"a task kind needs a name and a target in {TARGETS}, got {kind.name!r}, {kind.target!r}")
+    if not isinstance(kind.steps, range) or not kind.steps or kind.steps.start < 1 or kind.steps.step != 1:
+        raise TaskError(f"the {kind.name} kind's steps must be a non-empty range of counts from 1, got {kind.steps!r}")
     REGISTRY[kind.name] = kind
     return kind
+
+
+def _counts(steps: range) -> str:
+    return str(steps.start) if len(steps) == 1 else f"{steps.start} to {steps.stop - 1}"
 
 
 def unregister(name: str) -> None:
