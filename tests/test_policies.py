@@ -109,8 +109,8 @@ def _edits(scene, task):
     """Answers that break one grounding rule each, by the rule."""
     answer = tokens.encode_answer(planner.plan(scene, task))
     lines = _lines(answer)
-    # "Source (cube), the red cube: <line>" (or "Source: <line>" after a resolution) -> "Source"
-    at = {line.split(":")[0].split(" =")[0].split(",")[0].split(" (")[0]: k for k, line in enumerate(lines)}
+    # "Source, the red cube: <line>" (or "Source: <line>" after a resolution) -> "Source"
+    at = {line.split(":")[0].split(" =")[0].split(",")[0]: k for k, line in enumerate(lines)}
     source_line = lines[at["Source"]].split(": ", 1)[1]
     height = source_line.rsplit(" ", 1)[1]
     wrong_height = source_line.rsplit(" ", 1)[0] + f" {int(height) % 30 + 1}"
@@ -302,7 +302,7 @@ def test_grounded_answers_of_an_untrained_model_quote_the_scene(checkpoint):
     for (scene, task), answer in zip(batch, policy.answer_batch(batch), strict=True):
         lines: dict[str, str] = {}
         for line in _lines(answer):
-            role = re.fullmatch(r"(Tallest|Source|Target)(?: \([a-z ]+\))?(?:, ([^:]*))?: ([<\[].*)", line)
+            role = re.fullmatch(r"(Tallest|Source|Target)(?:, ([^:]*))?: ([<\[].*)", line)
             if role is not None:
                 lines.setdefault(role[1], role[3])
                 assert role[2] is None or role[2] in name_phrases(task.instruction)  # a phrase it was given
@@ -380,7 +380,7 @@ def _resolution_edits(scene, task):
     answer = tokens.encode_answer(planner.plan(scene, task))
     lines = _lines(answer)
     block = next(k for k, line in enumerate(lines) if " by " in line and line.endswith(":"))
-    role = lines[block].split(",")[0].split(" (")[0]  # "Source (star), the left star, by y, min:"
+    role = lines[block].split(",")[0]
     chosen_at = next(k for k in range(block, len(lines)) if lines[k].startswith(f"{role}: "))
     candidates = lines[block + 1 : chosen_at - 1]
     chosen = lines[chosen_at].removeprefix(f"{role}: ")
@@ -438,7 +438,7 @@ def test_a_moves_target_is_its_point_not_the_sources_phrase_again(grammar, token
             continue
         grounded = _grounded(grammar, scene, task)
         lines = _lines(tokens.encode_answer(planner.plan(scene, task)))
-        source = next(line for line in lines if line.startswith(("Source,", "Source (")))  # "Source (cube), ..."
+        source = next(line for line in lines if line.startswith("Source,"))  # "Source, <phrase>..."
         at = next(k for k, line in enumerate(lines) if line.startswith("Target: ["))
         head = "\n".join(lines[:at]) + "\n"
         assert _walk(grounded, tokenizer, head + lines[at] + "\n") is not None

@@ -33,7 +33,7 @@ import random
 from alphaspace.errors import TaskError
 from alphaspace.tasks import Task
 from alphaspace.tasks.kinds import get_kind
-from alphaspace.tasks.language import describe, direct_names, name_phrases
+from alphaspace.tasks.language import direct_names, name_phrases
 from alphaspace.tasks.references import Reference
 from alphaspace.tokens import compact_line, compact_order, point_line
 from alphaspace.world import (
@@ -152,24 +152,14 @@ def named_as(scene: Scene, task: Task, index: int, reference: Reference | None) 
     return next((offered[name] for name in names if name in offered), "")
 
 
-def phrase_head(phrase: str) -> str:
-    """What the reasoning writes after a role's name for the instruction's ``phrase``: the kind of
-    object it names in parentheses, then the phrase (``Source (cube), the left cube``). The kind
-    comes first so that the role is decided by the noun, which a model tells apart more reliably
-    than the relation or colour word that starts the phrase; a phrase that names no kind is copied
-    alone (``Source, the red one``)."""
-    noun = describe(phrase).noun
-    return f" ({noun}), {phrase}" if noun else f", {phrase}"
-
-
 def role_lines(
     scene: Scene, task: Task, role: str, index: int, reference: Reference | None, exclude: int | None = None
 ) -> list[str]:
     """The reasoning's lines for the source or the target: the instruction's name for it copied,
-    then its scene line (``Source (cube), the red cube: <line>``) or, for a relative reference, the
+    then its scene line (``Source, the red cube: <line>``) or, for a relative reference, the
     resolution (``resolution_lines``) and then ``Source: <line>``."""
     named = named_as(scene, task, index, reference)
-    head = role + phrase_head(named) if named else role
+    head = f"{role}, {named}" if named else role
     line = compact_line(scene.objects[index])
     if reference is None:
         return [f"{head}: {line}"]
@@ -181,7 +171,7 @@ def resolution_lines(scene: Scene, head: str, reference: Reference, exclude: int
     each candidate's line (in the prompt's order) with its value, then the best value; the role's
     line that follows quotes the candidate that has it.
 
-    ``Source (star), the left star, by y, min:`` / ``<|star|><|red|><|3-5|><|local-1-2|> 12 y 13`` / ... /
+    ``Source, the left star, by y, min:`` / ``<|star|><|red|><|3-5|><|local-1-2|> 12 y 13`` / ... /
     ``min 13``; a ``nearest`` reference measures ``distance to <anchor's line>`` (``|dx| + |dy|``).
     """
     measure = reference.measure

@@ -39,16 +39,14 @@ from alphaspace.world import (
 )
 
 ENCODINGS = ("desk", "compact")
-# Version of the prompt and answer text, recorded in datasets and checkpoints. 6: a role's copied
-# phrase is headed by the kind of object it names ("Source (cube), the left cube"; 5: the phrase
-# alone); 5: "Stack the A and
+# Version of the prompt and answer text, recorded in datasets and checkpoints. 5: "Stack the A and
 # the B in sequence" puts B on A (4: A on B), instructions from many families, relative references
 # resolved in the reasoning, a named point found in any coordinate format; 4: the reasoning starts
 # with the tallest object, source included (3: "Tallest other" after the target); 3: a point the task
 # names (a move's target) is in the compact prompt as cell tokens too (2: coordinates only); 2:
 # compact lines put the shape before the colour (1: colour first). A model only plans well with the
 # version it learned.
-FORMAT_VERSION = 6
+FORMAT_VERSION = 5
 
 
 def format_mismatch(recorded: object) -> str | None:
@@ -58,8 +56,7 @@ def format_mismatch(recorded: object) -> str | None:
         return None
     return (
         f"prompt format {recorded}; this version writes format {FORMAT_VERSION} "
-        "(roles headed by the object's kind, stacks 'in sequence' base first, relative references resolved "
-        "in the reasoning, reasoning from "
+        "(stacks 'in sequence' base first, relative references resolved in the reasoning, reasoning from "
         "the tallest object, move targets as cells, scene lines shape first)"
     )
 

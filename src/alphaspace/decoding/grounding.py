@@ -14,7 +14,7 @@ from alphaspace.decoding.pieces import (
     answer_pieces,
     symbols,
 )
-from alphaspace.planner import height_lines, phrase_head, rest_on
+from alphaspace.planner import height_lines, rest_on
 from alphaspace.tasks.language import PHRASE_CHARACTERS, Description, describe, name_phrases
 from alphaspace.tasks.references import MEASURES, RELATIONS
 from alphaspace.tokens import STEP_COUNT
@@ -41,9 +41,8 @@ class Header:
     """The grounded reasoning's object lines, one whole line at a time (``header_options``):
 
     * ``Tallest: <line>``;
-    * for the source, then the target: the phrase of the instruction that names it copied, headed
-      by the kind it names (``Role (cube), the red cube``: one of ``names``, ``planner.phrase_head``),
-      then either ``: <line>`` directly, or a resolution:
+    * for the source, then the target: the phrase of the instruction that names it copied
+      (``Role, the red cube``: one of ``names``), then either ``: <line>`` directly, or a resolution:
       ``, by <measure>, <min|max>:``, the candidates ``<line> <measure> <value>`` (each value the
       line's own x, y, height, or ``|dx| + |dy|`` to the anchor line of ``distance to <line>``),
       then ``<min|max> <best>``, and ``Role: <line>`` of the candidate with the best value.
@@ -79,7 +78,7 @@ def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]]) -> Name:
 
     relation = RELATIONS[description.relation] if description.relation else None
     anchors = matching(description.anchor) if description.relation == "nearest" else None
-    return Name(symbols(phrase_head(phrase)), matching(description), relation, anchors)
+    return Name(symbols(f", {phrase}"), matching(description), relation, anchors)
 
 
 def line_values(line: str) -> tuple[tuple[int, int, int], tuple[str, str]]:
@@ -257,15 +256,12 @@ def shortest_lines(options: Sequence[tuple[tuple[str, ...], Any]], context: Head
     return shortest or list(options)
 
 
-# The most symbols the header may still write once the budget is spent: the line under way (a role's
-# head at the longest), a second candidate, the best value, the source's line, the target's line (each
-# bounded by the longest head without its noun), and the three height lines.
+# The most symbols the header may still write once the budget is spent: the line under way, a second
+# candidate, the best value, the source's line, the target's line (the longest header line each), and
+# the three height lines.
 _LONGEST_LINE = "<|triangular prism|><|maroon|><|24-24|><|local-3-3|> 30"
-_LONGEST_HEAD = f"Target, {'x' * PHRASE_CHARACTERS}, by distance to {_LONGEST_LINE}, max:\n"
-HEADER_OVERRUN = (
-    len(symbols(_LONGEST_HEAD.replace(",", " (triangular prism),", 1)))
-    + 4 * len(symbols(_LONGEST_HEAD))
-    + len(symbols("\n".join(height_lines(MAX_Z, MAX_Z, "floor", MAX_Z)[0]) + "\n"))
+HEADER_OVERRUN = 5 * len(symbols(f"Target, {'x' * PHRASE_CHARACTERS}, by distance to {_LONGEST_LINE}, max:\n")) + len(
+    symbols("\n".join(height_lines(MAX_Z, MAX_Z, "floor", MAX_Z)[0]) + "\n")
 )
 
 

@@ -30,7 +30,7 @@ from typing import Any
 
 from alphaspace.decoding.grounding import line_values
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN
-from alphaspace.planner import STEP_AT, height_lines, phrase_head, rest_on
+from alphaspace.planner import STEP_AT, height_lines, rest_on
 from alphaspace.tasks.language import name_phrases
 from alphaspace.tokens import COARSE_TOKENS, LOCAL_TOKENS, SEMANTIC_TOKENS, STEP_COUNT
 from alphaspace.world import CONTAINER
@@ -118,7 +118,7 @@ def grounded_lark(
     count = len(lines)
     rules = [f"line{k}: {_text(line, tokenizer)}" for k, line in enumerate(lines)]
     phrases = name_phrases(instruction)
-    copy = f"({_alternatives([json.dumps(phrase_head(p)) for p in phrases])})?" if phrases else ""
+    copy = f'(", " ({_alternatives([json.dumps(p) for p in phrases])}))?' if phrases else ""
     # A resolution's candidates: each line with its own value of the measure.
     measures = []
     for measure, column in (("x", 0), ("y", 1), ("height", 2)):

@@ -442,12 +442,6 @@ class Description:
     anchor: Description | None = None
 
     @property
-    def noun(self) -> str | None:
-        """The kind of object the phrase names: its shape ("cube", "container"), "object" for a
-        graspable object of any shape, or None."""
-        return self.shape or ("object" if self.graspable else None)
-
-    @property
     def says_something(self) -> bool:
         return self.color is not None or self.shape is not None or self.graspable or self.relation is not None
 
