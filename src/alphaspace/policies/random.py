@@ -29,6 +29,7 @@ class RandomPolicy:
     def _plan(self, scene: Scene, task: Task) -> Plan:
         rng = random.Random(episode_digest(scene, task) ^ self.seed)
         steps = get_kind(task.kind).steps
+        # A single count draws nothing, so a seven-step kind's random answers stay what they were.
         count = steps[0] if len(steps) == 1 else rng.choice(steps)
         actions = tuple(
             Action(
