@@ -4,6 +4,8 @@ import re
 
 import pytest
 import torch
+from hypothesis import given
+from hypothesis import strategies as st
 
 from alphaspace import planner, tokens
 from alphaspace.decoding import AnswerGrammar, Qwen2Decoder, evaluate, pending_value
@@ -261,6 +263,24 @@ def test_fast_decoder_and_generate_agree(checkpoint, constrained, grounded):
     batch = episodes(3, seed=5)  # prompts of different lengths: left padding in a batch
     assert fast.answer_batch(batch) == slow.answer_batch(batch)
     assert fast.answer_batch(batch[:1]) == slow.answer_batch(batch[:1])
+
+
+@given(
+    st.lists(st.integers(0, 4), max_size=40),
+    st.lists(st.integers(0, 4), max_size=30),
+    st.lists(st.integers(0, 4), min_size=1, max_size=20),
+)
+def test_incremental_drafts_equal_the_lookup(reference, prefix, grown):
+    from alphaspace.decoding import draft_lookup
+    from alphaspace.decoding.qwen2 import Drafts, first_ngrams
+
+    drafts = Drafts(reference, first_ngrams(reference))
+    drafts.extend(prefix)
+    sequence = list(prefix)
+    for token in grown:
+        drafts.extend([token])
+        sequence.append(token)
+        assert drafts.lookup(4) == draft_lookup(sequence, 4, reference)
 
 
 def test_speculation_keeps_the_greedy_output(checkpoint):

@@ -213,6 +213,14 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--api-key-env", default="OPENAI_API_KEY", help="environment variable holding the key")
     parser.add_argument("--encoding", choices=("desk", "compact"), default="desk", help="api: prompt encoding")
     parser.add_argument("--timeout", type=float, default=60.0, help="api: seconds per request")
+    parser.add_argument(
+        "--prompt-style",
+        choices=("chat", "model"),
+        default="chat",
+        help="api: 'chat' adds output-format instructions for general chat models; 'model' sends the prompt "
+        "exactly as --policy model builds it (for alphaspace serve or vllm serve of a checkpoint)",
+    )
+    parser.add_argument("--api-concurrency", type=int, default=1, help="api: requests in flight at once")
     parser.add_argument("--judge", choices=("physics", "kinematic"), default="physics")
     parser.add_argument("--workers", type=int, default=0, help="simulation processes (default: all cores)")
     parser.add_argument("--out", type=Path, default=Path("runs/eval"), help="folder for results.json and report.md")
@@ -232,6 +240,8 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
             timeout=args.timeout,
             constrained=not args.unconstrained,
             grounded=not args.ungrounded,
+            prompt_style=args.prompt_style,
+            concurrency=args.api_concurrency,
         )
         results = [evaluate(suite, policy, args.judge, workers=args.workers or None) for suite in suites]
         path = write_results(results, args.out)
@@ -240,6 +250,54 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
             for error in suite.errors:
                 print(f"lost: {error}")
         print(f"wrote {path} and {path.with_name('report.md')}")
+        return 0
+
+    parser.set_defaults(run=run)
+
+
+def add_serve(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "serve", help="serve a checkpoint over HTTP: OpenAI-compatible chat, /v1/plan, EB-Manipulation, /robot/task"
+    )
+    parser.add_argument("--checkpoint", type=Path, required=True, help="a run folder written by alphaspace train")
+    parser.add_argument("--host", default="127.0.0.1", help="address to bind (default: loopback only)")
+    parser.add_argument("--port", type=int, default=8000)
+    parser.add_argument("--api-key-env", help="environment variable holding the key every request must send")
+    parser.add_argument("--model-name", help="the model id clients ask for (default: the checkpoint's folder name)")
+    parser.add_argument("--max-batch", type=int, default=32, help="requests decoded together at most")
+    parser.add_argument("--max-wait-ms", type=float, default=5.0, help="how long a batch waits for more requests")
+    parser.add_argument("--max-queue", type=int, default=256, help="requests waiting or decoding at most (then 503)")
+    parser.add_argument("--max-new-tokens", type=int, default=1536, help="the answer's token limit")
+    parser.add_argument("--threads", type=int, help="torch threads for decoding (default: torch's)")
+    parser.add_argument("--ungrounded", action="store_true", help="the grammar only: do not tie answers to the scene")
+
+    def run(args: argparse.Namespace) -> int:
+        import os
+
+        import uvicorn
+
+        from alphaspace.errors import ConfigError
+        from alphaspace.policies import ModelPolicy
+        from alphaspace.serve import ServeSettings, create_app
+
+        key = None
+        if args.api_key_env:
+            key = os.environ.get(args.api_key_env)
+            if not key:
+                raise ConfigError(f"--api-key-env {args.api_key_env}: that environment variable is not set")
+        policy = ModelPolicy(
+            args.checkpoint, max_new_tokens=args.max_new_tokens, threads=args.threads, grounded=not args.ungrounded
+        )
+        settings = ServeSettings(
+            model_name=args.model_name or Path(args.checkpoint).resolve().name,
+            max_batch=args.max_batch,
+            max_wait_ms=args.max_wait_ms,
+            max_queue=args.max_queue,
+            api_key=key,
+        )
+        app = create_app(policy, settings)
+        print(f"serving {settings.model_name!r} on http://{args.host}:{args.port}/v1", flush=True)
+        uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
         return 0
 
     parser.set_defaults(run=run)
@@ -324,6 +382,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     add_train,
     add_plan,
     add_eval,
+    add_serve,
     add_render,
 ]
 

@@ -62,3 +62,12 @@ class PolicyError(AlphaSpaceError):
     def __init__(self, kind: str, message: str) -> None:
         super().__init__(message)
         self.kind = kind
+
+
+class RequestError(AlphaSpaceError, ValueError):
+    """A request to the server that cannot be answered as asked; ``status`` is the HTTP status that
+    says why (400 malformed, 401 no key, 404 unknown model, 413 too long, 503 overloaded)."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status

@@ -1,4 +1,4 @@
-"""Fast greedy decoding for Qwen2 models on the CPU."""
+"""Fast decoding for Qwen2 models on the CPU: greedy by default, sampled per row at a temperature."""
 
 from __future__ import annotations
 
@@ -23,7 +23,8 @@ class Qwen2Decoder:
         import torch
 
         self.lookahead = lookahead  # speculated tokens per step at batch 1 (0: none)
-        self.reference: list[int] = []  # example answers' tokens, a second source of drafts
+        self._reference: list[int] = []  # example answers' tokens, a second source of drafts
+        self._reference_index: dict[tuple[int, ...], int] = {}
         self.accepted = 0  # speculated tokens kept, over this decoder's life
         self.forwards = 0  # forward passes, over this decoder's life
 
@@ -65,6 +66,15 @@ class Qwen2Decoder:
         )
         self.max_positions = 0
         self.cos = self.sin = torch.empty(0)
+
+    @property
+    def reference(self) -> list[int]:
+        return self._reference
+
+    @reference.setter
+    def reference(self, ids: Sequence[int]) -> None:
+        self._reference = list(ids)
+        self._reference_index = first_ngrams(self._reference)
 
     def _rotary(self, length: int) -> None:
         import torch
@@ -126,22 +136,28 @@ class Qwen2Decoder:
     def generate(
         self,
         prompts: Sequence[Sequence[int]],
-        max_new_tokens: int,
+        max_new_tokens: int | Sequence[int],
         eos_ids: set[int],
         pad_id: int,
         grammar: AnswerGrammar | Sequence[AnswerGrammar] | None = None,
+        sampling: Sequence[Sampler | None] | None = None,
     ) -> list[list[int]]:
-        """Greedy continuations of ``prompts`` (token ids, left-padded together), at most
-        ``max_new_tokens`` each, ending at an end token (not included). ``grammar``: one for every
-        prompt, one per prompt, or None (unconstrained)."""
+        """Continuations of ``prompts`` (token ids, left-padded together), at most ``max_new_tokens``
+        each (one for all, or one per prompt), ending at an end token (not included). ``grammar``: one
+        for every prompt, one per prompt, or None (unconstrained). ``sampling``: per prompt, a
+        ``Sampler`` (temperature and seed) or None for greedy; without it every row is greedy."""
         import torch
 
         grammars = per_row(grammar, len(prompts))
-        if len(prompts) == 1 and self.lookahead:
-            return [self._generate_one(list(prompts[0]), max_new_tokens, eos_ids, grammars[0])]
+        limits = [max_new_tokens] * len(prompts) if isinstance(max_new_tokens, int) else list(max_new_tokens)
+        samplers = list(sampling) if sampling is not None else [None] * len(prompts)
+        if len(limits) != len(prompts) or len(samplers) != len(prompts):
+            raise ValueError(f"{len(limits)} limits and {len(samplers)} samplers for {len(prompts)} prompts")
+        if len(prompts) == 1 and self.lookahead and samplers[0] is None:
+            return [self._generate_one(list(prompts[0]), limits[0], eos_ids, grammars[0])]
         batch = len(prompts)
         longest = max(len(p) for p in prompts)
-        total = longest + max_new_tokens + 1
+        total = longest + max(limits) + 1
         self._rotary(total)
         pads = [longest - len(p) for p in prompts]
         ids = torch.tensor([[pad_id] * pad + list(p) for pad, p in zip(pads, prompts, strict=True)], dtype=torch.long)
@@ -171,8 +187,8 @@ class Qwen2Decoder:
                     if done[row]:
                         chosen.append([pad_id])
                         continue
-                    run = self._choose(logits[row], states, row, grammars[row], batch == 1)
-                    budget = max_new_tokens - len(outputs[row])
+                    run = self._choose(logits[row], states, row, grammars[row], batch == 1, samplers[row])
+                    budget = limits[row] - len(outputs[row])
                     run = run[:budget]
                     for position, token in enumerate(run):
                         if token in eos_ids:
@@ -180,7 +196,7 @@ class Qwen2Decoder:
                             done[row] = True
                             break
                     outputs[row].extend(run)
-                    if len(outputs[row]) >= max_new_tokens:
+                    if len(outputs[row]) >= limits[row]:
                         done[row] = True
                     chosen.append(run or [pad_id])
                 if all(done):
@@ -211,6 +227,8 @@ class Qwen2Decoder:
             for _ in self.layers
         ]
         sequence, output = list(prompt), []
+        drafts = Drafts(self._reference, self._reference_index)
+        drafts.extend(sequence)
         states = [grammar.start] if grammar is not None else []
         with torch.inference_mode():
             ids = torch.tensor([sequence], dtype=torch.long)
@@ -221,7 +239,8 @@ class Qwen2Decoder:
                 for position, token in enumerate(run):
                     if token in eos_ids:
                         return (output + run[:position])[:max_new_tokens]
-                draft = draft_lookup(sequence + run, self.lookahead, self.reference)
+                drafts.extend(run)
+                draft = drafts.lookup(self.lookahead)
                 feed = run + draft
                 width = len(feed)
                 positions = torch.arange(column, column + width).unsqueeze(0)
@@ -237,6 +256,7 @@ class Qwen2Decoder:
                     if grammar is not None:
                         states[0] = grammar.advance(states[0], token)
                     sequence.append(token)
+                    drafts.extend([token])
                     output.append(token)
                     column += 1
                     index += 1
@@ -253,13 +273,28 @@ class Qwen2Decoder:
         return allowed[0] if len(allowed) == 1 else allowed[int(logits[grammar.allowed_index(state)].argmax())]
 
     @staticmethod
+    def _pick(logits: Any, state: State | None, grammar: AnswerGrammar | None, sampler: Sampler | None) -> int:
+        """The next token: greedy, or drawn by ``sampler`` among the tokens the grammar allows."""
+        if sampler is None:
+            return Qwen2Decoder._greedy(logits, state, grammar)
+        if grammar is None or state is None:
+            return sampler.draw(logits)
+        allowed = grammar.allowed(state)
+        return allowed[0] if len(allowed) == 1 else allowed[sampler.draw(logits[grammar.allowed_index(state)])]
+
+    @staticmethod
     def _choose(
-        logits: Any, states: list[State], row: int, grammar: AnswerGrammar | None, fast_forward: bool
+        logits: Any,
+        states: list[State],
+        row: int,
+        grammar: AnswerGrammar | None,
+        fast_forward: bool,
+        sampler: Sampler | None = None,
     ) -> list[int]:
-        """The next token of ``row`` (greedy, within the grammar) and, at batch 1, the forced run after it."""
+        """The next token of ``row`` (within the grammar) and, at batch 1, the forced run after it."""
         if grammar is None:
-            return [int(logits.argmax())]
-        token = Qwen2Decoder._greedy(logits, states[row], grammar)
+            return [Qwen2Decoder._pick(logits, None, None, sampler)]
+        token = Qwen2Decoder._pick(logits, states[row], grammar, sampler)
         run = [token]
         state = grammar.advance(states[row], token) if not grammar.is_final(states[row]) else states[row]
         if fast_forward:
@@ -273,6 +308,29 @@ class Qwen2Decoder:
                 run.extend(sorted(grammar.eos_ids)[:1])
         states[row] = state
         return run
+
+
+class Sampler:
+    """Sampling at ``temperature`` (> 0) for one row, its own random stream seeded by ``seed``
+    (None: a fresh one), so a request's draw does not depend on what shares its batch."""
+
+    def __init__(self, temperature: float, seed: int | None = None) -> None:
+        import torch
+
+        if not temperature > 0:
+            raise ValueError(f"a sampler needs a temperature above 0, got {temperature}")
+        self.temperature = float(temperature)
+        self.generator = torch.Generator()
+        if seed is None:
+            self.generator.seed()
+        else:
+            self.generator.manual_seed(int(seed))
+
+    def draw(self, logits: Any) -> int:
+        import torch
+
+        probabilities = torch.softmax(logits.float() / self.temperature, dim=-1)
+        return int(torch.multinomial(probabilities, 1, generator=self.generator))
 
 
 def draft_lookup(sequence: list[int], length: int, reference: Sequence[int] = ()) -> list[int]:
@@ -290,6 +348,53 @@ def draft_lookup(sequence: list[int], length: int, reference: Sequence[int] = ()
             if list(reference[start : start + size]) == tail:
                 return list(reference[start + size : start + size + length])
     return []
+
+
+DRAFT_SIZES = (3, 2, 1)
+
+
+def first_ngrams(reference: Sequence[int]) -> dict[tuple[int, ...], int]:
+    """Where each n-gram (of ``DRAFT_SIZES``) first starts in ``reference``, among those followed by
+    at least one token."""
+    index: dict[tuple[int, ...], int] = {}
+    for size in DRAFT_SIZES:
+        for start in range(len(reference) - size):
+            index.setdefault(tuple(reference[start : start + size]), start)
+    return index
+
+
+class Drafts:
+    """``draft_lookup`` for a growing sequence, in constant time per token: the latest start of each
+    n-gram is kept as tokens arrive, the reference's first starts are indexed once."""
+
+    def __init__(self, reference: Sequence[int], reference_index: dict[tuple[int, ...], int]) -> None:
+        self.reference = reference
+        self.reference_index = reference_index
+        self.sequence: list[int] = []
+        self.latest: dict[tuple[int, ...], int] = {}
+
+    def extend(self, tokens: Sequence[int]) -> None:
+        for token in tokens:
+            self.sequence.append(token)
+            length = len(self.sequence)
+            for size in DRAFT_SIZES:  # the n-gram that now ends before the last token became a candidate
+                start = length - size - 1
+                if start >= 0:
+                    self.latest[tuple(self.sequence[start : start + size])] = start
+
+    def lookup(self, length: int) -> list[int]:
+        sequence = self.sequence
+        for size in DRAFT_SIZES:
+            if len(sequence) <= size:
+                continue
+            tail = tuple(sequence[-size:])
+            start = self.latest.get(tail)
+            if start is not None:
+                return sequence[start + size : start + size + length]
+            start = self.reference_index.get(tail)
+            if start is not None:
+                return list(self.reference[start + size : start + size + length])
+        return []
 
 
 def _rope(x: Any, cos: Any, sin: Any) -> Any:

@@ -179,6 +179,8 @@ def make_policy(
     timeout: float = 60.0,
     constrained: bool = True,
     grounded: bool = True,
+    prompt_style: str = "chat",
+    concurrency: int = 1,
 ) -> Any:
     """A policy by name, with a clear error for what it lacks."""
     from alphaspace.errors import CheckpointError, PolicyError
@@ -202,5 +204,13 @@ def make_policy(
             raise PolicyError("setup", "--policy api needs --model NAME (and --api-base URL for a non-OpenAI server)")
         from alphaspace.policies import ChatAPIPolicy
 
-        return ChatAPIPolicy(model, api_base=api_base, api_key_env=api_key_env, encoding=encoding, timeout=timeout)
+        return ChatAPIPolicy(
+            model,
+            api_base=api_base,
+            api_key_env=api_key_env,
+            encoding=encoding,
+            timeout=timeout,
+            prompt_style=prompt_style,
+            concurrency=concurrency,
+        )
     raise PolicyError("setup", f"unknown policy {kind!r}; known: {', '.join(POLICIES)}")

@@ -1,12 +1,15 @@
-"""``ChatAPIPolicy``: any OpenAI-compatible chat endpoint (OpenAI, a proxy to Claude, a vLLM server).
-It sends the prompt a model gets plus the output-format instructions and parses the reply like any
-other answer."""
+"""``ChatAPIPolicy``: any OpenAI-compatible chat endpoint (OpenAI, a proxy to Claude, a vLLM server,
+``alphaspace serve``). It sends the prompt a model gets plus the output-format instructions
+(``prompt_style="chat"``, for general chat models) or the prompt alone, exactly as ``ModelPolicy``
+builds it (``prompt_style="model"``, for a served checkpoint), and parses the reply like any other
+answer."""
 
 from __future__ import annotations
 
 import os
 import re
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 from alphaspace import tokens
 from alphaspace.errors import PolicyError
@@ -27,6 +30,7 @@ FORMAT_INSTRUCTIONS = (
 )
 
 
+PROMPT_STYLES = ("chat", "model")
 _FENCE = re.compile(r"^\s*```[a-z]*\n(.*?)\n```\s*$", re.DOTALL)
 
 
@@ -36,6 +40,8 @@ class ChatAPIPolicy:
     ``api_base`` is e.g. ``https://api.openai.com/v1`` or ``http://localhost:8000/v1`` (vLLM); the key
     is read from the environment variable ``api_key_env`` (a local server may need none). Greedy
     (temperature 0). A reply wrapped in one Markdown code fence is unwrapped before parsing.
+    ``concurrency``: requests in flight at once (a server that batches answers them together); the
+    answers come back in the episodes' order.
     """
 
     def __init__(
@@ -47,11 +53,19 @@ class ChatAPIPolicy:
         timeout: float = 60.0,
         max_retries: int = 2,
         max_tokens: int = 2048,
+        prompt_style: str = "chat",
+        concurrency: int = 1,
     ) -> None:
         from openai import OpenAI
 
         if encoding not in tokens.ENCODINGS:
             raise ValueError(f"encoding must be one of {', '.join(tokens.ENCODINGS)}, got {encoding!r}")
+        if prompt_style not in PROMPT_STYLES:
+            raise ValueError(f"prompt_style must be one of {', '.join(PROMPT_STYLES)}, got {prompt_style!r}")
+        if concurrency < 1:
+            raise ValueError(f"concurrency must be at least 1, got {concurrency}")
+        self.prompt_style = prompt_style
+        self.concurrency = concurrency
         self.name = f"api:{model}"
         self.model = model
         self.encoding = encoding
@@ -64,10 +78,10 @@ class ChatAPIPolicy:
         )
 
     def messages(self, scene: Scene, task: Task) -> list[dict[str, str]]:
-        return [
-            {"role": "system", "content": FORMAT_INSTRUCTIONS},
-            {"role": "user", "content": tokens.encode_prompt(scene, task.instruction, self.encoding)},
-        ]
+        user = {"role": "user", "content": tokens.encode_prompt(scene, task.instruction, self.encoding)}
+        if self.prompt_style == "model":
+            return [user]
+        return [{"role": "system", "content": FORMAT_INSTRUCTIONS}, user]
 
     def answer(self, scene: Scene, task: Task) -> str:
         import openai
@@ -88,13 +102,17 @@ class ChatAPIPolicy:
         return fenced.group(1) if fenced else content
 
     def answer_batch(self, episodes: Sequence[EpisodeLike]) -> list[str | PolicyError]:
-        results: list[str | PolicyError] = []
-        for scene, task in episodes:
+        def one(episode: EpisodeLike) -> str | PolicyError:
+            scene, task = episode
             try:
-                results.append(self.answer(scene, task))
+                return self.answer(scene, task)
             except PolicyError as error:
-                results.append(error)
-        return results
+                return error
+
+        if self.concurrency == 1:
+            return [one(episode) for episode in episodes]
+        with ThreadPoolExecutor(self.concurrency) as pool:
+            return list(pool.map(one, episodes))
 
     def plan(self, scene: Scene, task: Task) -> Plan:
         return tokens.parse_answer(self.answer(scene, task))

@@ -130,9 +130,13 @@ class ModelPolicy:
             [{"role": "user", "content": prompt}], tokenize=False, add_generation_prompt=True
         )
 
+    def chat_prompt_ids(self, prompt: str) -> list[int]:
+        """The token ids decoding starts from: ``prompt`` as the one user message of the checkpoint's
+        chat template, with its generation prompt."""
+        return list(self.tokenizer(self._render(prompt), add_special_tokens=False)["input_ids"])
+
     def prompt_ids(self, scene: Scene, task: Task | str) -> list[int]:
-        text = self._render(tokens.encode_prompt(scene, instruction_of(task), self.encoding))
-        return list(self.tokenizer(text, add_special_tokens=False)["input_ids"])
+        return self.chat_prompt_ids(tokens.encode_prompt(scene, instruction_of(task), self.encoding))
 
     def grammar_for(self, scene: Scene, task: Task | str) -> Any:
         """The grammar one episode is decoded with: None (unconstrained), the answer grammar, or the
@@ -152,17 +156,35 @@ class ModelPolicy:
             batch = episodes[start : start + self.batch_size]
             prompts = [self.prompt_ids(scene, task) for scene, task in batch]
             grammars = [self.grammar_for(scene, task) for scene, task in batch]
-            for ids in self._generate(prompts, None if not self.constrained else grammars):
-                text = self.tokenizer.decode(ids, skip_special_tokens=True, clean_up_tokenization_spaces=False)
-                answers.append(self.prefill + text)
+            answers += [self.decode(ids) for ids in self.generate_ids(prompts, grammars)]
         return answers
 
-    def _generate(self, prompts: list[list[int]], grammar: Any) -> list[list[int]]:
-        if self.decoder is not None:
-            return self.decoder.generate(prompts, self.max_new_tokens, self.eos_ids, self.pad_id, grammar)
-        return self._hf_generate(prompts, grammar)
+    def decode(self, ids: Sequence[int]) -> str:
+        """An answer's text from its generated ids, the prefilled part (e.g. ``<think>``) included."""
+        return self.prefill + self.tokenizer.decode(
+            list(ids), skip_special_tokens=True, clean_up_tokenization_spaces=False
+        )
 
-    def _hf_generate(self, prompts: list[list[int]], grammar: Any) -> list[list[int]]:
+    def generate_ids(
+        self,
+        prompts: list[list[int]],
+        grammars: Sequence[Any],
+        max_new_tokens: Sequence[int] | None = None,
+        sampling: Sequence[Any] | None = None,
+    ) -> list[list[int]]:
+        """The generated ids for ``prompts`` decoded together, each with its grammar (None:
+        unconstrained), its token limit (default ``max_new_tokens``) and its ``decoding.Sampler``
+        (None: greedy; sampling needs the fast decoder)."""
+        limits = list(max_new_tokens) if max_new_tokens is not None else [self.max_new_tokens] * len(prompts)
+        rows: Any = grammars if any(g is not None for g in grammars) else None
+        if self.decoder is not None:
+            return self.decoder.generate(prompts, limits, self.eos_ids, self.pad_id, rows, sampling)
+        if sampling is not None and any(s is not None for s in sampling):
+            raise ValueError("sampling needs the fast decoder (backend 'fast'); 'generate' decodes greedily")
+        results = self._hf_generate(prompts, rows, max(limits))
+        return [row[:limit] for row, limit in zip(results, limits, strict=True)]
+
+    def _hf_generate(self, prompts: list[list[int]], grammar: Any, max_new_tokens: int) -> list[list[int]]:
         import torch
         from transformers import LogitsProcessorList
 
@@ -176,7 +198,7 @@ class ModelPolicy:
             output = self.model.generate(
                 input_ids=ids,
                 attention_mask=mask,
-                max_new_tokens=self.max_new_tokens,
+                max_new_tokens=max_new_tokens,
                 do_sample=False,
                 logits_processor=processors,
                 eos_token_id=sorted(self.eos_ids),

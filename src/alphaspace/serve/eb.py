@@ -1,0 +1,206 @@
+"""EB-Manipulation's text and the published server's JSON, read into our scenes and written back.
+
+The coordinate transform (EB's 1-cm bins against our grid):
+
+* **x, y.** EB's X and Y bins (0-100 over 1 m; X away from the robot, Y to its right as EB's front
+  camera sees it, REFERENCE §3) are our fine cells one for one: x = X, y = Y. The two frames agree on
+  every direction word (front = smaller x, left = smaller y), so "the left object" names the same one
+  in both. Bin 100, the workspace's far edge, has no cell and is refused.
+* **Scale.** One grid unit stands for one EB bin on every axis (x, y and heights alike), so a scene
+  keeps its proportions: a 4-cm cube in EB is 4 units tall here.
+* **z in.** EB gives an object's z bin at its centre, the table top being bin ``TABLE_BIN`` (15): an
+  object at z reads as height ``2 * (z - 15)`` units (z 17 -> 4, z 18 -> 6), at least 1; a z below the
+  table, or one giving a height over 30, is refused.
+* **Z out.** Our Z is the fingertips' height above the table, so EB's Z bin is ``15 + Z``. Rotations are
+  EB's own bins (our convention is EB's: degrees = bin * 3 - 180) and the gripper is 1 open, 0 closed
+  (EB: above 0.5 is open), both passed through.
+
+What EB's text lacks: its objects are anonymous (``'object 1'``). Our tokens need a colour and a
+shape, and nothing in the coordinates tells a cube from a container. So a key's words are read when
+it has them (``'red star'``, ``'red-star'``, ``'object 2 (red star)'``, ``'container'``): a missing
+colour gets the first colour no other object of that shape has, a missing shape makes the object a
+cube, and every guess is reported as a warning (in ``reasoning_and_reflection`` for EB). Name the
+objects in the keys for real use.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from typing import Any
+
+from alphaspace.errors import RequestError
+from alphaspace.world import COLORS, CONTAINER, GRID_SIZE, MAX_HEIGHT, MIN_HEIGHT, SHAPES, Plan, Scene, SceneObject
+
+TABLE_BIN = 15  # EB's z bin of the table top
+UNKNOWN_SHAPE = "cube"  # what an object whose key names no shape is taken for
+Z_MODES = ("eb", "grid")  # how the published API's z is read: EB's bins, or our heights (and Z) as they are
+
+_SHAPE_WORDS = sorted([*SHAPES, "prism", "box", "bowl"], key=len, reverse=True)
+_SHAPE_OF = {"prism": "triangular prism", "box": CONTAINER, "bowl": CONTAINER}
+# One entry of EB's object text: 'name': [x, y, z] (quotes either way, numbers possibly decimal).
+_ENTRY = re.compile(
+    r"""(['"])(?P<name>[^'"]{1,80})\1\s*:\s*\[\s*(?P<x>-?\d+(?:\.\d+)?)\s*,\s*(?P<y>-?\d+(?:\.\d+)?)\s*,"""
+    r"""\s*(?P<z>-?\d+(?:\.\d+)?)\s*\]"""
+)
+_FEEDBACK = re.compile(r"task intended to\s+(?P<instruction>.+?)\s*At this moment", re.IGNORECASE | re.DOTALL)
+_LABEL = re.compile(r"^\s*(?:human\s+)?(?:instruction|task)\s*:\s*", re.IGNORECASE)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """A scene read from EB's text or the published JSON, with what had to be guessed."""
+
+    scene: Scene
+    instruction: str
+    warnings: tuple[str, ...] = ()
+    feedback: str = ""  # EB's feedback text of a follow-up turn, if any
+
+
+def read_name(key: str) -> tuple[str | None, str | None]:
+    """(colour, shape) named by an object key: ``red-cube``, ``red cube``, ``object 1 (red cube)``,
+    ``triangular_prism``, ``container``; None for what the key does not say."""
+    words = " " + re.sub(r"[-_()/:,]", " ", key.lower()) + " "
+    color = next((c for c in COLORS if f" {c} " in words), None)
+    shape = next((s for s in _SHAPE_WORDS if f" {s} " in words), None)
+    return color, _SHAPE_OF.get(shape, shape) if shape else None
+
+
+def height_from_z(z: float, name: str) -> int:
+    """Our height for an object whose centre is at EB's z bin (``2 * (z - TABLE_BIN)``, at least 1)."""
+    if z < TABLE_BIN:
+        raise RequestError(400, f"{name}: z {z:g} is below EB's table top (bin {TABLE_BIN})")
+    height = max(MIN_HEIGHT, round(2 * (z - TABLE_BIN)))
+    if height > MAX_HEIGHT:
+        raise RequestError(400, f"{name}: z {z:g} makes it {height} units tall, over {MAX_HEIGHT}")
+    return height
+
+
+def _cell(value: float, axis: str, name: str) -> int:
+    cell = round(value)
+    if not 0 <= cell < GRID_SIZE:
+        raise RequestError(400, f"{name}: {axis} {value:g} is outside the bins 0-{GRID_SIZE - 1}")
+    return cell
+
+
+def build_scene(entries: list[tuple[str, float, float, float]], z_mode: str = "eb") -> tuple[Scene, list[str]]:
+    """A scene from ``(key, x, y, z)`` entries (``z_mode``: ``eb`` bins or our ``grid`` heights), and
+    the warnings for what the keys did not say. Two objects may share a coarse cell (each keeps its
+    own fine cell); two with the same colour and shape are refused."""
+    if z_mode not in Z_MODES:
+        raise RequestError(400, f"z must be one of {', '.join(Z_MODES)}, got {z_mode!r}")
+    if not entries:
+        raise RequestError(400, "no objects: expected at least one 'name': [x, y, z]")
+    named = [(key, *read_name(key), x, y, z) for key, x, y, z in entries]
+    taken = {(color, shape) for _, color, shape, *_ in named if color and shape}
+    objects, warnings = [], []
+    for key, color, shape, x, y, z in named:
+        if shape is None:
+            shape = UNKNOWN_SHAPE
+            warnings.append(f"'{key}' names no shape: taken for a {UNKNOWN_SHAPE}")
+        if color is None:
+            color = next(c for c in COLORS if (c, shape) not in taken)
+            warnings.append(f"'{key}' names no colour: taken for {color}")
+        if (color, shape) in {(o.color, o.shape) for o in objects}:
+            raise RequestError(400, f"two objects are both the {color} {shape} ('{key}' is the second)")
+        taken.add((color, shape))
+        height = height_from_z(z, f"'{key}'") if z_mode == "eb" else round(z)
+        try:
+            objects.append(SceneObject(color, shape, _cell(x, "x", f"'{key}'"), _cell(y, "y", f"'{key}'"), height))
+        except ValueError as error:
+            raise RequestError(400, f"'{key}': {error}") from None
+    return Scene(tuple(objects)), warnings
+
+
+def read_eb_messages(messages: list[dict[str, Any]]) -> Observation | None:
+    """The observation in an EB-Manipulation conversation: the latest user message holding
+    ``{'object 1': [x, y, z], ...}``, the instruction (from a follow-up's feedback text, else the text
+    before the objects: its ``Instruction:`` line, else its first line), and the latest feedback.
+    None when no user message holds objects."""
+    users = [str(m.get("content") or "") for m in messages if m.get("role") == "user"]
+    holding = [text for text in users if _ENTRY.search(text)]
+    if not holding:
+        return None
+    text = holding[-1]
+    entries = [(m["name"].strip(), float(m["x"]), float(m["y"]), float(m["z"])) for m in _ENTRY.finditer(text)]
+    scene, warnings = build_scene(entries)
+    feedback = next((u for u in reversed(users) if _FEEDBACK.search(u)), "")
+    instruction = _instruction(users, text)
+    if not instruction:
+        raise RequestError(400, "no instruction: expected it before the objects, or EB's feedback text")
+    return Observation(scene, instruction, tuple(warnings), feedback)
+
+
+def _instruction(users: list[str], text: str) -> str:
+    for message in users:  # EB's feedback repeats the instruction: "...task intended to <instruction> At this moment"
+        found = _FEEDBACK.search(message)
+        if found:
+            return found["instruction"].strip()
+    before = text[: _ENTRY.search(text).start()]  # type: ignore[union-attr]
+    before = before[: before.rfind("{")] if "{" in before else before
+    lines = [line.strip() for line in before.splitlines() if line.strip()]
+    labelled = [_LABEL.sub("", line) for line in lines if _LABEL.match(line)]
+    return (labelled or lines or [""])[0]
+
+
+def read_published(body: Any) -> Observation:
+    """The published server's request: ``{"instruction": str, "objects": [{"<color>-<shape>": [x, y, z]},
+    ...]}``, with our optional ``"z": "eb" | "grid"`` (default ``eb``: the published client sends EB's
+    table-top values, about 17-18)."""
+    if not isinstance(body, dict):
+        raise RequestError(400, "the body must be a JSON object with 'instruction' and 'objects'")
+    instruction, objects = body.get("instruction"), body.get("objects")
+    if not isinstance(instruction, str) or not instruction.strip():
+        raise RequestError(400, "'instruction' must be a non-empty string")
+    if not isinstance(objects, list):
+        raise RequestError(400, "'objects' must be a list of {\"<color>-<shape>\": [x, y, z]}")
+    entries = []
+    for index, item in enumerate(objects):
+        if not isinstance(item, dict) or not item:
+            raise RequestError(400, f'objects[{index}] must be a mapping {{"<color>-<shape>": [x, y, z]}}')
+        for key, value in item.items():  # every key: two objects in one mapping are two objects
+            if not (isinstance(value, list) and len(value) == 3 and all(_is_number(v) for v in value)):
+                raise RequestError(400, f"objects[{index}]['{key}'] must be [x, y, z], got {value!r}")
+            entries.append((str(key), float(value[0]), float(value[1]), float(value[2])))
+    scene, warnings = build_scene(entries, str(body.get("z", "eb")))
+    return Observation(scene, instruction.strip(), tuple(warnings))
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def to_eb_action(values: list[int], z_mode: str = "eb") -> list[int]:
+    """One action ``[x, y, z, roll, pitch, yaw, gripper]`` in EB's bins (``grid``: as it is)."""
+    x, y, z, *rest = values
+    return [x, y, TABLE_BIN + z if z_mode == "eb" else z, *rest]
+
+
+def eb_answer(observation: Observation, plan: Plan | None, error: str = "") -> str:
+    """EB-Manipulation's answer JSON for ``plan`` (None: no plan, with ``error``): the reasoning, a
+    language plan of one line per step and the executable plan in EB's bins."""
+    from alphaspace.planner import STEP_NAMES
+
+    objects = "; ".join(f"the {o.name} at [{o.x}, {o.y}], {o.height} tall" for o in observation.scene.objects)
+    notes = [f"Warning: {w}." for w in observation.warnings]
+    if observation.feedback:
+        notes.append("Replanned from the latest observation after the feedback.")
+    if plan is None:
+        answer = {
+            "visual_state_description": objects,
+            "reasoning_and_reflection": " ".join([*notes, f"No plan: {error}"]),
+            "language_plan": "",
+            "executable_plan": [],
+        }
+    else:
+        steps = [
+            f"{n}. {STEP_NAMES[n - 1] if n <= len(STEP_NAMES) else 'move'}" for n in range(1, len(plan.actions) + 1)
+        ]
+        answer = {
+            "visual_state_description": objects,
+            "reasoning_and_reflection": " ".join([*notes, plan.reasoning]).strip(),
+            "language_plan": "\n".join(steps),
+            "executable_plan": [to_eb_action(a.to_list()) for a in plan.actions],
+        }
+    return json.dumps(answer)
