@@ -43,8 +43,11 @@ def corpus(count: int = 30, seed: int = 0) -> list[str]:
     return texts
 
 
-def tiny_checkpoint(path: Path, encoding: str = "compact", with_semantic_tokens: bool = True) -> Path:
-    """A random Qwen2 checkpoint with an offline tokenizer, as ``alphaspace train`` writes it."""
+def tiny_checkpoint(
+    path: Path, encoding: str = "compact", with_semantic_tokens: bool = True, **architecture: int
+) -> Path:
+    """A random Qwen2 checkpoint with an offline tokenizer, as ``alphaspace train`` writes it
+    (``architecture``: ``TINY_ARCHITECTURE`` entries to change)."""
     from alphaspace.train.model import PRESETS, random_model, write_metadata
     from alphaspace.train.tokenizer import build_offline_tokenizer
 
@@ -56,7 +59,7 @@ def tiny_checkpoint(path: Path, encoding: str = "compact", with_semantic_tokens:
         bare = Tokenizer(models.WordLevel({"<|pad|>": 0, "<|end|>": 1, "a": 2}, unk_token="a"))
         bare.pre_tokenizer = pre_tokenizers.Whitespace()
         tokenizer = PreTrainedTokenizerFast(tokenizer_object=bare, pad_token="<|pad|>", eos_token="<|end|>")
-    model = random_model(PRESETS["tiny"], tokenizer, TINY_ARCHITECTURE, seed=0)
+    model = random_model(PRESETS["tiny"], tokenizer, TINY_ARCHITECTURE | architecture, seed=0)
     path.mkdir(parents=True, exist_ok=True)
     model.save_pretrained(path)
     tokenizer.save_pretrained(path)

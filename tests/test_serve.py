@@ -1,0 +1,338 @@
+"""``alphaspace serve``: the server runs in-process (uvicorn in a thread) and is driven with the real
+``openai`` client and plain HTTP; the SIGTERM test runs ``alphaspace serve`` as a process."""
+
+from __future__ import annotations
+
+import http.client
+import json
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+from alphaspace import tokens
+from alphaspace.errors import RequestError
+from alphaspace.policies import ChatAPIPolicy, ModelPolicy
+from alphaspace.serve import ServeSettings, create_app, eb
+from alphaspace.tasks import sample_episode, sample_spatial_episode
+from alphaspace.world import get_profile
+from train_helpers import episodes, tiny_checkpoint
+
+MAX_NEW_TOKENS = 1000  # the steps and a reasoning: an untrained model fills its budget
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    # A context that holds a prompt and the whole budget, so the server cuts no answer short.
+    return tiny_checkpoint(tmp_path_factory.mktemp("model") / "tiny", max_position_embeddings=2048)
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+class Running:
+    """A uvicorn server in a thread of this process."""
+
+    def __init__(self, policy: ModelPolicy, settings: ServeSettings) -> None:
+        import uvicorn
+
+        self.port = free_port()
+        self.app = create_app(policy, settings)
+        config = uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="error", lifespan="on")
+        self.server = uvicorn.Server(config)
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+        self.thread.start()
+        deadline = time.monotonic() + 30
+        while not self.server.started:
+            assert time.monotonic() < deadline, "the server did not start"
+            time.sleep(0.05)
+        self.base = f"http://127.0.0.1:{self.port}"
+
+    def request(self, method: str, path: str, body: object = None, headers: dict | None = None) -> tuple[int, dict]:
+        connection = http.client.HTTPConnection("127.0.0.1", self.port, timeout=120)
+        data = body if isinstance(body, bytes) or body is None else json.dumps(body).encode()
+        connection.request(method, path, data, {"Content-Type": "application/json", **(headers or {})})
+        response = connection.getresponse()
+        payload = response.read()
+        connection.close()
+        return response.status, json.loads(payload) if payload else {}
+
+    def stop(self) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout=30)
+
+
+@pytest.fixture(scope="module")
+def policy(checkpoint):
+    # One policy for every server of this module: they run one at a time (the others stand idle).
+    return ModelPolicy(checkpoint, max_new_tokens=MAX_NEW_TOKENS)
+
+
+@pytest.fixture(scope="module")
+def server(policy):
+    running = Running(policy, ServeSettings(model_name="tiny"))
+    yield running
+    running.stop()
+
+
+def client(server):
+    from openai import OpenAI
+
+    return OpenAI(base_url=f"{server.base}/v1", api_key="unused", max_retries=0)
+
+
+def test_the_api_policy_through_the_server_gives_the_model_policys_answers(server, policy):
+    """``--policy api --prompt-style model`` against our server: the same answers as ``--policy model``,
+    whatever the server batched together."""
+    batch = episodes(6, seed=21)
+    local = policy.answer_batch(batch)
+    api = ChatAPIPolicy("tiny", api_base=f"{server.base}/v1", encoding="compact", prompt_style="model", concurrency=3)
+    assert api.answer_batch(batch) == local
+    assert [m.id for m in client(server).models.list().data] == ["tiny"]
+
+
+def test_chat_policy_style_sends_format_instructions_and_the_model_style_does_not():
+    scene, task = episodes(1)[0]
+    chat = ChatAPIPolicy("m", api_base="http://127.0.0.1:9/v1", encoding="compact")
+    model = ChatAPIPolicy("m", api_base="http://127.0.0.1:9/v1", encoding="compact", prompt_style="model")
+    assert [m["role"] for m in chat.messages(scene, task)] == ["system", "user"]
+    assert model.messages(scene, task) == [
+        {"role": "user", "content": tokens.encode_prompt(scene, task.instruction, "compact")}
+    ]
+
+
+def test_streaming_gives_the_same_text_and_a_client_leaving_mid_stream_harms_nothing(server):
+    scene, task = episodes(1, seed=4)[0]
+    messages = [{"role": "user", "content": tokens.encode_prompt(scene, task.instruction, "compact")}]
+    whole = client(server).chat.completions.create(model="tiny", messages=messages, temperature=0)
+    stream = client(server).chat.completions.create(model="tiny", messages=messages, temperature=0, stream=True)
+    chunks = list(stream)
+    assert "".join(c.choices[0].delta.content or "" for c in chunks) == whole.choices[0].message.content
+    assert chunks[-1].choices[0].finish_reason == whole.choices[0].finish_reason
+    # A client that reads the first bytes of a stream and hangs up.
+    connection = http.client.HTTPConnection("127.0.0.1", server.port, timeout=60)
+    body = json.dumps({"messages": messages, "stream": True}).encode()
+    connection.request("POST", "/v1/chat/completions", body, {"Content-Type": "application/json"})
+    response = connection.getresponse()
+    assert response.status == 200 and response.read(20)
+    connection.sock.shutdown(socket.SHUT_RDWR)
+    connection.close()
+    assert server.request("GET", "/health") == (200, {"status": "healthy"})
+    again = client(server).chat.completions.create(model="tiny", messages=messages, temperature=0)
+    assert again.choices[0].message.content == whole.choices[0].message.content
+
+
+def test_sampling_follows_its_seed_and_stays_in_the_grammar(server):
+    scene, task = episodes(1, seed=8)[0]
+    messages = [{"role": "user", "content": tokens.encode_prompt(scene, task.instruction, "compact")}]
+
+    def sample(seed):
+        reply = client(server).chat.completions.create(model="tiny", messages=messages, temperature=1.5, seed=seed)
+        return reply.choices[0].message.content
+
+    first, second = sample(1), sample(2)
+    assert sample(1) == first
+    assert first != second
+    for answer in (first, second):
+        assert len(tokens.parse_answer(answer).actions) == tokens.STEP_COUNT
+
+
+def test_eb_manipulation_text_gets_eb_json_in_ebs_bins(server):
+    scene, task = sample_spatial_episode(random.Random(3), "place", get_profile("default"), eb_wording=True)
+    named = {
+        f"object {i + 1} ({o.color} {o.shape})": [o.x, o.y, 15 + o.height / 2] for i, o in enumerate(scene.objects)
+    }
+    text = f"{task.instruction}\n{named}"
+    reply = client(server).chat.completions.create(model="tiny", messages=[{"role": "user", "content": text}])
+    answer = json.loads(reply.choices[0].message.content)  # EB reads the answer with json.loads
+    assert {"reasoning_and_reflection", "language_plan", "executable_plan"} <= answer.keys()
+    plan = answer["executable_plan"]
+    assert len(plan) == tokens.STEP_COUNT and all(len(a) == 7 and all(isinstance(v, int) for v in a) for a in plan)
+    assert all(a[2] >= eb.TABLE_BIN for a in plan)  # EB's Z bins start at the table top
+    assert "Warning" not in answer["reasoning_and_reflection"]  # every object was named
+    # A follow-up turn with EB's feedback: the instruction is read from it, the latest objects are used.
+    feedback = (
+        f"You are currently performing the task intended to {task.instruction.lower()} At this moment, you have "
+        "completed executing 7 steps. Last action is valid. The current reward obtained is 0."
+    )
+    turns = [
+        {"role": "user", "content": text},
+        {"role": "assistant", "content": reply.choices[0].message.content},
+        {"role": "user", "content": f"{feedback}\n{named}"},
+    ]
+    again = json.loads(client(server).chat.completions.create(model="tiny", messages=turns).choices[0].message.content)
+    assert len(again["executable_plan"]) == tokens.STEP_COUNT
+    assert "Replanned" in again["reasoning_and_reflection"]
+
+
+def test_eb_observation_reading():
+    scene, task = sample_spatial_episode(random.Random(5), "stack", get_profile("default"), eb_wording=True)
+    named = {f"{o.color} {o.shape}": [o.x, o.y, eb.TABLE_BIN + o.height / 2] for o in scene.objects}
+    observation = eb.read_eb_messages([{"role": "user", "content": f"Instruction: {task.instruction}\n{named}"}])
+    assert observation.instruction == task.instruction
+    assert observation.scene.objects == scene.objects  # names, cells and heights all survive the transform
+    assert observation.warnings == ()
+    # EB's own anonymous objects: each guess is said.
+    anonymous = {f"object {i + 1}": v for i, v in enumerate(named.values())}
+    guessed = eb.read_eb_messages([{"role": "user", "content": f"{task.instruction}\n{anonymous}"}])
+    assert [o.shape for o in guessed.scene.objects] == [eb.UNKNOWN_SHAPE] * 4
+    assert len({o.color for o in guessed.scene.objects}) == 4
+    assert any("names no shape" in w for w in guessed.warnings)
+    assert eb.read_eb_messages([{"role": "user", "content": "hello"}]) is None
+    with pytest.raises(RequestError, match="below EB's table top"):
+        eb.read_eb_messages([{"role": "user", "content": "Stack it.\n{'red cube': [10, 10, 12]}"}])
+    assert eb.to_eb_action([4, 5, 0, 0, 60, 90, 1]) == [4, 5, eb.TABLE_BIN, 0, 60, 90, 1]
+
+
+def test_the_published_servers_api(server):
+    assert server.request("GET", "/health") == (200, {"status": "healthy"})
+    scene, task = sample_episode(random.Random(9), "place", get_profile("default"))
+    objects = [{o.key: [o.x, o.y, eb.TABLE_BIN + o.height / 2]} for o in scene.objects]
+    status, reply = server.request("POST", "/robot/task", {"instruction": task.instruction, "objects": objects})
+    assert status == 200 and set(reply) == {"actions", "raw_output"}
+    assert len(reply["actions"]) == tokens.STEP_COUNT and all(len(a) == 7 for a in reply["actions"])
+    steps = tokens.parse_answer(reply["raw_output"]).actions
+    assert [a[2] for a in reply["actions"]] == [eb.TABLE_BIN + s.z for s in steps]
+    status, error = server.request("POST", "/robot/task", {"instruction": "Pick it up", "objects": "none"})
+    assert status == 400 and isinstance(error["error"], str)
+
+
+def test_two_objects_in_one_coarse_cell_are_both_kept():
+    body = {
+        "instruction": "Stack the red cube on the blue star",
+        "objects": [{"red-cube": [40, 40, 18]}, {"blue-star": [42, 43, 18]}],
+    }
+    scene = eb.read_published(body).scene
+    assert [o.name for o in scene.objects] == ["red cube", "blue star"]
+    cells = [(o.cell.coarse_row, o.cell.coarse_col) for o in scene.objects]
+    assert cells[0] == cells[1]
+    grid = eb.read_published(body | {"z": "grid"}).scene
+    assert [o.height for o in grid.objects] == [18, 18]
+
+
+def test_plan_endpoint_checks_every_step(server):
+    scene, task = sample_episode(random.Random(2), "stack", get_profile("default"))
+    status, reply = server.request("POST", "/v1/plan", {"scene": scene.to_dict(), "instruction": task.instruction})
+    assert status == 200
+    assert len(reply["plan"]) == tokens.STEP_COUNT and len(reply["steps"]) == tokens.STEP_COUNT
+    assert all(step["status"] in ("reached", "collided", "unreachable", "invalid") for step in reply["steps"])
+    assert reply["task"]["kind"] == "stack" and isinstance(reply["success"], bool)
+    status, free = server.request(
+        "POST", "/v1/plan", {"scene": scene.to_dict(), "instruction": "do something nice with these"}
+    )
+    assert status == 200 and free["success"] is None and len(free["steps"]) == tokens.STEP_COUNT
+
+
+@pytest.mark.parametrize(
+    ("path", "body", "status", "words"),
+    [
+        ("/v1/chat/completions", b"{not json", 400, "not JSON"),
+        ("/v1/chat/completions", {"model": "gpt-9", "messages": [{"role": "user", "content": "x"}]}, 404, "gpt-9"),
+        ("/v1/chat/completions", {"messages": [{"role": "user", "content": "hello"}]}, 400, "no scene"),
+        ("/v1/chat/completions", {"messages": []}, 400, "non-empty"),
+        ("/v1/chat/completions", {"messages": [{"role": "user", "content": "<scene>\nbad\n</scene>"}]}, 400, "parse"),
+        ("/v1/plan", {"scene": {"objects": [{"color": "plaid"}]}, "instruction": "go"}, 400, "lacks"),
+        ("/v1/plan", {"scene": {"objects": []}, "instruction": "go"}, 400, "at least one"),
+        ("/v1/plan", {"instruction": "go"}, 400, "scene"),
+        (
+            "/v1/chat/completions",
+            {"messages": [{"role": "user", "content": "x"}], "temperature": 9},
+            400,
+            "temperature",
+        ),
+    ],
+)
+def test_bad_requests_get_a_4xx_that_says_why(server, path, body, status, words):
+    got, reply = server.request("POST", path, body)
+    assert got == status
+    message = reply["error"]["message"] if path.startswith("/v1") else reply["error"]
+    assert words in message
+    assert server.request("GET", "/health")[0] == 200  # still up
+
+
+def test_an_over_long_prompt_is_refused(server):
+    scene, _ = episodes(1)[0]
+    prompt = tokens.encode_prompt(scene, "put it there " * 800, "compact")
+    status, reply = server.request("POST", "/v1/chat/completions", {"messages": [{"role": "user", "content": prompt}]})
+    assert status == 400 and "context" in reply["error"]["message"]
+
+
+def test_requests_arriving_together_are_batched_and_a_full_queue_answers_503(policy):
+    running = Running(policy, ServeSettings(model_name="tiny", max_wait_ms=400, max_queue=3))
+    try:
+        batch = episodes(6, seed=3)
+        bodies = [
+            {"messages": [{"role": "user", "content": tokens.encode_prompt(s, t.instruction, "compact")}]}
+            for s, t in batch
+        ]
+        with ThreadPoolExecutor(6) as pool:
+            statuses = [s for s, _ in pool.map(lambda b: running.request("POST", "/v1/chat/completions", b), bodies)]
+        assert sorted(statuses) == [200, 200, 200, 503, 503, 503]
+        sizes = running.app.state.planner.batcher.sizes
+        assert max(sizes) > 1  # the three that got in were decoded together
+    finally:
+        running.stop()
+
+
+def test_an_api_key_is_required_when_set(policy):
+    running = Running(policy, ServeSettings(api_key="sesame"))
+    try:
+        assert running.request("GET", "/v1/models")[0] == 401
+        assert running.request("GET", "/v1/models", headers={"Authorization": "Bearer wrong"})[0] == 401
+        assert running.request("GET", "/v1/models", headers={"Authorization": "Bearer sesame"})[0] == 200
+        status, reply = running.request("POST", "/robot/task", {})
+        assert status == 401 and isinstance(reply["error"], str)  # the published API's error shape
+        assert running.request("GET", "/health")[0] == 200
+    finally:
+        running.stop()
+
+
+def test_sigterm_drains_the_requests_in_flight(checkpoint):
+    port = free_port()
+    command = [sys.executable, "-m", "alphaspace.cli", "serve", "--checkpoint", str(checkpoint), "--port", str(port)]
+    command += ["--max-new-tokens", str(MAX_NEW_TOKENS), "--max-wait-ms", "1500"]
+    server = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=os.environ.copy())
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            assert time.monotonic() < deadline and server.poll() is None, "the server did not come up"
+            try:
+                connection = http.client.HTTPConnection("127.0.0.1", port, timeout=2)
+                connection.request("GET", "/health")
+                if connection.getresponse().status == 200:
+                    break
+            except OSError:
+                time.sleep(0.2)
+        scene, task = episodes(1, seed=6)[0]
+        prompt = tokens.encode_prompt(scene, task.instruction, "compact")
+        body = json.dumps({"messages": [{"role": "user", "content": prompt}]})
+
+        def ask(_: int) -> int:
+            connection = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+            connection.request("POST", "/v1/chat/completions", body, {"Content-Type": "application/json"})
+            response = connection.getresponse()
+            answer = json.loads(response.read())["choices"][0]["message"]["content"]
+            return response.status if tokens.parse_answer(answer) else 0
+
+        with ThreadPoolExecutor(3) as pool:
+            answers = pool.map(ask, range(3))
+            time.sleep(0.7)  # the three wait in the batcher (1.5 s)
+            server.send_signal(signal.SIGTERM)
+            assert list(answers) == [200, 200, 200]
+        # uvicorn drains, shuts the app down, then re-raises the signal: the process ends by SIGTERM.
+        assert server.wait(timeout=60) in (0, -signal.SIGTERM)
+        assert b"Traceback" not in server.stdout.read()
+    finally:
+        if server.poll() is None:
+            server.kill()
+            server.wait()
