@@ -43,11 +43,11 @@ def free_port() -> int:
 class Running:
     """A uvicorn server in a thread of this process."""
 
-    def __init__(self, policy: ModelPolicy, settings: ServeSettings) -> None:
+    def __init__(self, policy: ModelPolicy | None, settings: ServeSettings, engine: object = None) -> None:
         import uvicorn
 
         self.port = free_port()
-        self.app = create_app(policy, settings)
+        self.app = create_app(policy, settings, engine)
         config = uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="error", lifespan="on")
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, daemon=True)
@@ -99,6 +99,40 @@ def test_the_api_policy_through_the_server_gives_the_model_policys_answers(serve
     api = ChatAPIPolicy("tiny", api_base=f"{server.base}/v1", encoding="compact", prompt_style="model", concurrency=3)
     assert api.answer_batch(batch) == local
     assert [m.id for m in client(server).models.list().data] == ["tiny"]
+
+
+def test_the_vllm_engine_sends_the_rendered_prompt_and_the_lark_grammar(server, policy, checkpoint):
+    """``serve --vllm-base``'s request path, against our own server's /v1/completions standing in for
+    vLLM (which ignores the Lark grammar and applies its own): the same answers as the local decoder."""
+    from alphaspace.decoding.lark import grounded_lark
+    from alphaspace.serve.engines import VLLMEngine
+
+    engine = VLLMEngine(checkpoint, f"{server.base}/v1", "tiny", max_new_tokens=MAX_NEW_TOKENS)
+    scene, task = episodes(1, seed=30)[0]
+    text, grammar = engine.request(
+        tokens.encode_prompt(scene, task.instruction, "compact"), scene, task.instruction, False
+    )
+    assert text == policy._render(tokens.encode_prompt(scene, task.instruction, "compact"))
+    lines = [tokens.compact_line(o) for o in scene.objects]
+    assert grammar == grounded_lark(
+        policy.tokenizer, lines, tokens.named_point_line(task.instruction), task.instruction
+    )
+    front = Running(None, ServeSettings(model_name="big"), engine)
+    try:
+        batch = episodes(3, seed=31)
+        api = ChatAPIPolicy("big", api_base=f"{front.base}/v1", encoding="compact", prompt_style="model")
+        assert api.answer_batch(batch) == policy.answer_batch(batch)
+        status, reply = front.request("POST", "/v1/plan", {"scene": scene.to_dict(), "instruction": task.instruction})
+        assert status == 200 and len(reply["plan"]) == tokens.STEP_COUNT
+    finally:
+        front.stop()
+    down = VLLMEngine(checkpoint, "http://127.0.0.1:9/v1", "tiny")  # nothing listens there
+    front = Running(None, ServeSettings(model_name="big"), down)
+    try:
+        status, reply = front.request("POST", "/v1/plan", {"scene": scene.to_dict(), "instruction": task.instruction})
+        assert status == 502 and "vLLM" in reply["error"]["message"]
+    finally:
+        front.stop()
 
 
 def test_chat_policy_style_sends_format_instructions_and_the_model_style_does_not():
@@ -278,7 +312,7 @@ def test_requests_arriving_together_are_batched_and_a_full_queue_answers_503(pol
         with ThreadPoolExecutor(6) as pool:
             statuses = [s for s, _ in pool.map(lambda b: running.request("POST", "/v1/chat/completions", b), bodies)]
         assert sorted(statuses) == [200, 200, 200, 503, 503, 503]
-        sizes = running.app.state.planner.batcher.sizes
+        sizes = running.app.state.engine.batcher.sizes
         assert max(sizes) > 1  # the three that got in were decoded together
     finally:
         running.stop()

@@ -270,6 +270,10 @@ def add_serve(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--max-new-tokens", type=int, default=1536, help="the answer's token limit")
     parser.add_argument("--threads", type=int, help="torch threads for decoding (default: torch's)")
     parser.add_argument("--ungrounded", action="store_true", help="the grammar only: do not tie answers to the scene")
+    parser.add_argument(
+        "--vllm-base", help="decode with a vLLM server at this base URL (e.g. http://127.0.0.1:8001/v1) instead of here"
+    )
+    parser.add_argument("--vllm-model", help="the model id at the vLLM server (default: the checkpoint's folder name)")
 
     def run(args: argparse.Namespace) -> int:
         import os
@@ -285,9 +289,15 @@ def add_serve(sub: argparse._SubParsersAction) -> None:
             key = os.environ.get(args.api_key_env)
             if not key:
                 raise ConfigError(f"--api-key-env {args.api_key_env}: that environment variable is not set")
-        policy = ModelPolicy(
-            args.checkpoint, max_new_tokens=args.max_new_tokens, threads=args.threads, grounded=not args.ungrounded
-        )
+        policy = engine = None
+        if args.vllm_base:
+            from alphaspace.serve.engines import VLLMEngine
+
+            engine = VLLMEngine(args.checkpoint, args.vllm_base, args.vllm_model, max_new_tokens=args.max_new_tokens)
+        else:
+            policy = ModelPolicy(
+                args.checkpoint, max_new_tokens=args.max_new_tokens, threads=args.threads, grounded=not args.ungrounded
+            )
         settings = ServeSettings(
             model_name=args.model_name or Path(args.checkpoint).resolve().name,
             max_batch=args.max_batch,
@@ -295,7 +305,7 @@ def add_serve(sub: argparse._SubParsersAction) -> None:
             max_queue=args.max_queue,
             api_key=key,
         )
-        app = create_app(policy, settings)
+        app = create_app(policy, settings, engine)
         print(f"serving {settings.model_name!r} on http://{args.host}:{args.port}/v1", flush=True)
         uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
         return 0

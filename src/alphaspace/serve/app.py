@@ -1,5 +1,5 @@
-"""The HTTP server over a ``ModelPolicy``: an OpenAI-compatible chat API, our own plan endpoint, an
-EB-Manipulation adapter and the published server's API.
+"""The HTTP server over a ``ModelPolicy`` (or a vLLM server, ``serve.engines``): an OpenAI-compatible
+chat API, our own plan endpoint, an EB-Manipulation adapter and the published server's API.
 
 Endpoints (``create_app``):
 
@@ -12,6 +12,8 @@ Endpoints (``create_app``):
     turns with EB's feedback are read too, ``serve.eb``): the reply is EB's JSON,
     ``reasoning_and_reflection``, ``language_plan`` and ``executable_plan`` in EB's bins.
   System messages are not shown to the model (it was trained on one user turn).
+* ``POST /v1/completions``: OpenAI's text completions of a prompt that is already the chat template's
+  text around our prompt (what ``VLLMEngine`` sends a vLLM server).
 * ``POST /v1/plan``: a scene (``Scene.to_dict``) and any instruction in; the plan, the reasoning, the
   kinematic checker's verdict on every step and, where the task is known (``task`` in the request,
   or the instruction read as one of our phrasings), whether the plan succeeds.
@@ -41,7 +43,7 @@ from fastapi.responses import JSONResponse, StreamingResponse
 from alphaspace import tokens
 from alphaspace.errors import AlphaSpaceError, ParseError, RequestError
 from alphaspace.serve import eb
-from alphaspace.serve.batcher import Batcher, Job
+from alphaspace.serve.engines import Completion, LocalEngine
 from alphaspace.world import Plan, Scene
 
 MAX_STOP_SEQUENCES = 4
@@ -58,14 +60,6 @@ class ServeSettings:
 
 
 @dataclass(frozen=True)
-class Completion:
-    text: str  # the answer, prefill included
-    prompt_tokens: int
-    completion_tokens: int
-    finish_reason: str  # stop | length
-
-
-@dataclass(frozen=True)
 class Conversation:
     """What a chat request asks: the prompt the model reads, its scene and instruction, and for EB's
     text the observation (the reply is then EB's JSON)."""
@@ -74,51 +68,6 @@ class Conversation:
     scene: Scene
     instruction: str
     observation: eb.Observation | None = None
-
-
-class Planner:
-    """A policy behind the batcher: prompt checks, per-request grammars and decoding."""
-
-    def __init__(self, policy: Any, settings: ServeSettings) -> None:
-        self.policy = policy
-        self.settings = settings
-        self.context = int(getattr(policy.model.config, "max_position_embeddings", 0) or 1 << 30)
-        self.batcher = Batcher(policy, settings.max_batch, settings.max_wait_ms, settings.max_queue)
-
-    def job(
-        self, prompt: str, scene: Scene, instruction: str, max_tokens: int | None, temperature: float, seed: int | None
-    ) -> Job:
-        from alphaspace.decoding import Sampler
-
-        ids = self.policy.chat_prompt_ids(prompt)
-        room = self.context - len(ids)
-        if room < 1:
-            raise RequestError(400, f"the prompt is {len(ids)} tokens; the model's context is {self.context}")
-        limit = min(max_tokens or self.policy.max_new_tokens, self.policy.max_new_tokens, room)
-        sampler = Sampler(temperature, seed) if temperature > 0 else None
-        return Job(ids, self.policy.grammar_for(scene, instruction), limit, sampler)
-
-    async def complete(
-        self,
-        prompt: str,
-        scene: Scene,
-        instruction: str,
-        max_tokens: int | None = None,
-        temperature: float = 0.0,
-        seed: int | None = None,
-    ) -> Completion:
-        job = await asyncio.to_thread(self.job, prompt, scene, instruction, max_tokens, temperature, seed)
-        future = self.batcher.submit(job)
-        try:
-            ids = await asyncio.wrap_future(future)
-        except asyncio.CancelledError:  # the client went away: do not decode for nobody
-            future.cancel()
-            raise
-        finish = "length" if len(ids) >= job.limit else "stop"
-        return Completion(self.policy.decode(ids), len(job.prompt), len(ids), finish)
-
-    def close(self) -> None:
-        self.batcher.close()
 
 
 def read_conversation(messages: Any, encoding: str) -> Conversation:
@@ -134,16 +83,11 @@ def read_conversation(messages: Any, encoding: str) -> Conversation:
     users = [m["content"] for m in read if m["role"] == "user"]
     if not users:
         raise RequestError(400, "the messages hold no user message")
-    last = users[-1]
-    for start, decode in (("<scene>", tokens.decode_compact), ("<desk>", tokens.decode_desk)):
-        if start in last:
-            try:
-                scene, instruction = decode(last)
-            except (ParseError, ValueError) as error:
-                raise RequestError(400, f"the prompt's scene does not parse: {error}") from None
-            same = (start == "<scene>") == (encoding == "compact")
-            prompt = last if same else tokens.encode_prompt(scene, instruction, encoding)
-            return Conversation(prompt, scene, instruction)
+    ours = read_prompt(users[-1])
+    if ours is not None:
+        scene, instruction, written = ours
+        prompt = users[-1] if written == encoding else tokens.encode_prompt(scene, instruction, encoding)
+        return Conversation(prompt, scene, instruction)
     observation = eb.read_eb_messages(read)
     if observation is None:
         raise RequestError(
@@ -153,6 +97,22 @@ def read_conversation(messages: Any, encoding: str) -> Conversation:
         )
     prompt = tokens.encode_prompt(observation.scene, observation.instruction, encoding)
     return Conversation(prompt, observation.scene, observation.instruction, observation)
+
+
+def read_prompt(text: str) -> tuple[Scene, str, str] | None:
+    """(scene, instruction, encoding) of our prompt in ``text`` (a ``<scene>`` or ``<desk>`` block);
+    None when it holds neither."""
+    for start, encoding, decode in (
+        ("<scene>", "compact", tokens.decode_compact),
+        ("<desk>", "desk", tokens.decode_desk),
+    ):
+        if start in text:
+            try:
+                scene, instruction = decode(text)
+            except (ParseError, ValueError) as error:
+                raise RequestError(400, f"the prompt's scene does not parse: {error}") from None
+            return scene, instruction, encoding
+    return None
 
 
 def _text(content: Any, index: int) -> str:
@@ -192,17 +152,19 @@ def _stop(body: dict[str, Any]) -> list[str]:
     return stops
 
 
-def create_app(policy: Any, settings: ServeSettings = ServeSettings()) -> Any:
-    """The FastAPI application serving ``policy`` (a ``ModelPolicy``)."""
-    planner = Planner(policy, settings)
+def create_app(policy: Any, settings: ServeSettings = ServeSettings(), engine: Any = None) -> FastAPI:
+    """The FastAPI application serving ``policy`` (a ``ModelPolicy``) with our decoder, or ``engine``
+    (``serve.engines.VLLMEngine``) when given."""
+    if engine is None:
+        engine = LocalEngine(policy, settings.max_batch, settings.max_wait_ms, settings.max_queue)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         yield
-        await asyncio.to_thread(planner.close)  # what is in flight was answered; stop the model's thread
+        await asyncio.to_thread(engine.close)  # what is in flight was answered; stop the model's thread
 
     app = FastAPI(title="alphaspace", lifespan=lifespan)
-    app.state.planner = planner
+    app.state.engine = engine
 
     def openai_error(status: int, message: str) -> JSONResponse:
         kinds = {401: "authentication_error", 404: "not_found_error", 503: "overloaded_error"}
@@ -273,20 +235,16 @@ def create_app(policy: Any, settings: ServeSettings = ServeSettings()) -> Any:
         if body.get("n", 1) != 1:
             raise RequestError(400, "'n' must be 1")
         stop, options = _stop(body), sampling(body)
-        conversation = read_conversation(body.get("messages"), policy.encoding)
+        conversation = read_conversation(body.get("messages"), engine.encoding)
         asked = conversation
-        completion = await planner.complete(asked.prompt, asked.scene, asked.instruction, **options)
+        completion = await engine.complete(asked.prompt, asked.scene, asked.instruction, **options)
         content = completion.text
         if conversation.observation is not None:
             content = await asyncio.to_thread(_eb_reply, conversation.observation, completion.text)
         content, stopped = cut_at_stop(content, stop)
         finish = "stop" if stopped else completion.finish_reason
         reply_id, created = f"chatcmpl-{uuid.uuid4().hex}", int(time.time())
-        usage = {
-            "prompt_tokens": completion.prompt_tokens,
-            "completion_tokens": completion.completion_tokens,
-            "total_tokens": completion.prompt_tokens + completion.completion_tokens,
-        }
+        usage = _usage(completion)
         if body.get("stream"):
             return StreamingResponse(
                 _chunks(reply_id, created, settings.model_name, content, finish), media_type="text/event-stream"
@@ -301,6 +259,40 @@ def create_app(policy: Any, settings: ServeSettings = ServeSettings()) -> Any:
             "usage": usage,
         }
 
+    @app.post("/v1/completions")
+    async def completions(request: Request) -> Any:
+        """OpenAI's text completions: ``prompt`` is the chat template's text around our prompt (what
+        ``VLLMEngine`` sends), continued as it is."""
+        body = await read_body(request)
+        check_model(body)
+        if body.get("stream"):
+            raise RequestError(400, "'stream' is not served on /v1/completions; use /v1/chat/completions")
+        prompt = body.get("prompt")
+        if not isinstance(prompt, str):
+            raise RequestError(400, "'prompt' must be one string")
+        ours = read_prompt(prompt)
+        if ours is None:
+            raise RequestError(400, "no scene in the prompt: expected our prompt (a <scene> or <desk> block)")
+        scene, instruction, written = ours
+        if written != engine.encoding:
+            raise RequestError(400, f"the prompt is in the {written} encoding; the model reads {engine.encoding}")
+        completion = await engine.complete(prompt, scene, instruction, **sampling(body), rendered=True)
+        text, stopped = cut_at_stop(completion.text, _stop(body))
+        choice = {
+            "index": 0,
+            "text": text,
+            "logprobs": None,
+            "finish_reason": "stop" if stopped else completion.finish_reason,
+        }
+        return {
+            "id": f"cmpl-{uuid.uuid4().hex}",
+            "object": "text_completion",
+            "created": int(time.time()),
+            "model": settings.model_name,
+            "choices": [choice],
+            "usage": _usage(completion),
+        }
+
     @app.post("/v1/plan")
     async def plan(request: Request) -> Any:
         body = await read_body(request)
@@ -309,8 +301,8 @@ def create_app(policy: Any, settings: ServeSettings = ServeSettings()) -> Any:
         if not isinstance(instruction, str) or not instruction.strip():
             raise RequestError(400, "'instruction' must be a non-empty string")
         scene = Scene.from_dict(body.get("scene"))  # SceneError -> 400
-        prompt = tokens.encode_prompt(scene, instruction, policy.encoding)
-        completion = await planner.complete(prompt, scene, instruction, **sampling(body))
+        prompt = tokens.encode_prompt(scene, instruction, engine.encoding)
+        completion = await engine.complete(prompt, scene, instruction, **sampling(body))
         return await asyncio.to_thread(_plan_reply, scene, instruction, body.get("task"), completion)
 
     @app.post("/robot/task")
@@ -318,8 +310,8 @@ def create_app(policy: Any, settings: ServeSettings = ServeSettings()) -> Any:
         body = await read_body(request)
         observation = eb.read_published(body)
         z_mode = str(body.get("z", "eb"))
-        prompt = tokens.encode_prompt(observation.scene, observation.instruction, policy.encoding)
-        completion = await planner.complete(prompt, observation.scene, observation.instruction)
+        prompt = tokens.encode_prompt(observation.scene, observation.instruction, engine.encoding)
+        completion = await engine.complete(prompt, observation.scene, observation.instruction)
         try:
             answer = tokens.parse_answer(completion.text)
         except ParseError as error:
@@ -328,6 +320,14 @@ def create_app(policy: Any, settings: ServeSettings = ServeSettings()) -> Any:
         return {"actions": actions, "raw_output": completion.text}
 
     return app
+
+
+def _usage(completion: Completion) -> dict[str, int]:
+    return {
+        "prompt_tokens": completion.prompt_tokens,
+        "completion_tokens": completion.completion_tokens,
+        "total_tokens": completion.prompt_tokens + completion.completion_tokens,
+    }
 
 
 def _eb_reply(observation: eb.Observation, text: str) -> str:
