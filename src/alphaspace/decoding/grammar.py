@@ -116,6 +116,7 @@ class AnswerGrammar:
         self._resolved: dict[tuple[Any, Memory], Any] = {}
         self._symbol_steps: dict[tuple[State, str], State | None] = {}
         self._header_tries: dict[tuple[HeaderContext, bool], dict[str, Any]] = {}
+        self._header_steps: dict[tuple[Any, ...], dict[str, Any]] = {}  # _header_next's answers
         self.start = self._start()
 
     def _start(self) -> State:
@@ -149,7 +150,7 @@ class AnswerGrammar:
         copy.pieces = grounded_pieces(lines, point, self.steps, instruction)
         copy._local = ({}, {}, {})
         copy._symbol_steps, copy._resolved = {}, {}  # keyed by states with this answer's memory
-        copy._header_tries = {}
+        copy._header_tries, copy._header_steps = {}, {}
         copy._shared = self._grounded_shared
         copy.shared_from = next(i for i, piece in enumerate(copy.pieces) if isinstance(piece, Reasoning))
         copy.start = copy._start()
@@ -212,13 +213,18 @@ class AnswerGrammar:
         """For each symbol that may follow ``prefix`` in the header's current line: the context after
         the line when the symbol completes it, else None. Once ``spent`` reaches the reasoning budget,
         only the lines that end the header soonest (``shortest_lines``)."""
-        node = self._header_trie(piece, context, spent >= self.reasoning_budget)
-        found = _trie_node(node, prefix)
+        over = spent >= self.reasoning_budget
+        key = (id(piece), context, prefix, over)
+        following = self._header_steps.get(key)
+        if following is not None:
+            return following
+        found = _trie_node(self._header_trie(piece, context, over), prefix)
         if found is None:  # the budget ran out during this line: it goes on as it began
             found = _trie_node(self._header_trie(piece, context, False), prefix)
         assert found is not None
-        node = found
-        return {symbol: child.after if isinstance(child, _Complete) else None for symbol, child in node.items()}
+        following = {symbol: child.after if isinstance(child, _Complete) else None for symbol, child in found.items()}
+        self._header_steps[key] = following
+        return following
 
     def _header_trie(self, piece: Header, context: HeaderContext, over: bool) -> dict[str, Any]:
         """The context's lines as a trie (symbol -> subtree, or the context after a complete line);

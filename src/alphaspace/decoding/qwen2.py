@@ -88,10 +88,18 @@ class Qwen2Decoder:
         self.max_positions = length
 
     def _forward(
-        self, ids: Any, positions: Any, column: int, key_valid: Any, caches: list[Any], every: bool = False
+        self,
+        ids: Any,
+        positions: Any,
+        column: int,
+        key_valid: Any,
+        caches: list[Any],
+        every: bool = False,
+        select: Any = None,
     ) -> Any:
-        """Logits of the last column (``every``: of all columns) for ``ids`` (B, T) written at cache
-        columns ``column``..``column+T``."""
+        """Logits of the last column (``every``: of all columns; ``select``: of the (row, column) pairs
+        listed, as one (N, vocabulary) tensor) for ``ids`` (B, T) written at cache columns
+        ``column``..``column+T``."""
         import torch
         import torch.nn.functional as F
 
@@ -130,7 +138,7 @@ class Qwen2Decoder:
             hidden = F.rms_norm(x, (x.shape[-1],), norm_post, self.eps)
             gate, up = F.linear(hidden, gate_up).chunk(2, dim=-1)
             x = x + F.linear(F.silu(gate) * up, down)
-        last = x if every else x[:, -1]
+        last = x[select[:, 0], select[:, 1]] if select is not None else x if every else x[:, -1]
         return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
 
     def generate(
@@ -146,7 +154,6 @@ class Qwen2Decoder:
         each (one for all, or one per prompt), ending at an end token (not included). ``grammar``: one
         for every prompt, one per prompt, or None (unconstrained). ``sampling``: per prompt, a
         ``Sampler`` (temperature and seed) or None for greedy; without it every row is greedy."""
-        import torch
 
         grammars = per_row(grammar, len(prompts))
         limits = [max_new_tokens] * len(prompts) if isinstance(max_new_tokens, int) else list(max_new_tokens)
@@ -155,56 +162,128 @@ class Qwen2Decoder:
             raise ValueError(f"{len(limits)} limits and {len(samplers)} samplers for {len(prompts)} prompts")
         if len(prompts) == 1 and self.lookahead and samplers[0] is None:
             return [self._generate_one(list(prompts[0]), limits[0], eos_ids, grammars[0])]
+        return self._generate_batch([list(p) for p in prompts], limits, eos_ids, pad_id, grammars, samplers)
+
+    def _generate_batch(
+        self,
+        prompts: list[list[int]],
+        limits: list[int],
+        eos_ids: set[int],
+        pad_id: int,
+        grammars: list[AnswerGrammar | None],
+        samplers: list[Sampler | None],
+    ) -> list[list[int]]:
+        """A batch with ragged steps: each row feeds, in one forward pass, its next token, the run of
+        tokens the grammar forces after it and (when greedy) the drafted tokens that followed the
+        latest occurrence of its last few; each row keeps what equals its own greedy choice. The
+        rows share cache columns: a column a row leaves empty (a shorter run, a rejected draft) is
+        masked out of its keys, and each row counts its own positions."""
+        import torch
+
         batch = len(prompts)
         longest = max(len(p) for p in prompts)
-        total = longest + max(limits) + 1
-        self._rotary(total)
-        pads = [longest - len(p) for p in prompts]
-        ids = torch.tensor([[pad_id] * pad + list(p) for pad, p in zip(pads, prompts, strict=True)], dtype=torch.long)
-        key_valid = None
-        if any(pads):
-            key_valid = torch.ones(batch, total, dtype=torch.bool)
-            for row, pad in enumerate(pads):
-                key_valid[row, :pad] = False
-        offsets = torch.tensor(pads, dtype=torch.long).unsqueeze(1)
+        capacity = longest + max(limits) + 2 * (self.lookahead + 1) + 16
+        self._rotary(longest + max(limits) + self.lookahead + 2)
+        key_valid = torch.zeros(batch, capacity, dtype=torch.bool)
+        ids = torch.full((batch, longest), pad_id, dtype=torch.long)
+        positions = torch.zeros(batch, longest, dtype=torch.long)
+        for row, prompt in enumerate(prompts):
+            pad = longest - len(prompt)
+            ids[row, pad:] = torch.tensor(prompt, dtype=torch.long)
+            positions[row, pad:] = torch.arange(len(prompt))
+            key_valid[row, pad:longest] = True
         caches = [
             (
-                torch.zeros(batch, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
-                torch.zeros(batch, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
+                torch.zeros(batch, self.kv_heads, capacity, self.head_dim, dtype=self.embed.dtype),
+                torch.zeros(batch, self.kv_heads, capacity, self.head_dim, dtype=self.embed.dtype),
             )
             for _ in self.layers
         ]
+        lengths = [len(p) for p in prompts]  # each row's next position
+        drafts = [Drafts(self._reference, self._reference_index) for _ in prompts]
+        for row, prompt in enumerate(prompts):
+            drafts[row].extend(prompt)
         outputs: list[list[int]] = [[] for _ in range(batch)]
         done = [False] * batch
-        states = [g.start for g in grammars] if grammar is not None else []
+        states: list[Any] = [g.start if g is not None else None for g in grammars]
         with torch.inference_mode():
-            positions = (torch.arange(longest).unsqueeze(0) - offsets).clamp(min=0)
-            logits = self._forward(ids, positions, 0, key_valid, caches)
+            last = self._forward(ids, positions, 0, key_valid, caches)
+            logits = [last[row] for row in range(batch)]
             column = longest
-            while not all(done):
-                chosen: list[list[int]] = []
+            while True:
+                feeds: list[list[int]] = []
+                runs: list[int] = []
                 for row in range(batch):
                     if done[row]:
-                        chosen.append([pad_id])
+                        feeds.append([])
+                        runs.append(0)
                         continue
-                    run = self._choose(logits[row], states, row, grammars[row], batch == 1, samplers[row])
-                    budget = limits[row] - len(outputs[row])
-                    run = run[:budget]
+                    run = self._choose(logits[row], states, row, grammars[row], True, samplers[row])
+                    run = run[: limits[row] - len(outputs[row])]
                     for position, token in enumerate(run):
                         if token in eos_ids:
                             run = run[:position]
                             done[row] = True
                             break
                     outputs[row].extend(run)
+                    drafts[row].extend(run)
                     if len(outputs[row]) >= limits[row]:
                         done[row] = True
-                    chosen.append(run or [pad_id])
-                if all(done):
+                    draft = []
+                    if not done[row] and samplers[row] is None and self.lookahead:
+                        draft = drafts[row].lookup(self.lookahead)
+                    feeds.append(run + draft if not done[row] else [])
+                    runs.append(len(run))
+                width = max(len(feed) for feed in feeds)
+                if width == 0:
                     break
-                step = torch.tensor(chosen, dtype=torch.long)
-                width = step.shape[1]
-                positions = (torch.arange(column, column + width).unsqueeze(0) - offsets).clamp(min=0)
-                logits = self._forward(step, positions, column, key_valid, caches)
+                if column + width > capacity:  # a long answer: more cache columns
+                    grow = max(width, capacity // 2)
+                    caches = [
+                        (
+                            torch.cat([k, k.new_zeros(batch, self.kv_heads, grow, self.head_dim)], dim=2),
+                            torch.cat([v, v.new_zeros(batch, self.kv_heads, grow, self.head_dim)], dim=2),
+                        )
+                        for k, v in caches
+                    ]
+                    key_valid = torch.cat([key_valid, key_valid.new_zeros(batch, grow)], dim=1)
+                    capacity += grow
+                step = torch.full((batch, width), pad_id, dtype=torch.long)
+                positions = torch.zeros(batch, width, dtype=torch.long)
+                select = []
+                for row, feed in enumerate(feeds):
+                    if feed:
+                        step[row, : len(feed)] = torch.tensor(feed, dtype=torch.long)
+                        positions[row] = torch.arange(lengths[row], lengths[row] + width).clamp(
+                            max=self.max_positions - 1
+                        )
+                        key_valid[row, column : column + len(feed)] = True
+                        select += [(row, runs[row] - 1 + k) for k in range(len(feed) - runs[row] + 1)]
+                if not select:
+                    break
+                chosen = self._forward(
+                    step, positions, column, key_valid, caches, select=torch.tensor(select, dtype=torch.long)
+                )
+                offset = 0
+                for row, feed in enumerate(feeds):
+                    if not feed:
+                        continue
+                    run, draft = feed[: runs[row]], feed[runs[row] :]
+                    kept = 0
+                    for token in draft:  # keep the drafted tokens while they are the greedy choice
+                        expected = self._greedy(chosen[offset + kept], states[row], grammars[row])
+                        if expected != token or expected in eos_ids or len(outputs[row]) >= limits[row]:
+                            break
+                        if grammars[row] is not None:
+                            states[row] = grammars[row].advance(states[row], token)
+                        outputs[row].append(token)
+                        drafts[row].extend([token])
+                        kept += 1
+                        self.accepted += 1
+                    key_valid[row, column + len(run) + kept : column + len(feed)] = False  # rejected drafts
+                    lengths[row] += len(run) + kept
+                    logits[row] = chosen[offset + kept]
+                    offset += len(draft) + 1
                 column += width
         return outputs
 
