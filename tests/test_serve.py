@@ -334,7 +334,7 @@ def test_an_api_key_is_required_when_set(policy):
 def test_sigterm_drains_the_requests_in_flight(checkpoint):
     port = free_port()
     command = [sys.executable, "-m", "alphaspace.cli", "serve", "--checkpoint", str(checkpoint), "--port", str(port)]
-    command += ["--max-new-tokens", str(MAX_NEW_TOKENS), "--max-wait-ms", "1500"]
+    command += ["--max-new-tokens", str(MAX_NEW_TOKENS)]
     server = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=os.environ.copy())
     try:
         deadline = time.monotonic() + 120
@@ -351,18 +351,21 @@ def test_sigterm_drains_the_requests_in_flight(checkpoint):
         prompt = tokens.encode_prompt(scene, task.instruction, "compact")
         body = json.dumps({"messages": [{"role": "user", "content": prompt}]})
 
-        def ask(_: int) -> int:
+        def ask(_: int) -> tuple[int, float]:
             connection = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
             connection.request("POST", "/v1/chat/completions", body, {"Content-Type": "application/json"})
             response = connection.getresponse()
             answer = json.loads(response.read())["choices"][0]["message"]["content"]
-            return response.status if tokens.parse_answer(answer) else 0
+            return response.status if tokens.parse_answer(answer) else 0, time.monotonic()
 
         with ThreadPoolExecutor(3) as pool:
             answers = pool.map(ask, range(3))
-            time.sleep(0.7)  # the three wait in the batcher (1.5 s)
+            time.sleep(0.3)  # the three are read and decoding (an untrained model writes its whole budget)
             server.send_signal(signal.SIGTERM)
-            assert list(answers) == [200, 200, 200]
+            signalled = time.monotonic()
+            results = list(answers)
+        assert [status for status, _ in results] == [200, 200, 200]
+        assert all(answered > signalled for _, answered in results)  # they were in flight at the signal
         # uvicorn drains, shuts the app down, then re-raises the signal: the process ends by SIGTERM.
         assert server.wait(timeout=60) in (0, -signal.SIGTERM)
         assert b"Traceback" not in server.stdout.read()

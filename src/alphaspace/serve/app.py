@@ -53,7 +53,7 @@ MAX_STOP_SEQUENCES = 4
 class ServeSettings:
     model_name: str = "alphaspace"
     max_batch: int = 32  # requests decoded together at most
-    max_wait_ms: float = 5.0  # how long the first request of a batch waits for others
+    max_wait_ms: float = 50.0  # how long a batch waits at most for requests on their way
     max_queue: int = 256  # requests waiting or decoding at most; more get a 503
     api_key: str | None = None  # when set, every request but /health needs it (Bearer)
     max_body_bytes: int = 1 << 20

@@ -1,10 +1,11 @@
 """Dynamic batching: requests that arrive together are decoded together.
 
-One thread owns the model. It takes the oldest request, waits up to ``max_wait_ms`` for more (at
-most ``max_batch``), decodes them as one batch with ``ModelPolicy.generate_ids`` (each row keeps its
-own grammar, token limit and sampler) and hands each request its ids. A lone request decodes at batch
-1, where the fast decoder speculates. ``max_queue`` bounds the requests waiting or decoding: one more
-is refused at once (503) rather than queued without end.
+One thread owns the model. It takes the oldest request and, while other requests are on their way
+(``announce``: read and being prepared, their grammar built), waits up to ``max_wait_ms`` for them
+(at most ``max_batch``); then it decodes the batch with ``ModelPolicy.generate_ids`` (each row keeps
+its own grammar, token limit and sampler) and hands each request its ids. A lone request does not
+wait at all and decodes at batch 1, where the fast decoder speculates. ``max_queue`` bounds the
+requests waiting or decoding: one more is refused at once (503) rather than queued without end.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ class Job:
 
 
 class Batcher:
-    def __init__(self, policy: Any, max_batch: int = 32, max_wait_ms: float = 5.0, max_queue: int = 256) -> None:
+    def __init__(self, policy: Any, max_batch: int = 32, max_wait_ms: float = 50.0, max_queue: int = 256) -> None:
         if max_batch < 1 or max_queue < 1 or max_wait_ms < 0:
             raise ValueError(
                 f"need max_batch >= 1, max_queue >= 1, max_wait_ms >= 0; got {max_batch}, {max_queue}, {max_wait_ms}"
@@ -41,6 +42,7 @@ class Batcher:
         self.sizes: Counter[int] = Counter()  # batch size -> batches decoded
         self._queue: deque[Job] = deque()
         self._running = 0
+        self._preparing = 0  # announced, not yet submitted
         self._closed = False
         self._condition = threading.Condition()
         self._thread = threading.Thread(target=self._loop, name="alphaspace-batcher", daemon=True)
@@ -52,8 +54,21 @@ class Batcher:
         with self._condition:
             return len(self._queue) + self._running
 
-    def submit(self, job: Job) -> Future:
+    def announce(self) -> None:
+        """A request is being prepared and will be submitted (or ``withdraw``-n) soon."""
         with self._condition:
+            self._preparing += 1
+
+    def withdraw(self) -> None:
+        """An announced request that will not be submitted after all."""
+        with self._condition:
+            self._preparing -= 1
+            self._condition.notify()
+
+    def submit(self, job: Job, announced: bool = False) -> Future:
+        with self._condition:
+            if announced:
+                self._preparing -= 1
             if self._closed:
                 raise RequestError(503, "the server is shutting down")
             if len(self._queue) + self._running >= self.max_queue:
@@ -77,7 +92,7 @@ class Batcher:
             if not self._queue:
                 return None  # closed and drained
             deadline = time.monotonic() + self.max_wait
-            while len(self._queue) < self.max_batch and not self._closed:
+            while len(self._queue) < self.max_batch and self._preparing > 0 and not self._closed:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     break

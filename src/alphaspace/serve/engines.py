@@ -32,7 +32,7 @@ def _render(tokenizer: Any, prompt: str) -> str:
 class LocalEngine:
     """A ``ModelPolicy`` behind the batcher: prompt checks, per-request grammars, batched decoding."""
 
-    def __init__(self, policy: Any, max_batch: int = 32, max_wait_ms: float = 5.0, max_queue: int = 256) -> None:
+    def __init__(self, policy: Any, max_batch: int = 32, max_wait_ms: float = 50.0, max_queue: int = 256) -> None:
         self.policy = policy
         self.encoding = policy.encoding
         self.context = int(getattr(policy.model.config, "max_position_embeddings", 0) or 1 << 30)
@@ -73,8 +73,13 @@ class LocalEngine:
         seed: int | None = None,
         rendered: bool = False,
     ) -> Completion:
-        job = await asyncio.to_thread(self.job, prompt, scene, instruction, max_tokens, temperature, seed, rendered)
-        future = self.batcher.submit(job)
+        self.batcher.announce()  # the batch being gathered waits for this one
+        try:
+            job = await asyncio.to_thread(self.job, prompt, scene, instruction, max_tokens, temperature, seed, rendered)
+        except BaseException:
+            self.batcher.withdraw()
+            raise
+        future = self.batcher.submit(job, announced=True)
         try:
             ids = await asyncio.wrap_future(future)
         except asyncio.CancelledError:  # the client went away: do not decode for nobody
