@@ -161,6 +161,43 @@ def add_train(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
+SMOKE_OVERRIDES = [
+    "max_steps=2",
+    "max_train_samples=16",
+    "num_generations=2",
+    "per_device_train_batch_size=4",
+    "max_completion_length=1000",
+    "reward_workers=0",
+    "physics_fraction=0",
+    "save_steps=1000",
+]
+
+
+def add_rl(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "rl", help="GRPO (TRL) from an SFT checkpoint, rewarded by the kinematic and physics judges"
+    )
+    parser.add_argument("--config", type=Path, required=True, help="a YAML file, e.g. configs/cpu-tiny-grpo.yaml")
+    parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="config overrides, e.g. learning_rate=1e-5")
+    parser.add_argument("--resume", action="store_true", help="continue from the output folder's last checkpoint")
+    parser.add_argument("--smoke", action="store_true", help="2 steps on 16 prompts, scored in process (CI)")
+    parser.add_argument("--checkpoint", help="the SFT checkpoint (default: the config's)")
+    parser.add_argument("--dataset", help="dataset folder for the prompts (default: the config's)")
+    parser.add_argument("--output-dir", help="run folder (default: the config's output_dir)")
+
+    def run(args: argparse.Namespace) -> int:
+        from alphaspace.train.config import RLConfig, load_config
+        from alphaspace.train.rl import train_rl
+
+        overrides = (SMOKE_OVERRIDES if args.smoke else []) + list(args.overrides)
+        flags = {"checkpoint": args.checkpoint, "dataset": args.dataset, "output_dir": args.output_dir}
+        overrides += [f"{key}={value}" for key, value in flags.items() if value is not None]
+        print(train_rl(load_config(args.config, overrides, cls=RLConfig), resume=args.resume).describe())
+        return 0
+
+    parser.set_defaults(run=run)
+
+
 def add_plan(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("plan", help="plan one task with a trained checkpoint; prints the reasoning and the plan")
     parser.add_argument("--checkpoint", type=Path, required=True, help="a run folder written by alphaspace train")
@@ -392,6 +429,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     add_validate,
     add_demo,
     add_train,
+    add_rl,
     add_plan,
     add_eval,
     add_serve,

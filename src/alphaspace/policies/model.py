@@ -44,7 +44,7 @@ class ModelPolicy:
         import torch
         from transformers import AutoModelForCausalLM
 
-        from alphaspace.decoding import HEADER_OVERRUN, AnswerGrammar, Qwen2Decoder, symbols
+        from alphaspace.decoding import AnswerGrammar, Qwen2Decoder
         from alphaspace.train.model import CheckpointError, check_semantic_tokens, read_metadata
         from alphaspace.train.tokenizer import load_tokenizer
 
@@ -85,7 +85,7 @@ class ModelPolicy:
         self.prefill = self._prefill()
         # The steps may take one token per symbol: reserve that many, and what a grounded header may
         # write once the budget is spent, so that every answer completes.
-        steps_tokens = len(symbols(_LONGEST_STEPS)) + 1 + (HEADER_OVERRUN if grounded else 0)
+        steps_tokens = steps_reserve(grounded)
         if constrained and max_new_tokens <= steps_tokens:
             raise ValueError(f"max_new_tokens must exceed the {steps_tokens} tokens the steps may need")
         self.grammar = AnswerGrammar(
@@ -217,6 +217,14 @@ class ModelPolicy:
         """Plans for every episode; ``ParseError`` on an answer that does not parse (only possible
         with ``constrained=False``)."""
         return [tokens.parse_answer(text) for text in self.answer_batch(episodes)]
+
+
+def steps_reserve(grounded: bool = True) -> int:
+    """The tokens an answer's budget keeps for the steps (one per symbol, the longest steps the grammar
+    allows) and, grounded, for what the header may write once the reasoning's budget is spent."""
+    from alphaspace.decoding import HEADER_OVERRUN, symbols
+
+    return len(symbols(_LONGEST_STEPS)) + 1 + (HEADER_OVERRUN if grounded else 0)
 
 
 # The longest seven steps the grammar allows, to reserve their tokens in the generation budget.

@@ -110,6 +110,77 @@ class TrainConfig:
         Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
 
 
+@dataclass
+class RLConfig:
+    """``alphaspace rl``: GRPO (TRL's ``GRPOTrainer``) from an SFT checkpoint, rewarded by the judges
+    (``alphaspace.train.rewards``)."""
+
+    checkpoint: str = "demo-output/model"  # a folder written by alphaspace train
+    dataset: str = "data/compact"  # prompts, scenes and tasks from its train split (no plans are used)
+    output_dir: str = "runs/rl"
+    max_train_samples: int = 2000  # 0: all
+    num_generations: int = 4  # completions per prompt (the group)
+    per_device_train_batch_size: int = 8  # completions per step; a multiple of num_generations
+    gradient_accumulation_steps: int = 1
+    max_steps: int = 100
+    learning_rate: float = 1e-5
+    lr_scheduler_type: str = "constant"
+    beta: float = 0.0  # KL to the starting model (0: no reference model)
+    loss_type: str = "dapo"
+    temperature: float = 1.0
+    max_completion_length: int = 512
+    # Reward terms and their weights (rewards.TERMS); each is logged.
+    rewards: dict[str, float] = field(
+        default_factory=lambda: {"success": 1.0, "valid": 0.1, "grasped": 0.1, "lifted": 0.1, "placed": 0.1}
+    )
+    physics_fraction: float = 0.0  # share of completions also judged in physics (success from physics)
+    reward_workers: int = 2  # 0: score in the training process
+    reward_timeout: float = 60.0  # seconds a batch's scoring may take; later answers score 0
+    grammar: str = "grounded"  # what rollouts sample under: grounded | plain (our fast decoder) | none
+    use_vllm: bool = False  # TRL's vLLM generation (GPU; the grammar is then not applied)
+    vllm_mode: str = "colocate"
+    bf16: bool = False
+    use_cpu: bool = True
+    gradient_checkpointing: bool = False
+    torch_threads: int = 0
+    logging_steps: int = 1
+    save_steps: int = 50
+    save_total_limit: int = 2
+    seed: int = 0
+    report_to: str = "none"
+    lora: LoraSettings = field(default_factory=LoraSettings)
+
+    def check(self) -> None:
+        from alphaspace.train.rewards import TERMS
+
+        for name in ("num_generations", "per_device_train_batch_size", "max_steps", "max_completion_length"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.num_generations < 2:
+            raise ConfigError(f"num_generations must be at least 2 (GRPO compares a group), got {self.num_generations}")
+        batch = self.per_device_train_batch_size * self.gradient_accumulation_steps
+        if batch % self.num_generations:
+            raise ConfigError(
+                f"num_generations ({self.num_generations}) must divide the completions per step "
+                f"(per_device_train_batch_size x gradient_accumulation_steps = {batch})"
+            )
+        unknown = sorted(set(self.rewards) - set(TERMS))
+        if unknown or not self.rewards:
+            raise ConfigError(f"unknown reward {', '.join(unknown) or '(none given)'}; known: {', '.join(TERMS)}")
+        if self.grammar not in ("grounded", "plain", "none"):
+            raise ConfigError(f"grammar must be grounded, plain or none, got {self.grammar!r}")
+        if not 0.0 <= self.physics_fraction <= 1.0:
+            raise ConfigError(f"physics_fraction must be in [0, 1], got {self.physics_fraction}")
+        if self.temperature <= 0 or self.learning_rate <= 0:
+            raise ConfigError("temperature and learning_rate must be positive")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def save(self, path: Path) -> None:
+        Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
+
+
 def _build(cls: type, values: dict[str, Any], where: str) -> Any:
     if not isinstance(values, dict):
         raise ConfigError(f"{where or 'the config'} must be a mapping, got {values!r}")
@@ -138,8 +209,11 @@ def _set(values: dict[str, Any], dotted: str, raw: str) -> None:
     node[last] = yaml.safe_load(raw) if raw != "" else ""
 
 
-def load_config(path: Path | str | None = None, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
-    """The config in ``path`` (YAML) with ``key=value`` overrides applied, checked."""
+def load_config(
+    path: Path | str | None = None, overrides: list[str] | tuple[str, ...] = (), cls: type = TrainConfig
+) -> Any:
+    """The config in ``path`` (YAML) with ``key=value`` overrides applied, checked: a ``TrainConfig``
+    (or ``cls``, e.g. ``RLConfig``)."""
     values: dict[str, Any] = {}
     if path is not None:
         path = Path(path)
@@ -156,9 +230,9 @@ def load_config(path: Path | str | None = None, overrides: list[str] | tuple[str
         if not sign or not key.strip():
             raise ConfigError(f"overrides look like key=value (e.g. learning_rate=3e-4), got {override!r}")
         _set(values, key.strip(), raw.strip())
-    config = _build(TrainConfig, values, "")
-    default = TrainConfig()
-    for f in dataclasses.fields(TrainConfig):
+    config = _build(cls, values, "")
+    default = cls()
+    for f in dataclasses.fields(cls):
         setattr(config, f.name, _coerce(f.name, getattr(config, f.name), getattr(default, f.name)))
     for f in dataclasses.fields(LoraSettings):
         setattr(
