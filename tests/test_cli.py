@@ -44,3 +44,13 @@ def test_render_reports_a_bad_episode_file(tmp_path, capsys):
     broken.write_text('{"scene": {"objects": []}}')
     assert main(["render", "--episode", str(broken), "--out", out]) == 2
     assert "with 'scene' and 'task'" in capsys.readouterr().err
+
+
+def test_generate_with_the_published_height_rules(tmp_path):
+    from alphaspace.dataset import load
+
+    out = tmp_path / "published"
+    flags = ["--samples", "12", "--encoding", "compact", "--workers", "1", "--heights", "published"]
+    assert main(["generate", "--out", str(out), *flags]) == 0
+    rows = [row for split in load(out).values() for row in split]
+    assert rows and all(row["solution"][1][2] == 0 for row in rows)  # the published grasp is at Z 0

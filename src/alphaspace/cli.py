@@ -51,6 +51,12 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--encoding", choices=("desk", "compact"), default="desk")
     parser.add_argument("--profile", choices=("paper", "default", "hard"), default="default")
+    parser.add_argument(
+        "--heights",
+        choices=("oracle", "published"),
+        default="oracle",
+        help="the plans' heights: ours, or the published generator's rules (objects carried too low, grasps at Z 0)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
     parser.add_argument("--shard-size", type=int, default=10_000, help="samples per shard")
@@ -71,6 +77,7 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
             profile=args.profile,
             seed=args.seed,
             shard_size=args.shard_size,
+            heights=args.heights,
         )
         summary = generate(config, args.out, workers=args.workers or None, overwrite=args.overwrite)
         print(summary.describe())
