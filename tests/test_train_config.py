@@ -9,6 +9,11 @@ CONFIGS = sorted(Path(__file__).resolve().parent.parent.joinpath("configs").glob
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
 def test_every_preset_config_loads(path):
+    if path.stem.endswith("-grpo"):  # alphaspace rl's
+        from alphaspace.train.config import RLConfig
+
+        assert isinstance(load_config(path, cls=RLConfig), RLConfig)
+        return
     config = load_config(path)
     assert isinstance(config, TrainConfig)
 
