@@ -28,8 +28,18 @@ class LoraSettings:
     target_modules: str | list[str] = "all-linear"
 
 
+class _Saved:
+    """What every config does with its values: a plain dict, and the run folder's config.yaml."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)  # type: ignore[call-overload]
+
+    def save(self, path: Path) -> None:
+        Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
+
+
 @dataclass
-class TrainConfig:
+class TrainConfig(_Saved):
     # What to train: a preset of ``alphaspace.train.model.PRESETS`` or a Hub id / local checkpoint folder.
     model: str = "tiny"
     # Architecture overrides for the random presets (Qwen2Config fields, e.g. hidden_size).
@@ -103,15 +113,9 @@ class TrainConfig:
         if self.lora.enabled and self.lora.r < 1:
             raise ConfigError(f"lora.r must be at least 1, got {self.lora.r}")
 
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    def save(self, path: Path) -> None:
-        Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
-
 
 @dataclass
-class RLConfig:
+class RLConfig(_Saved):
     """``alphaspace rl``: GRPO (TRL's ``GRPOTrainer``) from an SFT checkpoint, rewarded by the judges
     (``alphaspace.train.rewards``)."""
 
@@ -173,12 +177,6 @@ class RLConfig:
             raise ConfigError(f"physics_fraction must be in [0, 1], got {self.physics_fraction}")
         if self.temperature <= 0 or self.learning_rate <= 0:
             raise ConfigError("temperature and learning_rate must be positive")
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    def save(self, path: Path) -> None:
-        Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
 
 
 def _build(cls: type, values: dict[str, Any], where: str) -> Any:

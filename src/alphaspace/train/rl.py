@@ -206,11 +206,10 @@ def prepare_rl(config: RLConfig, resume: bool = False) -> Run:
     the dataset's encoding, the run folder, the reward pool and the trainer."""
     import torch
     from transformers import AutoModelForCausalLM
-    from transformers.trainer_utils import get_last_checkpoint
     from trl import GRPOTrainer
 
     from alphaspace.train import rewards as reward_module
-    from alphaspace.train.sft import lora_config
+    from alphaspace.train.sft import lora_config, resume_point
     from alphaspace.train.tokenizer import load_tokenizer
 
     config.check()
@@ -219,11 +218,7 @@ def prepare_rl(config: RLConfig, resume: bool = False) -> Run:
     if config.torch_threads:
         torch.set_num_threads(config.torch_threads)
     run_dir = Path(config.output_dir)
-    last = get_last_checkpoint(str(run_dir)) if run_dir.is_dir() else None
-    if resume and last is None:
-        raise CheckpointError(f"nothing to resume: {run_dir} has no checkpoint-N folder")
-    if not resume and last is not None:
-        raise CheckpointError(f"{run_dir} already holds checkpoints; pass --resume, or choose another output_dir")
+    last = resume_point(run_dir, resume)
     prompts = load_prompts(config, encoding)
     tokenizer = load_tokenizer(checkpoint)
     dtype = torch.bfloat16 if config.bf16 else torch.float32

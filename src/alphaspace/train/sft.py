@@ -327,20 +327,28 @@ def sft_arguments(config: TrainConfig, run_dir: Path, has_eval: bool) -> Any:
     )
 
 
-def train(config: TrainConfig, resume: bool = False) -> TrainResult:
-    """Run SFT as configured; with ``resume``, continue from the run folder's last checkpoint."""
-    import torch
+def resume_point(run_dir: Path, resume: bool) -> str | None:
+    """The checkpoint a run resumes from (None: it starts afresh); ``CheckpointError`` when
+    ``resume`` finds none, or when a fresh start would mix with an earlier run's checkpoints."""
     from transformers.trainer_utils import get_last_checkpoint
 
-    config.check()
-    if config.torch_threads:
-        torch.set_num_threads(config.torch_threads)
-    run_dir = Path(config.output_dir)
     last = get_last_checkpoint(str(run_dir)) if run_dir.is_dir() else None
     if resume and last is None:
         raise CheckpointError(f"nothing to resume: {run_dir} has no checkpoint-N folder")
     if not resume and last is not None:
         raise CheckpointError(f"{run_dir} already holds checkpoints; pass --resume, or choose another output_dir")
+    return last
+
+
+def train(config: TrainConfig, resume: bool = False) -> TrainResult:
+    """Run SFT as configured; with ``resume``, continue from the run folder's last checkpoint."""
+    import torch
+
+    config.check()
+    if config.torch_threads:
+        torch.set_num_threads(config.torch_threads)
+    run_dir = Path(config.output_dir)
+    last = resume_point(run_dir, resume)
 
     train_set, validation, encoding = load_conversations(config)
     run_dir.mkdir(parents=True, exist_ok=True)
