@@ -112,7 +112,9 @@ def test_the_vllm_engine_sends_the_rendered_prompt_and_the_lark_grammar(server, 
     text, grammar = engine.request(
         tokens.encode_prompt(scene, task.instruction, "compact"), scene, task.instruction, False
     )
-    assert text == policy._render(tokens.encode_prompt(scene, task.instruction, "compact"))
+    assert policy.chat_prompt_ids(tokens.encode_prompt(scene, task.instruction, "compact")) == list(
+        policy.tokenizer(text, add_special_tokens=False)["input_ids"]
+    )
     lines = [tokens.compact_line(o) for o in scene.objects]
     assert grammar == grounded_lark(
         policy.tokenizer, lines, tokens.named_point_line(task.instruction), task.instruction

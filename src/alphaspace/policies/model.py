@@ -119,16 +119,10 @@ class ModelPolicy:
         return ids
 
     def _prefill(self) -> str:
-        """What the chat template's generation prompt already writes of the answer (e.g. ``<think>\\n``)."""
-        marker = "\x00prompt\x00"
-        text = self._render(marker)
-        tail = text[text.rindex(marker) + len(marker) :]
-        return tail[tail.index("<think>") :] if "<think>" in tail else ""
+        return chat_prefill(self.tokenizer)
 
     def _render(self, prompt: str) -> str:
-        return self.tokenizer.apply_chat_template(
-            [{"role": "user", "content": prompt}], tokenize=False, add_generation_prompt=True
-        )
+        return render_prompt(self.tokenizer, prompt)
 
     def chat_prompt_ids(self, prompt: str) -> list[int]:
         """The token ids decoding starts from: ``prompt`` as the one user message of the checkpoint's
@@ -145,9 +139,7 @@ class ModelPolicy:
             return None
         if not self.grounded:
             return self.grammar
-        lines = [tokens.compact_line(obj) for obj in scene.objects]
-        instruction = instruction_of(task)
-        return self.grammar.grounded(lines, tokens.named_point_line(instruction), instruction)
+        return grounded_in(self.grammar, scene, instruction_of(task))
 
     def answer_batch(self, episodes: Sequence[Request]) -> list[str]:
         """The raw answer texts (prefill included), in batches of ``batch_size``."""
@@ -217,6 +209,27 @@ class ModelPolicy:
         """Plans for every episode; ``ParseError`` on an answer that does not parse (only possible
         with ``constrained=False``)."""
         return [tokens.parse_answer(text) for text in self.answer_batch(episodes)]
+
+
+def render_prompt(tokenizer: Any, prompt: str) -> str:
+    """``prompt`` as the one user message of the tokenizer's chat template, with its generation prompt."""
+    return tokenizer.apply_chat_template(
+        [{"role": "user", "content": prompt}], tokenize=False, add_generation_prompt=True
+    )
+
+
+def chat_prefill(tokenizer: Any) -> str:
+    """What the chat template's generation prompt already writes of the answer (e.g. ``<think>\\n``)."""
+    marker = "\x00prompt\x00"
+    text = render_prompt(tokenizer, marker)
+    tail = text[text.rindex(marker) + len(marker) :]
+    return tail[tail.index("<think>") :] if "<think>" in tail else ""
+
+
+def grounded_in(grammar: Any, scene: Scene, instruction: str) -> Any:
+    """``grammar`` grounded in ``scene`` (its objects' compact lines) and the point ``instruction`` names."""
+    lines = [tokens.compact_line(obj) for obj in scene.objects]
+    return grammar.grounded(lines, tokens.named_point_line(instruction), instruction)
 
 
 def steps_reserve(grounded: bool = True) -> int:

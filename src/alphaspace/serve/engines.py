@@ -106,6 +106,7 @@ class VLLMEngine:
                  max_new_tokens: int = 1536, timeout: float = 120.0) -> None:  # fmt: skip
         from openai import AsyncOpenAI
 
+        from alphaspace.policies.model import chat_prefill
         from alphaspace.train.model import check_semantic_tokens, read_metadata
         from alphaspace.train.tokenizer import load_tokenizer
 
@@ -119,16 +120,15 @@ class VLLMEngine:
         self.encoding = metadata.get("encoding") or "compact"
         self.model = model or path.resolve().name
         self.max_new_tokens = max_new_tokens
-        marker = "\x00prompt\x00"
-        tail = _render(self.tokenizer, marker).split(marker)[-1]
-        self.prefill = tail[tail.index("<think>") :] if "<think>" in tail else ""
+        self.prefill = chat_prefill(self.tokenizer)
         self.client = AsyncOpenAI(base_url=base_url, api_key=api_key or "EMPTY", timeout=timeout, max_retries=0)
 
     def request(self, prompt: str, scene: Scene, instruction: str, rendered: bool) -> tuple[str, str]:
         """The prompt text vLLM continues and the grammar it decodes under."""
         from alphaspace.decoding.lark import grounded_lark
+        from alphaspace.policies.model import render_prompt
 
-        text = prompt if rendered else _render(self.tokenizer, prompt)
+        text = prompt if rendered else render_prompt(self.tokenizer, prompt)
         if self.prefill and text.endswith(self.prefill):
             text = text[: -len(self.prefill)]
         lines = [tokens.compact_line(obj) for obj in scene.objects]

@@ -98,15 +98,14 @@ class GrammarRollout:
     def __call__(self, prompts: list[Any], trainer: Any) -> dict[str, Any]:
         from alphaspace.dataset import splitmix64
         from alphaspace.decoding import Qwen2Decoder, Sampler
+        from alphaspace.policies.model import render_prompt
 
         model = trainer.accelerator.unwrap_model(trainer.model)
         decoder = Qwen2Decoder(model, lookahead=0)  # rebuilt: the weights moved since the last call
         prompt_ids, grammars, samplers = [], [], []
         for k, prompt in enumerate(prompts):
             text = prompt[-1]["content"] if isinstance(prompt, list) else str(prompt)
-            rendered = self.tokenizer.apply_chat_template(
-                [{"role": "user", "content": text}], tokenize=False, add_generation_prompt=True
-            )
+            rendered = render_prompt(self.tokenizer, text)
             prompt_ids.append(list(self.tokenizer(rendered, add_special_tokens=False)["input_ids"]))
             grammars.append(self._grammar(text))
             seed = splitmix64(self.config.seed * 1_000_003 + self.calls * 10_007 + k)
@@ -127,9 +126,10 @@ class GrammarRollout:
     def _grammar(self, prompt: str) -> Any:
         if self.config.grammar == "plain":
             return self.grammar
+        from alphaspace.policies.model import grounded_in
+
         scene, instruction = tokens.decode_compact(prompt) if "<scene>" in prompt else tokens.decode_desk(prompt)
-        lines = [tokens.compact_line(obj) for obj in scene.objects]
-        return self.grammar.grounded(lines, tokens.named_point_line(instruction), instruction)
+        return grounded_in(self.grammar, scene, instruction)
 
 
 def grpo_arguments(config: RLConfig, run_dir: Path) -> Any:
