@@ -37,13 +37,17 @@ def test_the_smoke_run_writes_the_run_folder(inputs, tmp_path):
     out = tmp_path / "run"
     flags = ["--checkpoint", str(checkpoint), "--dataset", str(dataset), "--output-dir", str(out)]
     assert main(["rl", "--config", CONFIG, "--smoke", *flags]) == 0
-    for name in ("config.yaml", "reward.png", "log_history.json", "model.safetensors", "reward_stats.json"):
+    for name in ("config.yaml", "reward.png", "log_history.json", "model.safetensors", "reward_stats.json", "timing.json"):
         assert (out / name).is_file(), name
     history = json.loads((out / "log_history.json").read_text())
     logged = {key for row in history for key in row}
     assert {f"rewards/reward_{term}/mean" for term in rewards.TERMS} <= logged
     assert json.loads((out / "alphaspace.json").read_text())["rl_from"] == str(checkpoint)
     assert json.loads((out / "reward_stats.json").read_text())["scored"] == 8  # 2 steps of 4 completions
+    timing = json.loads((out / "timing.json").read_text())
+    parts = timing["generation_s"] + timing["scoring_s"] + timing["other_s"]
+    assert timing["generation_s"] > 0 and timing["scoring_s"] > 0 and parts == pytest.approx(timing["seconds"])
+    assert timing["plans_per_s"] > 0 and timing["rewards_per_s"] > 0
 
 
 def test_bad_settings_are_refused_before_the_first_step(inputs, tmp_path):

@@ -99,6 +99,7 @@ class PoolStats:
     physics: int = 0
     agreed: int = 0
     failed: int = 0
+    seconds: float = 0.0  # wall time spent scoring (this process waiting on the pool included)
     errors: list[str] = field(default_factory=list)  # the latest few failures, for the log
 
 
@@ -130,6 +131,9 @@ class RewardPool:
 
     def score(self, items: Sequence[tuple[str, str, str]]) -> list[Scored]:
         """``(scene_json, task_json, answer)`` items scored in order; a failure scores zeros."""
+        import time
+
+        started = time.monotonic()
         first = self.stats.scored
         jobs = [(self.scorer, *item, self._physics(first + k)) for k, item in enumerate(items)]
         self.stats.scored += len(jobs)
@@ -141,6 +145,7 @@ class RewardPool:
             elif result.judge == "physics":
                 self.stats.physics += 1
                 self.stats.agreed += bool(result.agrees)
+        self.stats.seconds += time.monotonic() - started
         return results
 
     @staticmethod

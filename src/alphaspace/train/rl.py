@@ -31,10 +31,42 @@ class RLResult:
     steps: int
     seconds: float
     rewards: dict[str, float]  # the last logged mean of each term
+    timing: dict[str, float | None]  # ``time_split``
 
     def describe(self) -> str:
         terms = ", ".join(f"{k} {v:.3f}" for k, v in self.rewards.items())
-        return f"GRPO: {self.steps} steps in {self.seconds / 60:.1f} min -> {self.run_dir}\nlast rewards: {terms}"
+        split = self.timing
+        lines = [f"GRPO: {self.steps} steps in {self.seconds / 60:.1f} min -> {self.run_dir}", f"last rewards: {terms}"]
+        if split.get("generation_share") is not None:
+            lines.append(
+                f"time: generation {split['generation_share']:.0%} ({split['plans_per_s']:.2f} plans/s), "
+                f"scoring {split['scoring_share']:.0%} ({split['rewards_per_s']:.1f} rewards/s), "
+                f"optimisation and the rest {split['other_share']:.0%}"
+            )
+        return "\n".join(lines)
+
+
+def time_split(seconds: float, rollout: GrammarRollout | None, stats: Any) -> dict[str, float | None]:
+    """Where a run's wall time went: generation (our rollouts; None when TRL generates), scoring (the
+    reward pool) and the rest (TRL's log-probabilities, the backward pass and the optimiser step), with
+    the rollouts' plans per second and the pool's rewards per second."""
+    scoring = float(stats.seconds)
+    generation = rollout.seconds if rollout is not None else None
+    other = seconds - scoring - (generation or 0.0)
+    total = max(seconds, 1e-9)
+    return {
+        "seconds": seconds,
+        "generation_s": generation,
+        "scoring_s": scoring,
+        "other_s": other,
+        "generation_share": None if generation is None else generation / total,
+        "scoring_share": scoring / total,
+        "other_share": other / total,
+        "plans_per_s": None if not generation else rollout.completions / generation,  # type: ignore[union-attr]
+        "tokens_per_s": None if not generation else rollout.tokens / generation,  # type: ignore[union-attr]
+        "rewards_per_s": stats.scored / scoring if scoring else None,
+        "kinematic_share": 1.0 - stats.physics / stats.scored if stats.scored else None,
+    }
 
 
 def check_checkpoint(path: Path) -> str:
@@ -94,12 +126,16 @@ class GrammarRollout:
         # The reasoning may take what the steps do not need, so that every answer completes.
         self.grammar = AnswerGrammar(tokenizer, reasoning_budget=config.max_completion_length - reserve)
         self.calls = 0
+        self.seconds = 0.0  # wall time in generation, grammars included
+        self.completions = 0
+        self.tokens = 0
 
     def __call__(self, prompts: list[Any], trainer: Any) -> dict[str, Any]:
         from alphaspace.dataset import splitmix64
         from alphaspace.decoding import Qwen2Decoder, Sampler
         from alphaspace.policies.model import render_prompt
 
+        started = time.monotonic()
         model = trainer.accelerator.unwrap_model(trainer.model)
         decoder = Qwen2Decoder(model, lookahead=0)  # rebuilt: the weights moved since the last call
         prompt_ids, grammars, samplers = [], [], []
@@ -121,6 +157,9 @@ class GrammarRollout:
         eos = min(self.eos_ids)
         limit = self.config.max_completion_length
         completion_ids = [[*ids, eos] if len(ids) < limit else ids for ids in completions]
+        self.seconds += time.monotonic() - started
+        self.completions += len(completion_ids)
+        self.tokens += sum(len(ids) for ids in completion_ids)
         return {"prompt_ids": prompt_ids, "completion_ids": completion_ids, "logprobs": None}
 
     def _grammar(self, prompt: str) -> Any:
@@ -199,6 +238,7 @@ class Run:
     encoding: str
     run_dir: Path
     last_checkpoint: str | None
+    rollout: GrammarRollout | None = None
 
 
 def prepare_rl(config: RLConfig, resume: bool = False) -> Run:
@@ -243,7 +283,7 @@ def prepare_rl(config: RLConfig, resume: bool = False) -> Run:
     )
     run_dir.mkdir(parents=True, exist_ok=True)
     config.save(run_dir / "config.yaml")
-    return Run(config, trainer, pool, tokenizer, encoding, run_dir, last)
+    return Run(config, trainer, pool, tokenizer, encoding, run_dir, last, rollout)
 
 
 def train_rl(config: RLConfig, resume: bool = False) -> RLResult:
@@ -275,10 +315,12 @@ def finish_rl(run: Run) -> RLResult:
     (run_dir / "log_history.json").write_text(json.dumps(history, indent=1))
     stats = vars(pool.stats)
     (run_dir / "reward_stats.json").write_text(json.dumps(stats, indent=1))
+    timing = time_split(seconds, run.rollout, pool.stats)
+    (run_dir / "timing.json").write_text(json.dumps(timing, indent=1))
     plot_rewards(history, run_dir / "reward.png")
     last_terms = {}
     for term in config.rewards:
         values = [row[f"rewards/reward_{term}/mean"] for row in history if f"rewards/reward_{term}/mean" in row]
         if values:
             last_terms[term] = float(values[-1])
-    return RLResult(run_dir, int(output.global_step), seconds, last_terms)
+    return RLResult(run_dir, int(output.global_step), seconds, last_terms, timing)
