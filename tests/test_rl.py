@@ -13,7 +13,7 @@ from alphaspace.cli import SMOKE_OVERRIDES, main
 from alphaspace.errors import CheckpointError, ConfigError
 from alphaspace.train import rewards
 from alphaspace.train.config import RLConfig, load_config
-from alphaspace.train.rl import finish_rl, prepare_rl
+from alphaspace.train.rl import finish_rl, load_prompts, prepare_rl
 from train_helpers import tiny_checkpoint, tiny_dataset
 
 CONFIG = "configs/cpu-tiny-grpo.yaml"
@@ -37,7 +37,8 @@ def test_the_smoke_run_writes_the_run_folder(inputs, tmp_path):
     out = tmp_path / "run"
     flags = ["--checkpoint", str(checkpoint), "--dataset", str(dataset), "--output-dir", str(out)]
     assert main(["rl", "--config", CONFIG, "--smoke", *flags]) == 0
-    for name in ("config.yaml", "reward.png", "log_history.json", "model.safetensors", "reward_stats.json", "timing.json"):
+    written = ("config.yaml", "reward.png", "log_history.json", "model.safetensors", "reward_stats.json", "timing.json")
+    for name in written:
         assert (out / name).is_file(), name
     history = json.loads((out / "log_history.json").read_text())
     logged = {key for row in history for key in row}
@@ -115,3 +116,78 @@ def test_the_loss_covers_each_sampled_completion_and_its_end_token_only(inputs, 
             # The prompt is context only: it sits in prompt_ids, outside the loss mask.
             prompt = output["prompt_ids"][row][output["prompt_mask"][row].bool()].tolist()
             assert prompt == prompt_ids[row]
+
+
+def test_rollouts_and_rewards_read_the_chat_templates_prefill(inputs, tmp_path):
+    """A template whose generation prompt writes ``<think>`` (DeepSeek-R1's): the grammar starts after
+    it and the rewards read it back, so every sampled answer parses."""
+    from transformers import AutoModelForCausalLM
+
+    from alphaspace.train.rl import GrammarRollout
+    from alphaspace.train.tokenizer import load_tokenizer
+
+    checkpoint, _ = inputs
+    tokenizer = load_tokenizer(checkpoint)
+    end = "<|assistant|>{%- endif -%}"
+    template = tokenizer.chat_template.replace(end, "<|assistant|>{{ '<think>\\n' }}{%- endif -%}")
+    assert template != tokenizer.chat_template
+    tokenizer.chat_template = template
+    config = smoke_config(inputs, tmp_path / "run")
+    rollout = GrammarRollout(config, tokenizer)
+    assert rollout.prefill == "<think>\n"
+    prompts = load_prompts(config, "compact").select(range(2))
+    model = AutoModelForCausalLM.from_pretrained(checkpoint)
+    _, completions = rollout.sample(model, [row["prompt"][0]["content"] for row in prompts])
+    texts = [tokenizer.decode(ids, skip_special_tokens=True) for ids in completions]
+    assert not any(text.lstrip().startswith("<think>") for text in texts)  # the prompt wrote it
+    functions = rewards.RewardFunctions(rewards.RewardPool(workers=0), ["valid"], rollout.prefill)
+    scored = functions.scores(texts, prompts["scene"], prompts["task"])
+    assert [s.terms["valid"] for s in scored] == [1.0, 1.0], [s.error for s in scored]
+
+
+def test_a_best_of_n_answer_is_kept_when_it_succeeds():
+    from alphaspace.train.rejection import choose
+
+    assert choose([0.4, 1.4, 1.3, 1.4], [False, True, True, True], keep=1) == [1]
+    assert choose([0.4, 1.4, 1.3, 1.4], [False, True, True, True], keep=2) == [1, 3]
+    assert choose([1.4, 0.2], [False, False], keep=1) == []
+
+
+def pass_place(scene_json: str, task_json: str, answer: str, physics: bool) -> rewards.Scored:
+    """A judge that passes every place answer that parses (the sampling model is random)."""
+    scored = rewards.score_answer(scene_json, task_json, answer, physics)
+    passed = scored.terms["valid"] == 1.0 and json.loads(task_json)["kind"] == "place"
+    return rewards.Scored(scored.terms | {"success": float(passed)}, scored.judge)
+
+
+def test_rejection_sampling_writes_the_passing_answers_as_a_dataset(inputs, tmp_path, monkeypatch):
+    from alphaspace import tokens
+    from alphaspace.dataset import load
+    from alphaspace.train.config import TrainConfig
+    from alphaspace.train.sft import load_conversations
+
+    class PlacePool(rewards.RewardPool):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs, scorer=pass_place)
+
+    monkeypatch.setattr(rewards, "RewardPool", PlacePool)
+    checkpoint, dataset = inputs
+    out = tmp_path / "best-of"
+    args = ["rejection", "--config", CONFIG, "--checkpoint", str(checkpoint), "--dataset", str(dataset)]
+    args += ["--out", str(out), "max_train_samples=6", "num_generations=2", "per_device_train_batch_size=4"]
+    args += ["max_completion_length=1000", "reward_workers=0", "physics_fraction=0"]
+    assert main(args) == 0
+    kept = load(out)["train"]
+    source = load(dataset)["train"].select(range(6))
+    places = [row for row in source if row["task_kind"] == "place"]
+    assert len(kept) == len(places) > 0  # one row per place prompt, none for the others
+    for row, original in zip(kept, places, strict=True):
+        assert row["Conversation"][0] == original["Conversation"][0] and row["scene"] == original["scene"]
+        plan = tokens.parse_answer(row["Conversation"][1]["content"])
+        assert row["solution"] == plan.to_lists() and row["Thinking"] == plan.reasoning
+    info = json.loads((out / "dataset_info.json").read_text())
+    assert info["rejection"]["summary"]["prompts"] == 6 and info["rejection"]["summary"]["sampled"] == 12
+    train, _, encoding = load_conversations(TrainConfig(dataset=str(out)))
+    assert len(train) == len(places) and encoding == "compact"  # alphaspace train reads it
+    assert main(args) == 2  # the folder exists: refused, and left as it was
+    assert len(load(out)["train"]) == len(places)

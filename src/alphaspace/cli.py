@@ -205,6 +205,34 @@ def add_rl(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
+def add_rejection(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "rejection",
+        help="rejection sampling: best-of-N answers of a checkpoint, judged, written as a dataset to fine-tune on",
+    )
+    parser.add_argument("--config", type=Path, required=True, help="a GRPO config: its sampler, judges and prompts")
+    parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="config overrides, e.g. num_generations=8")
+    parser.add_argument("--out", type=Path, required=True, help="the dataset folder to write")
+    parser.add_argument("--keep", type=int, default=1, help="successful answers kept per prompt, best first")
+    parser.add_argument("--minutes", type=float, default=0.0, help="stop sampling after this many minutes (0: none)")
+    parser.add_argument("--checkpoint", help="the SFT checkpoint (default: the config's)")
+    parser.add_argument("--dataset", help="dataset folder for the prompts (default: the config's)")
+    parser.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+
+    def run(args: argparse.Namespace) -> int:
+        from alphaspace.train.config import RLConfig, load_config
+        from alphaspace.train.rejection import rejection_sample
+
+        overrides = list(args.overrides)
+        flags = {"checkpoint": args.checkpoint, "dataset": args.dataset}
+        overrides += [f"{key}={value}" for key, value in flags.items() if value is not None]
+        config = load_config(args.config, overrides, cls=RLConfig)
+        print(rejection_sample(config, args.out, args.keep, args.minutes, args.overwrite).describe())
+        return 0
+
+    parser.set_defaults(run=run)
+
+
 def add_plan(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("plan", help="plan one task with a trained checkpoint; prints the reasoning and the plan")
     parser.add_argument("--checkpoint", type=Path, required=True, help="a run folder written by alphaspace train")
@@ -437,6 +465,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     add_demo,
     add_train,
     add_rl,
+    add_rejection,
     add_plan,
     add_eval,
     add_serve,

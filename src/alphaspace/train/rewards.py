@@ -185,18 +185,21 @@ class RewardPool:
 
 class RewardFunctions:
     """TRL reward functions, one per term (``reward_<term>``), all from one scoring of each batch:
-    TRL calls each with the batch's completions and the dataset's ``scene`` and ``task`` columns."""
+    TRL calls each with the batch's completions and the dataset's ``scene`` and ``task`` columns.
+    ``prefill`` is what the chat template's generation prompt wrote of each answer (``<think>``), read
+    back in front of every completion."""
 
-    def __init__(self, pool: RewardPool, terms: Sequence[str] = TERMS) -> None:
+    def __init__(self, pool: RewardPool, terms: Sequence[str] = TERMS, prefill: str = "") -> None:
         unknown = [t for t in terms if t not in TERMS]
         if unknown:
             raise ValueError(f"unknown reward {', '.join(unknown)}; known: {', '.join(TERMS)}")
         self.pool = pool
         self.terms = list(terms)
+        self.prefill = prefill
         self._last: tuple[Any, list[Scored]] | None = None
 
     def scores(self, completions: Sequence[Any], scene: Sequence[str], task: Sequence[str]) -> list[Scored]:
-        answers = [_text(c) for c in completions]
+        answers = [self.prefill + _text(c) for c in completions]
         key = (tuple(answers), tuple(scene), tuple(task))
         if self._last is None or self._last[0] != key:
             self._last = (key, self.pool.score(list(zip(scene, task, answers, strict=True))))

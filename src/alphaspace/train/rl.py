@@ -111,7 +111,7 @@ class GrammarRollout:
 
     def __init__(self, config: RLConfig, tokenizer: Any) -> None:
         from alphaspace.decoding import AnswerGrammar
-        from alphaspace.policies.model import steps_reserve
+        from alphaspace.policies.model import chat_prefill, steps_reserve
 
         reserve = steps_reserve(config.grammar == "grounded")
         if config.max_completion_length <= reserve:
@@ -123,24 +123,34 @@ class GrammarRollout:
         self.tokenizer = tokenizer
         self.eos_ids = {int(tokenizer.eos_token_id)}
         self.pad_id = tokenizer.pad_token_id if tokenizer.pad_token_id is not None else tokenizer.eos_token_id
+        # What the chat template's generation prompt writes of the answer (``<think>``): the grammar
+        # starts after it, and the rewards read it back in front of each completion.
+        self.prefill = chat_prefill(tokenizer)
         # The reasoning may take what the steps do not need, so that every answer completes.
-        self.grammar = AnswerGrammar(tokenizer, reasoning_budget=config.max_completion_length - reserve)
+        self.grammar = AnswerGrammar(tokenizer, self.prefill, reasoning_budget=config.max_completion_length - reserve)
         self.calls = 0
         self.seconds = 0.0  # wall time in generation, grammars included
         self.completions = 0
         self.tokens = 0
 
     def __call__(self, prompts: list[Any], trainer: Any) -> dict[str, Any]:
+        model = trainer.accelerator.unwrap_model(trainer.model)
+        texts = [prompt[-1]["content"] if isinstance(prompt, list) else str(prompt) for prompt in prompts]
+        prompt_ids, completion_ids = self.sample(model, texts)
+        return {"prompt_ids": prompt_ids, "completion_ids": completion_ids, "logprobs": None}
+
+    def sample(self, model: Any, texts: list[str]) -> tuple[list[list[int]], list[list[int]]]:
+        """One completion of each user message in ``texts`` by ``model``, under the grammar, seeded by the
+        config's seed, the call's number and the row: the prompts' and completions' token ids (an
+        answer that ended keeps its end token, so the policy learns to stop)."""
         from alphaspace.dataset import splitmix64
         from alphaspace.decoding import Qwen2Decoder, Sampler
         from alphaspace.policies.model import render_prompt
 
         started = time.monotonic()
-        model = trainer.accelerator.unwrap_model(trainer.model)
         decoder = Qwen2Decoder(model, lookahead=0)  # rebuilt: the weights moved since the last call
         prompt_ids, grammars, samplers = [], [], []
-        for k, prompt in enumerate(prompts):
-            text = prompt[-1]["content"] if isinstance(prompt, list) else str(prompt)
+        for k, text in enumerate(texts):
             rendered = render_prompt(self.tokenizer, text)
             prompt_ids.append(list(self.tokenizer(rendered, add_special_tokens=False)["input_ids"]))
             grammars.append(self._grammar(text))
@@ -153,14 +163,13 @@ class GrammarRollout:
             prompt_ids, self.config.max_completion_length, self.eos_ids, self.pad_id, grammars, samplers
         )
         model.train(was_training)
-        # An answer that ended keeps its end token, so the policy learns to stop.
         eos = min(self.eos_ids)
         limit = self.config.max_completion_length
         completion_ids = [[*ids, eos] if len(ids) < limit else ids for ids in completions]
         self.seconds += time.monotonic() - started
         self.completions += len(completion_ids)
         self.tokens += sum(len(ids) for ids in completion_ids)
-        return {"prompt_ids": prompt_ids, "completion_ids": completion_ids, "logprobs": None}
+        return prompt_ids, completion_ids
 
     def _grammar(self, prompt: str) -> Any:
         if self.config.grammar == "plain":
@@ -248,6 +257,7 @@ def prepare_rl(config: RLConfig, resume: bool = False) -> Run:
     from transformers import AutoModelForCausalLM
     from trl import GRPOTrainer
 
+    from alphaspace.policies.model import chat_prefill
     from alphaspace.train import rewards as reward_module
     from alphaspace.train.sft import lora_config, resume_point
     from alphaspace.train.tokenizer import load_tokenizer
@@ -271,7 +281,7 @@ def prepare_rl(config: RLConfig, resume: bool = False) -> Run:
             )
         rollout = GrammarRollout(config, tokenizer)
     pool = reward_module.RewardPool(config.reward_workers, config.reward_timeout, config.physics_fraction, config.seed)
-    rewards = reward_module.RewardFunctions(pool, list(config.rewards))
+    rewards = reward_module.RewardFunctions(pool, list(config.rewards), chat_prefill(tokenizer))
     trainer = GRPOTrainer(
         model=model,
         reward_funcs=rewards.functions(),
