@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from alphaspace import tokens
-from alphaspace.errors import DatasetError
+from alphaspace.errors import ConfigError, DatasetError
 from alphaspace.train.config import RLConfig
 
 
@@ -66,31 +66,24 @@ def rejection_sample(
     import torch
     from transformers import AutoModelForCausalLM
 
-    from alphaspace.dataset import SCHEMA, load, read_info, rows_to_table
+    from alphaspace.dataset import SCHEMA, read_info, rows_to_table
     from alphaspace.errors import ParseError
     from alphaspace.train.rewards import RewardPool
-    from alphaspace.train.rl import GrammarRollout, check_checkpoint
+    from alphaspace.train.rl import GrammarRollout, check_checkpoint, train_split
     from alphaspace.train.tokenizer import load_tokenizer
 
     config.check()
     if config.grammar == "none":
-        raise DatasetError("rejection sampling samples with our decoder: set grammar to grounded or plain")
+        raise ConfigError("rejection sampling samples with our decoder: set grammar to grounded or plain")
     if keep < 1:
-        raise DatasetError(f"keep must be at least 1, got {keep}")
+        raise ConfigError(f"keep must be at least 1, got {keep}")
     out = Path(out)
     if out.exists() and not overwrite:
         raise DatasetError(f"{out} already exists; pass --overwrite to replace it")
     checkpoint = Path(config.checkpoint)
     encoding = check_checkpoint(checkpoint)
     source = Path(config.dataset)
-    info = read_info(source)
-    if info.get("config", {}).get("encoding") != encoding:
-        raise DatasetError(f"dataset {source} is not in the checkpoint's {encoding!r} encoding")
-    train = load(source).get("train")
-    if train is None:
-        raise DatasetError(f"dataset {source} has no train split")
-    if config.max_train_samples:
-        train = train.select(range(min(config.max_train_samples, len(train))))
+    train = train_split(config, encoding)
     if config.torch_threads:
         torch.set_num_threads(config.torch_threads)
     tokenizer = load_tokenizer(checkpoint)
@@ -150,8 +143,8 @@ def rejection_sample(
             "settings": config.to_dict(),
             "summary": {k: v for k, v in asdict(summary).items() if k != "out"},
         }
-        written = {"config": info.get("config", {}), "stats": {"samples": summary.kept}, "rejection": record}
-        written["format_version"] = tokens.FORMAT_VERSION
+        written = {"config": read_info(source).get("config", {}), "stats": {"samples": summary.kept}}
+        written |= {"rejection": record, "format_version": tokens.FORMAT_VERSION}
         (temporary / "dataset_info.json").write_text(json.dumps(written, indent=2))
         (temporary / "README.md").write_text(_card(summary, checkpoint, source))
         if out.exists():

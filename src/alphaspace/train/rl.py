@@ -85,8 +85,9 @@ def check_checkpoint(path: Path) -> str:
     return str(encoding)
 
 
-def load_prompts(config: RLConfig, encoding: str) -> Any:
-    """The train split as ``prompt`` (one user message), ``scene`` and ``task`` columns."""
+def train_split(config: RLConfig, encoding: str) -> Any:
+    """The config's dataset's train split (its first ``max_train_samples`` rows), checked to be in the
+    checkpoint's ``encoding``."""
     from alphaspace.dataset import load, read_info
 
     path = Path(config.dataset)
@@ -98,6 +99,12 @@ def load_prompts(config: RLConfig, encoding: str) -> Any:
         raise ConfigError(f"dataset {path} has no train split")
     if config.max_train_samples:
         train = train.select(range(min(config.max_train_samples, len(train))))
+    return train
+
+
+def load_prompts(config: RLConfig, encoding: str) -> Any:
+    """The train split as ``prompt`` (one user message), ``scene`` and ``task`` columns."""
+    train = train_split(config, encoding)
 
     def row(sample: dict[str, Any]) -> dict[str, Any]:
         return {"prompt": [sample["Conversation"][0]], "scene": sample["scene"], "task": sample["task"]}
