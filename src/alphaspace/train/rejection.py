@@ -59,11 +59,12 @@ def choose(totals: list[float], succeeded: list[bool], keep: int) -> list[int]:
 
 
 def rejection_sample(
-    config: RLConfig, out: Path, keep: int = 1, minutes: float = 0.0, overwrite: bool = False
+    config: RLConfig, out: Path, keep: int = 1, minutes: float = 0.0, overwrite: bool = False, progress: bool = True
 ) -> RejectionSummary:
     """Sample, judge and keep as described in the module; returns what was kept."""
     import pyarrow.parquet as pq
     import torch
+    from tqdm import tqdm
     from transformers import AutoModelForCausalLM
 
     from alphaspace.dataset import SCHEMA, read_info, rows_to_table
@@ -100,6 +101,7 @@ def rejection_sample(
     shutil.rmtree(temporary, ignore_errors=True)
     (temporary / "data").mkdir(parents=True)
     writer = pq.ParquetWriter(temporary / "data" / "train-00000.parquet", SCHEMA, compression="zstd")
+    bar = tqdm(total=len(train), unit="prompt", desc="rejection", disable=not progress)
     try:
         for start in range(0, len(train), per_batch):
             if minutes and time.monotonic() - started >= minutes * 60:
@@ -129,9 +131,12 @@ def rejection_sample(
                     kept_rows.append(_with_answer(row, plan))
             summary.prompts += len(rows)
             summary.kept += len(kept_rows)
+            bar.update(len(rows))
+            bar.set_postfix(kept=summary.kept)
             if kept_rows:
                 writer.write_table(rows_to_table(kept_rows))
         writer.close()
+        bar.close()
         summary.seconds = time.monotonic() - started
         summary.generation_seconds = rollout.seconds
         summary.scoring_seconds = pool.stats.seconds

@@ -243,6 +243,24 @@ def plot_rewards(history: list[dict[str, Any]], path: Path) -> None:
     plt.close(figure)
 
 
+def timing_log(path: Path, rollout: GrammarRollout | None, pool: Any) -> Any:
+    """A trainer callback that rewrites ``path`` with the run's ``time_split`` at every log step, so a
+    run stopped early still says where its time went."""
+    from transformers import TrainerCallback
+
+    class TimingLog(TrainerCallback):
+        started = 0.0
+
+        def on_train_begin(self, args: Any, state: Any, control: Any, **kwargs: Any) -> None:
+            self.started = time.monotonic()
+
+        def on_log(self, args: Any, state: Any, control: Any, **kwargs: Any) -> None:
+            timing = time_split(time.monotonic() - self.started, rollout, pool.stats) | {"step": state.global_step}
+            path.write_text(json.dumps(timing, indent=1))
+
+    return TimingLog()
+
+
 @dataclass
 class Run:
     """A GRPO run set up and not yet started: the trainer, its reward pool and where it writes."""
@@ -297,6 +315,7 @@ def prepare_rl(config: RLConfig, resume: bool = False) -> Run:
         processing_class=tokenizer,
         peft_config=lora_config(config, model) if config.lora.enabled else None,  # type: ignore[arg-type]
         rollout_func=rollout,
+        callbacks=[timing_log(run_dir / "timing.json", rollout, pool)],
     )
     run_dir.mkdir(parents=True, exist_ok=True)
     config.save(run_dir / "config.yaml")
@@ -332,7 +351,7 @@ def finish_rl(run: Run) -> RLResult:
     (run_dir / "log_history.json").write_text(json.dumps(history, indent=1))
     stats = vars(pool.stats)
     (run_dir / "reward_stats.json").write_text(json.dumps(stats, indent=1))
-    timing = time_split(seconds, run.rollout, pool.stats)
+    timing = time_split(seconds, run.rollout, pool.stats) | {"step": int(output.global_step)}
     (run_dir / "timing.json").write_text(json.dumps(timing, indent=1))
     plot_rewards(history, run_dir / "reward.png")
     last_terms = {}
