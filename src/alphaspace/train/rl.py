@@ -235,6 +235,8 @@ def plot_rewards(history: list[dict[str, Any]], path: Path) -> None:
         points = [(row["step"], row[key]) for row in history if key in row and "step" in row]
         if points:
             axis.plot(*zip(*points, strict=True), marker="o", markersize=3)
+        else:  # e.g. the KL with beta 0 (no reference model)
+            axis.text(0.5, 0.5, "not logged", ha="center", va="center", transform=axis.transAxes, color="grey")
         axis.set_title(title)
         axis.set_xlabel("step")
         axis.grid(alpha=0.3)
