@@ -85,14 +85,14 @@ def test_a_crashing_reward_worker_does_not_stop_training(inputs, tmp_path, monke
     assert stats["scored"] == 8 and stats["failed"] >= 1
 
 
-def test_the_loss_covers_each_sampled_completion_and_its_end_token_only(inputs, tmp_path):
+def test_the_loss_covers_the_tokens_each_sampled_completion_chose(inputs, tmp_path):
     run = prepare_rl(smoke_config(inputs, tmp_path / "run"))
     sampled, built = [], []
     rollout = run.trainer.rollout_func
 
     def recording_rollout(prompts, trainer):
         output = rollout(prompts, trainer)
-        sampled.append((output["prompt_ids"], output["completion_ids"]))
+        sampled.append((output["prompt_ids"], output["completion_ids"], output["env_mask"]))
         return output
 
     run.trainer.rollout_func = recording_rollout
@@ -107,11 +107,15 @@ def test_the_loss_covers_each_sampled_completion_and_its_end_token_only(inputs, 
     finish_rl(run)
     assert sampled and len(sampled) == len(built)
     eos = run.tokenizer.eos_token_id
-    for (prompt_ids, completion_ids), output in zip(sampled, built, strict=True):
+    for (prompt_ids, completion_ids, decisions), output in zip(sampled, built, strict=True):
         mask = output["completion_mask"]
         for row, ids in enumerate(completion_ids):
             assert ids[-1] == eos  # every answer completed under the grammar and keeps its end token
-            assert int(mask[row].sum()) == len(ids)  # the loss covers the completion, not its padding
+            assert int(mask[row].sum()) == len(ids)  # the completion, not its padding
+            # The loss covers the tokens the model chose: fewer than all, the forced end token left out.
+            chosen = decisions[row]
+            loss_mask = (mask[row] * output["tool_mask"][row])[: len(ids)].tolist()
+            assert loss_mask == chosen and 0 < sum(chosen) < len(ids) and chosen[-1] == 0
             assert output["completion_ids"][row, : len(ids)].tolist() == ids
             # The prompt is context only: it sits in prompt_ids, outside the loss mask.
             prompt = output["prompt_ids"][row][output["prompt_mask"][row].bool()].tolist()
@@ -137,7 +141,7 @@ def test_rollouts_and_rewards_read_the_chat_templates_prefill(inputs, tmp_path):
     assert rollout.prefill == "<think>\n"
     prompts = load_prompts(config, "compact").select(range(2))
     model = AutoModelForCausalLM.from_pretrained(checkpoint)
-    _, completions = rollout.sample(model, [row["prompt"][0]["content"] for row in prompts])
+    _, completions, _ = rollout.sample(model, [row["prompt"][0]["content"] for row in prompts])
     texts = [tokenizer.decode(ids, skip_special_tokens=True) for ids in completions]
     assert not any(text.lstrip().startswith("<think>") for text in texts)  # the prompt wrote it
     functions = rewards.RewardFunctions(rewards.RewardPool(workers=0), ["valid"], rollout.prefill)

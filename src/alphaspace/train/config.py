@@ -141,6 +141,9 @@ class RLConfig(_Saved):
     reward_workers: int = 2  # 0: score in the training process
     reward_timeout: float = 60.0  # seconds a batch's scoring may take; later answers score 0
     grammar: str = "grounded"  # what rollouts sample under: grounded | plain (our fast decoder) | none
+    # Leave out of the loss the tokens the grammar forced (the only one allowed): the model chose none
+    # of them, and pushing their probabilities up or down only moves mass the grammar masks anyway.
+    mask_forced_tokens: bool = True
     use_vllm: bool = False  # TRL's vLLM generation (GPU; the grammar is then not applied)
     vllm_mode: str = "colocate"
     bf16: bool = False

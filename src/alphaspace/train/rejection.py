@@ -108,7 +108,7 @@ def rejection_sample(
                 break
             rows = [train[k] for k in range(start, min(start + per_batch, len(train)))]
             texts = [row["Conversation"][0]["content"] for row in rows for _ in range(group)]
-            _, completions = rollout.sample(model, texts)
+            _, completions, _ = rollout.sample(model, texts)
             answers = [rollout.prefill + tokenizer.decode(ids, skip_special_tokens=True) for ids in completions]
             episodes = [(row["scene"], row["task"]) for row in rows for _ in range(group)]
             scored = pool.score([(*episode, answer) for episode, answer in zip(episodes, answers, strict=True)])

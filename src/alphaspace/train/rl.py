@@ -143,13 +143,19 @@ class GrammarRollout:
     def __call__(self, prompts: list[Any], trainer: Any) -> dict[str, Any]:
         model = trainer.accelerator.unwrap_model(trainer.model)
         texts = [prompt[-1]["content"] if isinstance(prompt, list) else str(prompt) for prompt in prompts]
-        prompt_ids, completion_ids = self.sample(model, texts)
-        return {"prompt_ids": prompt_ids, "completion_ids": completion_ids, "logprobs": None}
+        prompt_ids, completion_ids, decisions = self.sample(model, texts, masks=self.config.mask_forced_tokens)
+        output = {"prompt_ids": prompt_ids, "completion_ids": completion_ids, "logprobs": None}
+        if decisions is not None:  # TRL's env_mask: the loss covers the tokens the model chose
+            output["env_mask"] = decisions
+        return output
 
-    def sample(self, model: Any, texts: list[str]) -> tuple[list[list[int]], list[list[int]]]:
+    def sample(
+        self, model: Any, texts: list[str], masks: bool = False
+    ) -> tuple[list[list[int]], list[list[int]], list[list[int]] | None]:
         """One completion of each user message in ``texts`` by ``model``, under the grammar, seeded by the
         config's seed, the call's number and the row: the prompts' and completions' token ids (an
-        answer that ended keeps its end token, so the policy learns to stop)."""
+        answer that ended keeps its end token, so the policy learns to stop) and, with ``masks``, each
+        completion's ``decision_mask``."""
         from alphaspace.dataset import splitmix64
         from alphaspace.decoding import Qwen2Decoder, Sampler
         from alphaspace.policies.model import render_prompt
@@ -173,10 +179,13 @@ class GrammarRollout:
         eos = min(self.eos_ids)
         limit = self.config.max_completion_length
         completion_ids = [[*ids, eos] if len(ids) < limit else ids for ids in completions]
+        decisions = None
+        if masks:
+            decisions = [decision_mask(g, ids) for g, ids in zip(grammars, completion_ids, strict=True)]
         self.seconds += time.monotonic() - started
         self.completions += len(completion_ids)
         self.tokens += sum(len(ids) for ids in completion_ids)
-        return prompt_ids, completion_ids
+        return prompt_ids, completion_ids, decisions
 
     def _grammar(self, prompt: str) -> Any:
         if self.config.grammar == "plain":
@@ -185,6 +194,20 @@ class GrammarRollout:
 
         scene, instruction = tokens.decode_compact(prompt) if "<scene>" in prompt else tokens.decode_desk(prompt)
         return grounded_in(self.grammar, scene, instruction)
+
+
+def decision_mask(grammar: Any, ids: list[int]) -> list[int]:
+    """1 for each token of ``ids`` the grammar left to the model (two or more allowed), 0 for one it
+    forced (the only token allowed, the end token of a complete answer included)."""
+    state = grammar.start
+    mask = []
+    for token in ids:
+        if grammar.is_final(state):
+            mask.append(0)
+            continue
+        mask.append(int(len(grammar.allowed(state)) > 1))
+        state = grammar.advance(state, token)
+    return mask
 
 
 def grpo_arguments(config: RLConfig, run_dir: Path) -> Any:
