@@ -25,6 +25,7 @@ physics_fraction: 0.05
 reward_workers: 2
 reward_timeout: 120
 grammar: grounded
+mask_forced_tokens: true  # the loss covers the tokens the model chose, not those the grammar forced
 use_cpu: true
 bf16: false
 gradient_checkpointing: false
