@@ -152,9 +152,13 @@ def rejection_sample(
         written |= {"rejection": record, "format_version": tokens.FORMAT_VERSION}
         (temporary / "dataset_info.json").write_text(json.dumps(written, indent=2))
         (temporary / "README.md").write_text(_card(summary, checkpoint, source))
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(temporary, out)
+        if out.exists():  # --overwrite: the old folder stays until the new one is in place
+            trash = out.parent / f".{out.name}.old-{os.getpid()}"
+            os.replace(out, trash)
+            os.replace(temporary, out)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.replace(temporary, out)
     except BaseException:
         writer.close()
         shutil.rmtree(temporary, ignore_errors=True)
