@@ -11,6 +11,7 @@ from alphaspace import planner, tokens
 from alphaspace.decoding import AnswerGrammar, Qwen2Decoder, evaluate, pending_value
 from alphaspace.errors import ParseError
 from alphaspace.policies import ModelPolicy, OraclePolicy, Policy
+from alphaspace.policies.model import chat_prefill
 from alphaspace.tasks.language import describe, name_phrases
 from alphaspace.train.model import CheckpointError
 from alphaspace.train.tokenizer import build_offline_tokenizer
@@ -375,7 +376,7 @@ def test_prefilled_think_tag_is_part_of_the_answer(checkpoint, tmp_path):
     )
     assert template != policy.tokenizer.chat_template
     policy.tokenizer.chat_template = template
-    assert policy._prefill() == "<think>\n"
+    assert chat_prefill(policy.tokenizer) == "<think>\n"
     grammar = AnswerGrammar(policy.tokenizer, prefill="<think>\n")
     assert grammar.start != AnswerGrammar(policy.tokenizer).start
 

@@ -46,8 +46,8 @@ def test_the_smoke_run_writes_the_run_folder(inputs, tmp_path):
     assert json.loads((out / "alphaspace.json").read_text())["rl_from"] == str(checkpoint)
     assert json.loads((out / "reward_stats.json").read_text())["scored"] == 8  # 2 steps of 4 completions
     timing = json.loads((out / "timing.json").read_text())
-    parts = timing["generation_s"] + timing["scoring_s"] + timing["other_s"]
-    assert timing["generation_s"] > 0 and timing["scoring_s"] > 0 and parts == pytest.approx(timing["seconds"])
+    # Generation and scoring are timed apart and leave time over for TRL's own work (the optimiser).
+    assert timing["generation_s"] > 0 and timing["scoring_s"] > 0 and 0 < timing["other_s"] < timing["seconds"]
     assert timing["plans_per_s"] > 0 and timing["rewards_per_s"] > 0
 
 

@@ -82,7 +82,7 @@ class ModelPolicy:
             self.tokenizer.pad_token_id if self.tokenizer.pad_token_id is not None else self.tokenizer.eos_token_id
         )
         self.eos_ids = {int(self.tokenizer.eos_token_id)}
-        self.prefill = self._prefill()
+        self.prefill = chat_prefill(self.tokenizer)
         # The steps may take one token per symbol: reserve that many, and what a grounded header may
         # write once the budget is spent, so that every answer completes.
         steps_tokens = steps_reserve(grounded)
@@ -118,16 +118,10 @@ class ModelPolicy:
             ids += self.tokenizer(text, add_special_tokens=False)["input_ids"] + sorted(self.eos_ids)
         return ids
 
-    def _prefill(self) -> str:
-        return chat_prefill(self.tokenizer)
-
-    def _render(self, prompt: str) -> str:
-        return render_prompt(self.tokenizer, prompt)
-
     def chat_prompt_ids(self, prompt: str) -> list[int]:
         """The token ids decoding starts from: ``prompt`` as the one user message of the checkpoint's
         chat template, with its generation prompt."""
-        return list(self.tokenizer(self._render(prompt), add_special_tokens=False)["input_ids"])
+        return prompt_token_ids(self.tokenizer, prompt)
 
     def prompt_ids(self, scene: Scene, task: Task | str) -> list[int]:
         return self.chat_prompt_ids(tokens.encode_prompt(scene, instruction_of(task), self.encoding))
@@ -216,6 +210,11 @@ def render_prompt(tokenizer: Any, prompt: str) -> str:
     return tokenizer.apply_chat_template(
         [{"role": "user", "content": prompt}], tokenize=False, add_generation_prompt=True
     )
+
+
+def prompt_token_ids(tokenizer: Any, prompt: str) -> list[int]:
+    """The token ids of ``render_prompt``: what decoding starts from."""
+    return list(tokenizer(render_prompt(tokenizer, prompt), add_special_tokens=False)["input_ids"])
 
 
 def chat_prefill(tokenizer: Any) -> str:

@@ -23,12 +23,6 @@ class Completion:
     finish_reason: str  # stop | length
 
 
-def _render(tokenizer: Any, prompt: str) -> str:
-    return tokenizer.apply_chat_template(
-        [{"role": "user", "content": prompt}], tokenize=False, add_generation_prompt=True
-    )
-
-
 class LocalEngine:
     """A ``ModelPolicy`` behind the batcher: prompt checks, per-request grammars, batched decoding."""
 

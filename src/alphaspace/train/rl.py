@@ -158,14 +158,13 @@ class GrammarRollout:
         completion's ``decision_mask``."""
         from alphaspace.dataset import splitmix64
         from alphaspace.decoding import Qwen2Decoder, Sampler
-        from alphaspace.policies.model import render_prompt
+        from alphaspace.policies.model import prompt_token_ids
 
         started = time.monotonic()
         decoder = Qwen2Decoder(model, lookahead=0)  # rebuilt: the weights moved since the last call
         prompt_ids, grammars, samplers = [], [], []
         for k, text in enumerate(texts):
-            rendered = render_prompt(self.tokenizer, text)
-            prompt_ids.append(list(self.tokenizer(rendered, add_special_tokens=False)["input_ids"]))
+            prompt_ids.append(prompt_token_ids(self.tokenizer, text))
             grammars.append(self._grammar(text))
             seed = splitmix64(self.config.seed * 1_000_003 + self.calls * 10_007 + k)
             samplers.append(Sampler(self.config.temperature, seed))
