@@ -62,12 +62,13 @@ def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
         settings = DemoSettings(samples=args.samples, mix=mix, seed=seed, workers=args.workers)
         started = time.perf_counter()
         generate_dataset(folder / "dataset", settings)
-        overrides = [] if args.steps is None else [f"max_steps={args.steps}"]
+        overrides = [*args.overrides, *([] if args.steps is None else [f"max_steps={args.steps}"])]
         result = train_model(folder / "dataset", model, settings, overrides)
         record = {
             "seed": seed,
             "steps": result.steps,
             "mix": dict(settings.mix),
+            "overrides": overrides,
             "eval_loss": result.eval_loss,
             "train_minutes": result.seconds / 60,
             "train_and_data_minutes": (time.perf_counter() - started) / 60,
@@ -147,6 +148,9 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/demo-seeds"))
     parser.add_argument("--samples", type=int, default=62_000, help="the demo's dataset size")
     parser.add_argument("--steps", type=int, help="override the config's step budget (smoke runs)")
+    parser.add_argument(
+        "--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE", help="training config overrides"
+    )
     parser.add_argument("--mix", type=parse_mix, help="the dataset's task mix, e.g. place=1,stack=2,move=1")
     parser.add_argument("--episodes", type=int, default=0, help="only N episodes of each suite, spread evenly")
     parser.add_argument(

@@ -64,3 +64,37 @@ def test_chat_template_marks_the_assistant_span_with_its_end_token(tokenizer, co
 def test_vocab_size_below_the_byte_alphabet_is_refused():
     with pytest.raises(TokenizerError, match="at least"):
         build_offline_tokenizer(["abc"], vocab_size=100)
+
+
+@pytest.fixture(scope="module")
+def demo_sized():
+    """A tokenizer of the demo's vocabulary size, from a corpus with relative references."""
+    from train_helpers import corpus
+
+    return build_offline_tokenizer(corpus(200), vocab_size=1024)
+
+
+@pytest.mark.parametrize("word", ["left", "rear", "frontmost", "tallest", "nearest", "object", "red", "cube"])
+def test_a_naming_word_is_one_token_with_its_space_in_instructions_and_reasoning(demo_sized, word):
+    tokenizer = demo_sized
+    token = tokenizer(f" {word}", add_special_tokens=False)["input_ids"]
+    assert len(token) == 1
+    for text in (f"Stack the {word} cube onto the star.", f"Source, the {word} star, by y, min:"):
+        assert token[0] in tokenizer(text, add_special_tokens=False)["input_ids"], text
+
+
+def test_the_word_that_decides_a_phrase_has_the_sentence_frame_before_it(demo_sized):
+    """The two tokens before each phrase's first word differ between the phrases of a stack, so the
+    frame ("onto the", "and the") is there to read at the token where the reasoning picks a phrase."""
+    tokenizer = demo_sized
+    for sentence in (
+        "Stack the left cube onto the right star.",
+        "put the rear cube on top of the front star",
+        "Stack the front cube and the right star in sequence.",
+        "Put the red cube on the blue star.",
+    ):
+        ids = tokenizer(sentence, add_special_tokens=False)["input_ids"]
+        pieces = [tokenizer.decode([i]) for i in ids]
+        firsts = [i for i, piece in enumerate(pieces) if piece.strip() in ("left", "right", "rear", "front", "red", "blue")]
+        assert len(firsts) == 2, pieces
+        assert ids[firsts[0] - 2 : firsts[0]] != ids[firsts[1] - 2 : firsts[1]], pieces

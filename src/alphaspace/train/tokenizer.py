@@ -16,6 +16,7 @@ from tokenizers import Regex, Tokenizer, decoders, models, pre_tokenizers, train
 from transformers import PreTrainedTokenizerBase, PreTrainedTokenizerFast
 
 from alphaspace.errors import TokenizerError
+from alphaspace.tasks.references import RELATIONS
 from alphaspace.tokens import SEMANTIC_TOKENS
 from alphaspace.world import COLORS, SHAPES
 
@@ -28,8 +29,14 @@ OFFLINE_SPECIAL_TOKENS = [PAD_TOKEN, END_TOKEN, USER_TOKEN, ASSISTANT_TOKEN, UNK
 # Whole numbers are single tokens: coordinates, heights and the sums in the reasoning then cost one
 # token each, and a small model adds numbers instead of digit strings.
 NUMBER_TOKENS = [str(n) for n in range(121)]
-# Colour and shape words, each with its leading space, as pre-tokens of their own.
-OBJECT_WORDS = r" ?\b(?:" + "|".join(sorted((*COLORS, *SHAPES), key=len, reverse=True)) + r")\b"
+# The words that name objects, each with its leading space, as pre-tokens of their own: colours and
+# shapes, and the relative references' words ("the left cube", "the tallest object", "the red one").
+# Every phrase then opens with " the" and one word token, so the token that decides a phrase has the
+# sentence's frame word ("onto the", "and the") two tokens back, whichever way the phrase names its
+# object; without the reference words, "the left cube" was " the", " ", "left", and both phrases of
+# "the left cube onto the right star" opened with the same two tokens.
+NAME_WORDS = (*COLORS, *SHAPES, *RELATIONS, "object", "one")
+OBJECT_WORDS = r" ?\b(?:" + "|".join(sorted(NAME_WORDS, key=len, reverse=True)) + r")\b"
 
 # The offline tokenizer's template: one user turn, one assistant turn ended by END_TOKEN.
 OFFLINE_CHAT_TEMPLATE = (
@@ -67,9 +74,9 @@ def build_offline_tokenizer(texts: Iterable[str], vocab_size: int = 1024) -> Pre
     0-120 as added tokens and a chat template that marks the assistant span.
 
     Text is not split at spaces, so the corpus' fixed phrases ("Release Z = ") become a few tokens
-    each; digit runs and colour and shape words (with their leading space) are cut out, so that numbers
-    never merge with words and "the red cube" in any instruction names red and cube by the same
-    two tokens.
+    each; digit runs and the words that name objects (``NAME_WORDS``: colours, shapes, relative
+    references, with their leading space) are cut out, so that numbers never merge with words and
+    "the red cube" or "the left cube" in any instruction is " the" and the same two word tokens.
     ``vocab_size`` counts the BPE part (the byte alphabet and merges); the added tokens come on top.
     """
     minimum = 256 + len(OFFLINE_SPECIAL_TOKENS)
