@@ -95,6 +95,7 @@ def test_the_word_that_decides_a_phrase_has_the_sentence_frame_before_it(demo_si
     ):
         ids = tokenizer(sentence, add_special_tokens=False)["input_ids"]
         pieces = [tokenizer.decode([i]) for i in ids]
-        firsts = [i for i, piece in enumerate(pieces) if piece.strip() in ("left", "right", "rear", "front", "red", "blue")]
+        words = ("left", "right", "rear", "front", "red", "blue")
+        firsts = [i for i, piece in enumerate(pieces) if piece.strip() in words]
         assert len(firsts) == 2, pieces
         assert ids[firsts[0] - 2 : firsts[0]] != ids[firsts[1] - 2 : firsts[1]], pieces
