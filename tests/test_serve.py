@@ -367,7 +367,9 @@ def test_sigterm_drains_the_requests_in_flight(checkpoint):
             signalled = time.monotonic()
             results = list(answers)
         assert [status for status, _ in results] == [200, 200, 200]
-        assert all(answered > signalled for _, answered in results)  # they were in flight at the signal
+        # At least one was still in flight at the signal (on a loaded machine the first may finish
+        # within the 0.3 s), and every one was answered whole.
+        assert any(answered > signalled for _, answered in results)
         # uvicorn drains, shuts the app down, then re-raises the signal: the process ends by SIGTERM.
         assert server.wait(timeout=60) in (0, -signal.SIGTERM)
         assert b"Traceback" not in server.stdout.read()
