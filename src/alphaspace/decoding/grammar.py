@@ -197,7 +197,10 @@ class AnswerGrammar:
                     cells = cells[:1] if piece.at == "source" else cells[1:]
                 options = tuple(dict.fromkeys(cells))
             else:
-                options = tuple(tuple(str(v)) for v in dict.fromkeys(memory[1]) if 0 <= v <= MAX_Z)
+                values = memory[1]
+                if piece.at is not None and len(values) >= 3:  # (grasp, safe, release) come first
+                    values = (values[("grasp", "safe", "release").index(piece.at)],)
+                options = tuple(tuple(str(v)) for v in dict.fromkeys(values) if 0 <= v <= MAX_Z)
             resolved = Quote(options) if options or piece.fallback is None else piece.fallback
             self._resolved[key] = resolved
         return resolved

@@ -8,7 +8,7 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from alphaspace.planner import STEP_AT
+from alphaspace.planner import STEP_AT, STEP_Z
 from alphaspace.tokens import COARSE_TOKENS, LOCAL_TOKENS, SEMANTIC_TOKENS, STEP_COUNT
 from alphaspace.world import MAX_ROTATION, MAX_Z
 
@@ -89,11 +89,13 @@ def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
     for k in range(1, steps + 1):
         pieces.append(Literal(symbols(f'Step {k}: ["')))
         at = STEP_AT[k - 1] if steps == len(STEP_AT) else None
+        z_at = STEP_Z[k - 1] if steps == len(STEP_Z) else None
         pieces += [Cited("cells", at=at)] if grounded else [coarse, Literal(CELL_SEPARATOR), local]
         pieces.append(Literal(symbols('", ')))
         for position, high in enumerate((MAX_Z, MAX_ROTATION, MAX_ROTATION, MAX_ROTATION)):
             number = Number(high)
-            pieces += [Cited("values", number) if grounded and position == 0 else number, Literal(symbols(", "))]
+            cited = Cited("values", number, at=z_at)
+            pieces += [cited if grounded and position == 0 else number, Literal(symbols(", "))]
         pieces += [Number(1), Literal(symbols("]\n" if k < steps else "]"))]
     pieces.append(End())
     return pieces
