@@ -58,6 +58,7 @@ def test_the_grounded_export_takes_oracle_answers_and_rejects_what_it_can_expres
         "step 1 at the target's cell",
         "step 7 at the source's cell",
         "a step Z the reasoning did not compute",
+        "a step Z from another height line",
     }
     checked = set()
     for scene, task in episodes(9, seed=21) + episodes(6, seed=8, references=1.0):

@@ -122,6 +122,7 @@ def _edits(scene, task):
     z = step1.split(", ")[2]
     sums = lines[at["Grasp Z"]] + lines[at["Safe Z"]] + lines[at["Release Z"]]
     free_z = next(v for v in range(101) if str(v) not in sums)
+    grasp_z = lines[at["Grasp Z"]].rsplit(" = ", 1)[1]
     color = scene.objects[task.source].color
     absent = "<|" + next(c for c in COLORS if all(o.color != c for o in scene.objects)) + "|>"
     target = at["Target"]
@@ -133,6 +134,8 @@ def _edits(scene, task):
         ),
         "a sum with the wrong value": answer.replace(lines[at["Safe Z"]], f"{safe[0]} = {int(safe[1]) + 1}"),
         "a step Z the reasoning did not compute": answer.replace(step1, step1.replace(f", {z}, ", f", {free_z}, ", 1)),
+        # Step 1 carries at the safe Z; the grasp's height there would sweep through the objects.
+        "a step Z from another height line": answer.replace(step1, step1.replace(f", {z}, ", f", {grasp_z}, ", 1)),
         "a step cell no line cited": answer.replace(step1, step1.replace(step1.split('"')[1], "<|24-24|>", 1))
         if "<|24-24|>" not in answer
         else answer.replace(step1, step1.replace(step1.split('"')[1], "<|0-0|>", 1)),
@@ -360,13 +363,14 @@ def test_grounded_sums_are_forced_and_steps_take_only_the_computed_values(gramma
         forced = _texts(grounded, tokenizer, _state_after(grounded, tokenizer, head))
         assert forced and all(text and value.startswith(text) for text in forced)
         assert len(_texts(grammar, tokenizer, _state_after(grammar, tokenizer, head))) > 100
-        # Step 1's Z: only the numbers the reasoning computed (grasp, safe and release heights).
-        computed = {line.rsplit(" = ", 1)[1] for line in lines if line.count("=") >= 2}
-        step = next(line for line in lines if line.startswith("Step 1: "))
-        step_head = answer[: answer.index(step)] + step[: step.index('", ', step.index("<|local")) + 3]
-        firsts = _texts(grounded, tokenizer, _state_after(grounded, tokenizer, step_head))
-        assert firsts and all(any(v.startswith(text) for v in computed) for text in firsts)
-        assert len(_texts(grammar, tokenizer, _state_after(grammar, tokenizer, step_head))) > len(firsts)
+        # Each step's Z: only the height line its place in the plan names (planner.STEP_Z).
+        computed = {line.split(" Z = ")[0].lower(): line.rsplit(" = ", 1)[1] for line in lines if " Z = " in line}
+        for k, height in enumerate(planner.STEP_Z, start=1):
+            step = next(line for line in lines if line.startswith(f"Step {k}: "))
+            step_head = answer[: answer.index(step)] + step[: step.index('", ', step.index("<|local")) + 3]
+            firsts = _texts(grounded, tokenizer, _state_after(grounded, tokenizer, step_head))
+            assert firsts and all(computed[height].startswith(text) for text in firsts), (k, firsts)
+            assert len(_texts(grammar, tokenizer, _state_after(grammar, tokenizer, step_head))) > len(firsts)
 
 
 def test_prefilled_think_tag_is_part_of_the_answer(checkpoint, tmp_path):

@@ -228,8 +228,9 @@ MAX_DROP = 3  # a release more than this above the resting height counts as a dr
 EXPECTED_GRIPPER = (OPEN, OPEN, CLOSED, CLOSED, CLOSED, CLOSED, OPEN)
 # Where each step is: over the source for the grasp, then over the destination for the release.
 STEP_AT = ("source",) * 4 + ("target",) * 3
-# Which of the reasoning's heights each step's Z is (pick_and_place): carry at the safe Z, grasp and
-# release at theirs.
+# The reasoning's three heights in their order (``height_lines``), and which of them each step's Z
+# is: carry at the safe Z, grasp and release at theirs.
+HEIGHTS = ("grasp", "safe", "release")
 STEP_Z = ("safe", "grasp", "grasp", "safe", "safe", "release", "release")
 
 

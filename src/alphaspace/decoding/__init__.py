@@ -13,9 +13,9 @@ must each quote one of the scene's lines exactly as the compact prompt writes it
 (``<|shape|><|color|><|r-c|><|local-i-j|> height``), each phrase is one of the instruction's noun
 phrases and what it says must hold of the line (``Header``), a relative phrase's choice must follow
 from the quoted values, the height lines follow from the lines chosen, and the steps use the cells
-and heights the reasoning named: the source's cell for the grasp, the target's for the release. The
-model still picks which phrase names the source and which the target, and which height each step
-takes.
+and heights the reasoning named: the source's cell for the grasp, the target's for the release, and
+the height line each step's place in the plan gives it. The model still picks which phrase names the
+source and which the target.
 
 The package's modules: ``pieces`` (symbols and the grammar's pieces), ``grounding`` (the per-scene
 header), ``expressions`` (the reasoning's arithmetic), ``grammar`` (``AnswerGrammar``), ``processor``

@@ -30,6 +30,7 @@ from alphaspace.decoding.pieces import (
     cell_run,
     symbols,
 )
+from alphaspace.planner import HEIGHTS
 from alphaspace.tokens import STEP_COUNT
 from alphaspace.world import MAX_Z
 
@@ -140,9 +141,10 @@ class AnswerGrammar:
         * in any further line's sum (``... = 7 + 25 + 3 = ``) the value is the sum of what the model
           wrote before it;
         * each step's cell is the source's (grasp) or the target's (release), as ``planner.STEP_AT``
-          places it, and its Z a value the reasoning computed.
+          places it, and its Z the height line ``planner.STEP_Z`` gives it (safe, grasp, grasp,
+          safe, safe, release, release).
 
-        The model still chooses which phrase names each role and which value each step's Z takes.
+        The model still chooses which phrase names each role.
         The copy shares the tokenizer tables, and the masks past the quotes, with every other copy.
         """
         copy = object.__new__(AnswerGrammar)
@@ -198,8 +200,8 @@ class AnswerGrammar:
                 options = tuple(dict.fromkeys(cells))
             else:
                 values = memory[1]
-                if piece.at is not None and len(values) >= 3:  # (grasp, safe, release) come first
-                    values = (values[("grasp", "safe", "release").index(piece.at)],)
+                if piece.at is not None and len(values) >= len(HEIGHTS):  # the height lines come first
+                    values = (values[HEIGHTS.index(piece.at)],)
                 options = tuple(tuple(str(v)) for v in dict.fromkeys(values) if 0 <= v <= MAX_Z)
             resolved = Quote(options) if options or piece.fallback is None else piece.fallback
             self._resolved[key] = resolved

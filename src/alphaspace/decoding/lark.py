@@ -8,7 +8,7 @@ takes Lark), so that a served model decodes under the same format.
   ``Target`` copy one of the instruction's noun phrases (or none) and quote a scene line (the
   target another line, or the named point), directly or after a resolution whose candidate lines
   carry their own values; the three height lines are the ones the chosen lines give; the grasp steps
-  take the source's cell, the release steps the target's, and each Z one of the three heights.
+  take the source's cell, the release steps the target's, and each Z the height ``STEP_Z`` names.
 
 What only our engine (``AnswerGrammar``) checks: that the copied phrase describes the line it names,
 that a resolution lists every candidate with the phrase's own measure and picks the best value, the
@@ -30,7 +30,7 @@ from typing import Any
 
 from alphaspace.decoding.grounding import line_values
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN
-from alphaspace.planner import STEP_AT, height_lines, rest_on
+from alphaspace.planner import HEIGHTS, STEP_AT, STEP_Z, height_lines, rest_on
 from alphaspace.tasks.language import name_phrases
 from alphaspace.tokens import COARSE_TOKENS, LOCAL_TOKENS, SEMANTIC_TOKENS, STEP_COUNT
 from alphaspace.world import CONTAINER
@@ -157,12 +157,15 @@ def grounded_lark(
             heights, zs = height_lines(values[s][2], top, *resting)
             target = f"target{t}" if t is not None else f'"Target: " {_text(point or "", tokenizer)} "\\n"'
             target_cell = _cell(lines[t] if t is not None else point or "", tokenizer)
-            z = "(" + _alternatives([f'"{v}"' for v in zs]) + ")"
             cells = {"source": _cell(lines[s], tokenizer), "target": target_cell}
-            body = " ".join(
-                _step(k, steps, cells[STEP_AT[k - 1]] if steps == len(STEP_AT) else 'coarse "\\", \\"" local', z)
-                for k in range(1, steps + 1)
-            )
+            if steps == len(STEP_AT):
+                body = " ".join(
+                    _step(k, steps, cells[STEP_AT[k - 1]], f'"{zs[HEIGHTS.index(STEP_Z[k - 1])]}"')
+                    for k in range(1, steps + 1)
+                )
+            else:
+                z = "(" + _alternatives([f'"{v}"' for v in zs]) + ")"
+                body = " ".join(_step(k, steps, 'coarse "\\", \\"" local', z) for k in range(1, steps + 1))
             name = f"pair{s}_{'p' if t is None else t}"
             head = " ".join(json.dumps(h + "\n") for h in heights)
             rules.append(f'{name}: tallest source{s} {target} {head} reasoning {THINK_CLOSE} "\\n\\n" {body}')

@@ -82,8 +82,8 @@ CELL_SEPARATOR = symbols('", "')
 
 def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
     """The answer's pieces; ``grounded``: each step's cell is the one the reasoning chose for it (the
-    source's for the grasp, the target's for the release: ``planner.STEP_AT``) and its Z one the
-    reasoning computed."""
+    source's for the grasp, the target's for the release: ``planner.STEP_AT``) and its Z the height
+    line ``planner.STEP_Z`` names."""
     coarse, local = Choice(frozenset(COARSE_TOKENS)), Choice(frozenset(LOCAL_TOKENS))
     pieces: list[Any] = [Literal((THINK_OPEN,)), Reasoning(), Literal(symbols("\n\n"))]  # Reasoning ends at </think>
     for k in range(1, steps + 1):
