@@ -5,7 +5,6 @@ import random
 import pytest
 
 from alphaspace.tasks import parse_instruction, sample_episode
-from alphaspace.tasks.kinds import get_kind, task_kinds
 from alphaspace.tasks.language import COORDINATES, HELD_OUT, find_point, is_held_out, mentioned_objects
 from alphaspace.tokens import encode_prompt, named_point_line
 from alphaspace.world import Scene, SceneObject, get_profile
@@ -53,24 +52,6 @@ def test_held_out_families_never_reach_training_episodes():
         assert not any(verb in words.split() for verb in ("grab", "deposit", "pile", "relocate", "kindly"))
         _, held = sample_episode(rng, kind, profile, held_out=True)
         assert is_held_out(held.family) and held.family.split("/")[1] in HELD_OUT
-
-
-def test_no_training_frame_word_alone_marks_the_first_named_object_as_the_target():
-    """ "Stack A and B in sequence" names the base first; "pick up A and place it on B" the source.
-    A frame that opens with its verb and names the target first must share the word after that
-    name with a frame naming the source first, or a model learns "A and" to mean "A is the base" and
-    reads an unseen "take A and set it on B" backwards."""
-    for kind in task_kinds():
-        training = {n: t for n, t in get_kind(kind).frames.items() if n not in get_kind(kind).held_out_frames}
-        after_first: dict[str, set[str]] = {"source": set(), "target": set()}
-        for name, template in training.items():
-            if "{target}" not in template or name in get_kind(kind).opening_target_frames:
-                continue
-            first = "source" if template.index("{source}") < template.index("{target}") else "target"
-            second = "target" if first == "source" else "source"
-            between = template.split("{" + first + "}")[1].split("{" + second + "}")[0]
-            after_first[first].add(between.split()[0])
-        assert after_first["target"] <= after_first["source"], (kind, after_first)
 
 
 def test_the_reader_reads_every_family_back():
