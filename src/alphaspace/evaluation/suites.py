@@ -22,8 +22,6 @@ episode ever shares a seed with a training sample.
 
 Version 2: the instructions come from the compositional generator, and "Stack the A and the B in
 sequence" names the base first (version 1's standard suites hold the same scenes and tasks).
-Version 3: two more training frames for stacks that name the source first with "and" ("pick up A
-and place it on B"); the scenes and tasks are version 2's, some stack instructions are worded anew.
 """
 
 from __future__ import annotations
@@ -49,7 +47,7 @@ from alphaspace.world import (
     get_profile,
 )
 
-VERSION = 3
+VERSION = 2
 SUITE_BIT = 1 << 63
 SUITES: dict[str, dict[str, int]] = {
     "eb-subset-24": {"place": 12, "stack": 12},

@@ -24,10 +24,6 @@ class Stack(TaskKind):
         "stack-onto": "stack {source} onto {target}",
         "put-on": "put {source} on {target}",
         "onto-stack": "onto {target}, stack {source}",
-        # "A and B in sequence" names the base first; these name the source first, so that "and"
-        # alone never tells which of two objects is the base.
-        "pick-place-on": "pick up {source} and place it on {target}",
-        "lift-stack": "lift {source} and stack it on {target}",
         # held out
         "grab-put-on": "grab {source} and put it on top of {target}",
         "pile": "pile {source} on {target}",
