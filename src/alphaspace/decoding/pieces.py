@@ -88,14 +88,13 @@ def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
     pieces: list[Any] = [Literal((THINK_OPEN,)), Reasoning(), Literal(symbols("\n\n"))]  # Reasoning ends at </think>
     for k in range(1, steps + 1):
         pieces.append(Literal(symbols(f'Step {k}: ["')))
-        at = STEP_AT[k - 1] if steps == len(STEP_AT) else None
-        z_at = STEP_Z[k - 1] if steps == len(STEP_Z) else None
+        # The plan's shape (which cell, which height line) is known for the paper's seven steps only.
+        at, z_at = (STEP_AT[k - 1], STEP_Z[k - 1]) if steps == len(STEP_AT) else (None, None)
         pieces += [Cited("cells", at=at)] if grounded else [coarse, Literal(CELL_SEPARATOR), local]
         pieces.append(Literal(symbols('", ')))
-        for position, high in enumerate((MAX_Z, MAX_ROTATION, MAX_ROTATION, MAX_ROTATION)):
-            number = Number(high)
-            cited = Cited("values", number, at=z_at)
-            pieces += [cited if grounded and position == 0 else number, Literal(symbols(", "))]
+        z = Cited("values", Number(MAX_Z), at=z_at) if grounded else Number(MAX_Z)
+        for number in (z, Number(MAX_ROTATION), Number(MAX_ROTATION), Number(MAX_ROTATION)):
+            pieces += [number, Literal(symbols(", "))]
         pieces += [Number(1), Literal(symbols("]\n" if k < steps else "]"))]
     pieces.append(End())
     return pieces
