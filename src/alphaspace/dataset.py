@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from alphaspace import planner, tokens
 from alphaspace.errors import AlphaSpaceError, DatasetError
-from alphaspace.tasks import Task, phrase, sample_episode, sample_spatial_episode
+from alphaspace.tasks import Task, language, phrase, sample_episode, sample_spatial_episode
 from alphaspace.tasks.kinds import task_kinds
 from alphaspace.world import CONTAINER, Scene, get_profile
 
@@ -78,6 +78,9 @@ class GenerateConfig:
     # one frame that names the base first (and its stack tasks' only wording), so it is drawn more
     # often than the other frames' 1 in 8.
     sequence_fraction: float = 0.25
+    # Share of samples whose frame's verbs are made-up words ("Blick the red cube onto the star"):
+    # the roles must then be read from the frame's structure, as in a wording never generated.
+    nonce_fraction: float = 0.25
     encoding: str = "desk"
     profile: str = "default"
     seed: int = 0
@@ -94,7 +97,7 @@ class GenerateConfig:
             raise DatasetError(
                 f"--mix needs non-negative weights for {', '.join(task_kinds())} with a positive total, got {self.mix}"
             )
-        for name in ("unique_fraction", "spatial_fraction", "relative_fraction", "sequence_fraction"):
+        for name in ("unique_fraction", "spatial_fraction", "relative_fraction", "sequence_fraction", "nonce_fraction"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise DatasetError(f"--{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
         if self.encoding not in tokens.ENCODINGS:
@@ -172,6 +175,9 @@ def make_sample(config: GenerateConfig, index: int, kind: str) -> dict[str, Any]
         scene, task = sample_episode(rng, kind, profile, unique, references=config.relative_fraction)
     if kind == "stack" and rng.random() < config.sequence_fraction:
         task = task.with_instruction(phrase(scene, task, rng, frame="in-sequence"))
+    if rng.random() < config.nonce_fraction:
+        phrasing = language.with_nonce_verbs(language.Phrasing(task.instruction, task.family), rng)
+        task = task.with_instruction(phrasing)
     plan = planner.plan(scene, task)
     if config.heights == "published":
         plan = planner.Plan(planner.published_plan(scene, task, rng).actions, plan.reasoning)

@@ -17,6 +17,7 @@ coordinate formats are held out (``HELD_OUT``): the dataset generator never uses
 
 from __future__ import annotations
 
+import functools
 import random
 import re
 from dataclasses import dataclass
@@ -150,6 +151,91 @@ def compose(
     if rng.random() < 0.1:
         text = text.lower()
     return Phrasing(text, family)
+
+
+# ---------------------------------------------------------------------------------------------
+# Made-up verbs: training samples whose frame's verbs are words the model has never seen
+
+# A frame's words that say which object goes where (prepositions, "and ... it", "in sequence"): they
+# stay; every other word of a frame is a verb ("put", "pick", "stack") and may be replaced.
+FRAME_STRUCTURE_WORDS = frozenset(
+    {"on", "onto", "top", "of", "into", "in", "inside", "to", "at", "and", "it", "down", "up", "over", "sequence"}
+)
+_ONSETS = (
+    "b",
+    "d",
+    "f",
+    "g",
+    "k",
+    "l",
+    "m",
+    "n",
+    "p",
+    "r",
+    "s",
+    "t",
+    "v",
+    "z",
+    "bl",
+    "br",
+    "dr",
+    "fl",
+    "gl",
+    "gr",
+    "kr",
+    "pl",
+    "sk",
+    "sl",
+    "sn",
+    "sp",
+    "tr",
+    "zw",
+)
+_VOWELS = ("a", "e", "i", "o", "u", "ai", "ee", "oo", "ou")
+_CODAS = ("", "", "n", "m", "r", "l", "k", "t", "sk", "nd", "mp", "rt")
+
+
+@functools.cache
+def _known_words() -> frozenset[str]:
+    """Every word our generator can write (held-out parts included) and every word the phrase
+    reader knows: a made-up verb must be none of them."""
+    texts = [*(t for frames in FRAMES.values() for t in frames.values()), *REQUESTS.values(), *COORDINATES.values()]
+    words = {w.lower() for text in texts for w in _WORD.findall(text)}
+    words |= {w for name in (*COLORS, *SHAPES) for w in name.split()}
+    words |= set(SHAPE_WORDS) | GRASPABLE_WORDS | set(RELATION_WORDS) | _STOP_WORDS | {"the", "one", "nearest"}
+    return frozenset(words)
+
+
+def nonce_word(rng: random.Random) -> str:
+    """A pronounceable made-up word (one or two syllables) that is no word ``_known_words`` holds."""
+    known = _known_words()
+    while True:
+        word = "".join(rng.choice(_ONSETS) + rng.choice(_VOWELS) + rng.choice(_CODAS) for _ in range(rng.randint(1, 2)))
+        if word not in known and len(word) > 2:
+            return word
+
+
+def with_nonce_verbs(phrasing: Phrasing, rng: random.Random) -> Phrasing:
+    """``phrasing`` with every verb of its frame (each word not in ``FRAME_STRUCTURE_WORDS``)
+    replaced by a made-up word, the same verb by the same word, letter case kept; the family gains
+    ``/nonce``. A model trained on some of these learns to tell the roles apart by the frame's
+    structure (prepositions, word order), not by verbs, so an unseen verb does not flip them."""
+    parts = phrasing.family.split("/")
+    template = get_kind(parts[0]).frames.get(parts[1], "") if len(parts) > 1 else ""
+    if not template:
+        raise TaskError(f"no frame to find the verbs of in the family {phrasing.family!r}")
+    verbs = {w for w in _WORD.findall(template) if w not in FRAME_STRUCTURE_WORDS}
+    made = {verb: nonce_word(rng) for verb in sorted(verbs)}
+
+    def replace(match: re.Match[str]) -> str:
+        word = match[0]
+        new = made.get(word.lower())
+        if new is None:
+            return word
+        return new.upper() if word.isupper() and len(word) > 1 else new.capitalize() if word[0].isupper() else new
+
+    text = re.sub(r"[A-Za-z]+", replace, phrasing.text) if made else phrasing.text
+    return Phrasing(text, f"{phrasing.family}/nonce")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -531,7 +617,9 @@ __all__ = [
     "is_held_out",
     "mentioned_objects",
     "name_phrases",
+    "nonce_word",
     "parse_instruction",
     "pick_reference",
     "read_name",
+    "with_nonce_verbs",
 ]
