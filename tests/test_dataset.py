@@ -85,6 +85,7 @@ def test_refuses_to_overwrite_and_bad_config(tmp_path):
     for bad, message in [
         (GenerateConfig(mix={"throw": 1}), "--mix needs"),
         (GenerateConfig(unique_fraction=2), r"--unique-fraction must be in \[0, 1\], got 2"),
+        (GenerateConfig(nonce_fraction=-0.1), r"--nonce-fraction must be in \[0, 1\], got -0.1"),
         (GenerateConfig(encoding="json"), "--encoding must be one of desk, compact"),
         (GenerateConfig(samples=0), "--samples must be at least 1"),
     ]:
@@ -174,7 +175,7 @@ def test_no_held_out_family_reaches_any_split(tmp_path):
     """The instruction families that only paraphrase-900 uses never appear in a dataset."""
     import pyarrow.parquet as pq
 
-    from alphaspace.tasks.language import HELD_OUT, is_held_out
+    from alphaspace.tasks.language import FRAMES, HELD_OUT, is_held_out
 
     config = GenerateConfig(
         samples=1500, encoding="compact", shard_size=500, validation_fraction=0.2, test_fraction=0.2
@@ -185,4 +186,11 @@ def test_no_held_out_family_reaches_any_split(tmp_path):
     assert not any(is_held_out(r["family"]) for r in rows)
     parts = {part for r in rows for part in r["family"].split("/")[1:]}
     assert not parts & HELD_OUT and len(parts) > 20
+    # Made-up verbs stand in for a frame's verbs, never for a held-out wording's.
+    nonce = [r for r in rows if r["family"].endswith("/nonce")]
+    assert 0.15 < len(nonce) / len(rows) < 0.35
+    words = {(f in HELD_OUT, w) for kind in FRAMES.values() for f, t in kind.items() for w in t.split()}
+    held_only = {w for held, w in words if held} - {w for held, w in words if not held}
+    assert {"grab", "take", "pile", "balance"} <= held_only
+    assert not any(held_only & set(r["instruction"].lower().split()) for r in nonce)
     assert 0.2 < sum(r["relative"] for r in rows) / len(rows) < 0.7

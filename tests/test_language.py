@@ -4,8 +4,22 @@ import random
 
 import pytest
 
+from alphaspace import planner
 from alphaspace.tasks import parse_instruction, sample_episode
-from alphaspace.tasks.language import COORDINATES, HELD_OUT, find_point, is_held_out, mentioned_objects
+from alphaspace.tasks.language import (
+    COORDINATES,
+    FRAME_STRUCTURE_WORDS,
+    FRAMES,
+    HELD_OUT,
+    REQUESTS,
+    Phrasing,
+    find_point,
+    is_held_out,
+    mentioned_objects,
+    name_phrases,
+    nonce_word,
+    with_nonce_verbs,
+)
 from alphaspace.tokens import encode_prompt, named_point_line
 from alphaspace.world import Scene, SceneObject, get_profile
 
@@ -100,3 +114,33 @@ def test_describe_reads_what_a_phrase_says_in_any_wording():
     assert not describe("the gizmo over there").says_something and describe("the thing").graspable
     assert describe("the left object").fits("cube", "red") and not describe("the left object").fits("container", "red")
     assert describe("the red one").fits("container", "red") and not describe("the red one").fits("cube", "blue")
+
+
+def test_nonce_words_are_never_words_we_write():
+    written = {w.strip(",.?!{}").lower() for t in [*REQUESTS.values()] for w in t.split()}
+    written |= {w.strip(",{}") for kind in FRAMES.values() for t in kind.values() for w in t.split()}
+    rng = random.Random(3)
+    made = {nonce_word(rng) for _ in range(3000)}
+    assert len(made) > 1000 and not made & written
+    assert {"take", "grab", "pile", "balance", "deposit", "get", "relocate", "shift"} <= written  # held-out verbs
+
+
+def test_nonce_verbs_replace_the_frames_verbs_and_nothing_else():
+    rng = random.Random(8)
+    profile = get_profile("default")
+    for index in range(300):
+        kind = ("place", "stack", "move")[index % 3]
+        scene, task = sample_episode(rng, kind, profile, references=0.4)
+        made = with_nonce_verbs(Phrasing(task.instruction, task.family), rng)
+        assert made.family == task.family + "/nonce" and not is_held_out(made.family)
+        verbs = {w for w in FRAMES[kind][task.family.split("/")[1]].split() if w.isalpha()} - FRAME_STRUCTURE_WORDS
+        before, after = task.instruction.split(), made.text.split()
+        assert len(before) == len(after) and verbs
+        for old, new in zip(before, after, strict=True):
+            bare = old.strip(",.?!").lower()
+            assert (old != new) == (bare in verbs), (task.instruction, made.text)
+            if old != new and old[0].isupper():
+                assert new[0].isupper()
+        # The names are untouched, so the reasoning copies the same phrases and plans the same.
+        assert name_phrases(made.text) == name_phrases(task.instruction)
+        assert planner.plan(scene, task.with_instruction(made)) == planner.plan(scene, task)

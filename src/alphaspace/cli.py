@@ -49,6 +49,12 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
         default=0.25,
         help="share of stack samples worded 'Stack A and B in sequence' (EB-Manipulation's; the base first)",
     )
+    parser.add_argument(
+        "--nonce-fraction",
+        type=float,
+        default=0.25,
+        help="share of samples whose frame's verbs are made-up words ('Blick the cube onto the star')",
+    )
     parser.add_argument("--encoding", choices=("desk", "compact"), default="desk")
     parser.add_argument("--profile", choices=("paper", "default", "hard"), default="default")
     parser.add_argument(
@@ -73,6 +79,7 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
             spatial_fraction=args.spatial_fraction,
             relative_fraction=args.relative_fraction,
             sequence_fraction=args.sequence_fraction,
+            nonce_fraction=args.nonce_fraction,
             encoding=args.encoding,
             profile=args.profile,
             seed=args.seed,

@@ -221,6 +221,7 @@ class Stats:
     heights: Counter = field(default_factory=Counter)
     unique: int = 0
     relative: int = 0
+    nonce: int = 0
     prompt_chars: int = 0
     answer_chars: int = 0
     token_samples: int = 0
@@ -233,6 +234,7 @@ class Stats:
         self.kinds[row["task_kind"]] += 1
         self.unique += row["unique"]
         self.relative += row["relative"]
+        self.nonce += row["family"].endswith("/nonce")
         objects = json.loads(row["Object"])
         self.objects[len(objects)] += 1
         for item in objects:
@@ -252,6 +254,7 @@ class Stats:
         for name in (
             "unique",
             "relative",
+            "nonce",
             "prompt_chars",
             "answer_chars",
             "token_samples",
@@ -273,6 +276,7 @@ class Stats:
             "task_kinds": dict(self.kinds),
             "unique_scenes": self.unique,
             "relative_references": self.relative,
+            "nonce_instructions": self.nonce,
             "objects_per_scene": {str(k): v for k, v in sorted(self.objects.items())},
             "object_heights": {str(h): c for (kind, h), c in sorted(self.heights.items()) if kind == "object"},
             "container_heights": {str(h): c for (kind, h), c in sorted(self.heights.items()) if kind == "container"},
@@ -361,6 +365,7 @@ class Summary:
             f"({d['samples'] / max(self.seconds, 1e-9):.0f} samples/s)\n"
             f"  tasks: {kinds}\n  splits: {splits}\n  uniqueness-variant scenes: {d['unique_scenes']}\n"
             f"  instructions with relative references: {d['relative_references']}\n"
+            f"  instructions with made-up verbs: {d['nonce_instructions']}\n"
             f"  objects per scene: {d['objects_per_scene']}\n"
             f"  mean prompt: {d['mean_prompt_chars']:.0f} chars, ~{d['mean_prompt_tokens_rough']:.0f} tokens; "
             f"mean answer: {d['mean_answer_chars']:.0f} chars, ~{d['mean_answer_tokens_rough']:.0f} tokens"
@@ -475,7 +480,8 @@ Splits are assigned by each sample's seed; every sample has its own scene.
 Uniqueness-variant scenes (no two objects share a shape, containers aside): {d["unique_scenes"]}.
 Instructions naming an object by a relative reference ("the left star", "the rear container"):
 {d["relative_references"]}. Instruction families held out for evaluation (`paraphrase-900`) never
-appear here; the `family` column names each row's.
+appear here; the `family` column names each row's. Rows whose family ends in `/nonce` had their
+frame's verbs replaced by made-up words ("Blick the red cube onto the star"): {d.get("nonce_instructions", 0)}.
 
 ## Objects per scene
 
