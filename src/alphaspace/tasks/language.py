@@ -196,7 +196,7 @@ _CODAS = ("", "", "n", "m", "r", "l", "k", "t", "sk", "nd", "mp", "rt")
 
 
 @functools.cache
-def _known_words() -> frozenset[str]:
+def known_words() -> frozenset[str]:
     """Every word our generator can write (held-out parts included) and every word the phrase
     reader knows: a made-up verb must be none of them."""
     texts = [*(t for frames in FRAMES.values() for t in frames.values()), *REQUESTS.values(), *COORDINATES.values()]
@@ -207,8 +207,8 @@ def _known_words() -> frozenset[str]:
 
 
 def nonce_word(rng: random.Random) -> str:
-    """A pronounceable made-up word (one or two syllables) that is no word ``_known_words`` holds."""
-    known = _known_words()
+    """A pronounceable made-up word (one or two syllables) that is no word ``known_words`` holds."""
+    known = known_words()
     while True:
         word = "".join(rng.choice(_ONSETS) + rng.choice(_VOWELS) + rng.choice(_CODAS) for _ in range(rng.randint(1, 2)))
         if word not in known and len(word) > 2:
@@ -615,6 +615,7 @@ __all__ = [
     "direct_name",
     "find_point",
     "is_held_out",
+    "known_words",
     "mentioned_objects",
     "name_phrases",
     "nonce_word",
