@@ -55,12 +55,18 @@ def test_every_coordinate_format_round_trips():
         assert find_point(template.format(x=3, y=98)) == (3, 98), style
 
 
+def _episodes(rng, count, references):
+    """``count`` training episodes, the three kinds in turn."""
+    profile = get_profile("default")
+    for index in range(count):
+        kind = ("place", "stack", "move")[index % 3]
+        yield (kind, *sample_episode(rng, kind, profile, references=references))
+
+
 def test_held_out_families_never_reach_training_episodes():
     rng = random.Random(11)
     profile = get_profile("default")
-    for index in range(900):
-        kind = ("place", "stack", "move")[index % 3]
-        _, task = sample_episode(rng, kind, profile, references=0.3)
+    for kind, _, task in _episodes(rng, 900, 0.3):
         assert not is_held_out(task.family), task.family
         words = task.instruction.lower()
         assert not any(verb in words.split() for verb in ("grab", "deposit", "pile", "relocate", "kindly"))
@@ -127,10 +133,7 @@ def test_nonce_words_are_never_words_we_write():
 
 def test_nonce_verbs_replace_the_frames_verbs_and_nothing_else():
     rng = random.Random(8)
-    profile = get_profile("default")
-    for index in range(300):
-        kind = ("place", "stack", "move")[index % 3]
-        scene, task = sample_episode(rng, kind, profile, references=0.4)
+    for kind, scene, task in _episodes(rng, 300, 0.4):
         made = with_nonce_verbs(Phrasing(task.instruction, task.family), rng)
         assert made.family == task.family + "/nonce" and not is_held_out(made.family)
         verbs = {w for w in FRAMES[kind][task.family.split("/")[1]].split() if w.isalpha()} - FRAME_STRUCTURE_WORDS
