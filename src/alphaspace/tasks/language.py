@@ -11,6 +11,10 @@ coordinate formats are held out (``HELD_OUT``): the dataset generator never uses
 ``paraphrase-900`` suite does, so that suite measures wordings a model has never seen.
 ``is_held_out(family)`` tells them apart; a test checks that no training split holds one.
 
+``with_nonce_verbs`` replaces a frame's verbs by made-up words (``nonce_word``), family ``.../nonce``:
+the dataset generator words a share of its samples so (``GenerateConfig.nonce_fraction``), so that a
+model learns the roles from the prepositions and word order rather than from the verbs.
+
 ``parse_instruction`` reads every instruction this module writes (held-out families too) back into a
 ``Task``; ``find_point`` finds a point of the table in any of the coordinate formats, in any text.
 """
