@@ -481,7 +481,7 @@ Uniqueness-variant scenes (no two objects share a shape, containers aside): {d["
 Instructions naming an object by a relative reference ("the left star", "the rear container"):
 {d["relative_references"]}. Instruction families held out for evaluation (`paraphrase-900`) never
 appear here; the `family` column names each row's. Rows whose family ends in `/nonce` had their
-frame's verbs replaced by made-up words ("Blick the red cube onto the star"): {d.get("nonce_instructions", 0)}.
+frame's verbs replaced by made-up words ("Blick the red cube onto the star"): {d["nonce_instructions"]}.
 
 ## Objects per scene
 

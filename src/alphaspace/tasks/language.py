@@ -27,7 +27,7 @@ import re
 from dataclasses import dataclass
 
 from alphaspace.errors import TaskError
-from alphaspace.tasks.kinds import get_kind
+from alphaspace.tasks.kinds import get_kind, task_kinds
 from alphaspace.tasks.move import MOVE
 from alphaspace.tasks.place import PLACE
 from alphaspace.tasks.references import EXTREME_RELATIONS, PAIR_RELATIONS, RELATIONS, Reference, direct_name
@@ -199,11 +199,16 @@ _VOWELS = ("a", "e", "i", "o", "u", "ai", "ee", "oo", "ou")
 _CODAS = ("", "", "n", "m", "r", "l", "k", "t", "sk", "nd", "mp", "rt")
 
 
-@functools.cache
 def known_words() -> frozenset[str]:
-    """Every word our generator can write (held-out parts included) and every word the phrase
-    reader knows: a made-up verb must be none of them."""
-    texts = [*(t for frames in FRAMES.values() for t in frames.values()), *REQUESTS.values(), *COORDINATES.values()]
+    """Every word our generator can write (held-out parts included; every registered kind's frames)
+    and every word the phrase reader knows: a made-up verb must be none of them."""
+    return _known_words(task_kinds())
+
+
+@functools.cache
+def _known_words(kinds: tuple[str, ...]) -> frozenset[str]:
+    frames = [t for name in kinds for t in get_kind(name).frames.values()]
+    texts = [*frames, *REQUESTS.values(), *COORDINATES.values()]
     words = {w.lower() for text in texts for w in _WORD.findall(text)}
     words |= {w for name in (*COLORS, *SHAPES) for w in name.split()}
     words |= set(SHAPE_WORDS) | GRASPABLE_WORDS | set(RELATION_WORDS) | _STOP_WORDS | {"the", "one", "nearest"}
