@@ -40,17 +40,18 @@ def _save(record: dict[str, Any], saved: Path) -> None:
 
 def _judged(record: dict[str, Any], name: str, label: str, judge: str, episodes: int) -> bool:
     """Whether ``record`` holds suite ``name`` decoded as ``label``, by ``judge``, on as many episodes."""
-    from alphaspace.demo import limited_suite
+    from alphaspace.evaluation.suites import load_suite
 
     entry = record["suites"].get(name, {}).get(label, {})
-    return (entry.get("judge"), entry.get("episodes")) == (judge, len(limited_suite(name, episodes).episodes))
+    return (entry.get("judge"), entry.get("episodes")) == (judge, len(load_suite(name, episodes).episodes))
 
 
 def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
     """Train seed ``seed``'s model (unless its folder holds it already) and evaluate it on each suite
     not yet in its results; the results are saved after every suite, so a stopped run resumes."""
-    from alphaspace.demo import DemoSettings, generate_dataset, limited_suite, train_model
+    from alphaspace.demo import DemoSettings, generate_dataset, train_model
     from alphaspace.evaluation.runner import evaluate
+    from alphaspace.evaluation.suites import load_suite
     from alphaspace.policies import ModelPolicy
 
     folder = out / f"seed-{seed}"
@@ -89,7 +90,7 @@ def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
         policy = ModelPolicy(model, grounded=grounded)
         for name in missing:
             started = time.perf_counter()
-            evaluated = evaluate(limited_suite(name, episodes), policy, judge, workers=args.workers)
+            evaluated = evaluate(load_suite(name, episodes), policy, judge, workers=args.workers)
             summary = evaluated.summary()
             record["suites"].setdefault(name, {})[label] = {
                 "judge": judge,

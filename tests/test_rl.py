@@ -65,6 +65,29 @@ def test_bad_settings_are_refused_before_the_first_step(inputs, tmp_path):
     assert not (tmp_path / "c").exists()  # nothing written
 
 
+def test_resume_refuses_a_run_folder_of_another_checkpoint_before_touching_it(inputs, tmp_path):
+    import yaml
+
+    checkpoint, _ = inputs
+    other = tmp_path / "other-model"
+    shutil.copytree(checkpoint, other)
+    run = tmp_path / "run"
+    shutil.copytree(checkpoint, run / "checkpoint-2")  # a run folder of GRPO from `other`
+    saved = smoke_config(inputs, run, f"checkpoint={other}")
+    saved.save(run / "config.yaml")
+    before = (run / "config.yaml").read_text()
+    with pytest.raises(CheckpointError, match=f"started from checkpoint {other}, this run names {checkpoint}"):
+        prepare_rl(smoke_config(inputs, run), resume=True)
+    assert (run / "config.yaml").read_text() == before
+    # The same origin, but the checkpoint to resume has another vocabulary: refused too.
+    smoke_config(inputs, run).save(run / "config.yaml")
+    resized = json.loads((run / "checkpoint-2" / "config.json").read_text())
+    (run / "checkpoint-2" / "config.json").write_text(json.dumps(resized | {"vocab_size": 77}))
+    with pytest.raises(CheckpointError, match="vocabulary has 77 tokens"):
+        prepare_rl(smoke_config(inputs, run), resume=True)
+    assert yaml.safe_load((run / "config.yaml").read_text())["checkpoint"] == str(checkpoint)
+
+
 def crash_unless_place(scene_json: str, task_json: str, answer: str, physics: bool) -> rewards.Scored:
     """A reward worker that dies on every episode but a place."""
     if json.loads(task_json)["kind"] != "place":

@@ -77,8 +77,22 @@ def test_resume_continues_from_the_last_checkpoint(trained, dataset):
     with pytest.raises(CheckpointError, match="--resume"):
         train(_config(dataset, trained.run_dir))
     result = train(_config(dataset, trained.run_dir, "max_steps=5", "save_steps=5"), resume=True)
-    assert result.steps == 5
+    assert result.steps == 5 and result.resumed_at == 3
     assert (trained.run_dir / "checkpoint-5").is_dir()
+    # Its speed counts its own two steps' tokens, not the three of the run before it.
+    history = json.loads((trained.run_dir / "log_history.json").read_text())
+    seen = [h["num_input_tokens_seen"] for h in history if "loss" in h and "num_input_tokens_seen" in h]
+    assert result.train_tokens == seen[-1] - seen[2] > 0
+    assert "trained steps 4-5" in result.describe()
+
+
+def test_resume_refuses_a_run_folder_from_another_origin(trained, dataset):
+    from alphaspace.train.sft import train
+
+    before = (trained.run_dir / "config.yaml").read_text()
+    with pytest.raises(CheckpointError, match="started from model tiny, this run names small"):
+        train(_config(dataset, trained.run_dir, "model=small", "max_steps=9"), resume=True)
+    assert (trained.run_dir / "config.yaml").read_text() == before  # nothing was touched
 
 
 def test_resume_without_a_checkpoint_is_an_error(dataset, tmp_path):

@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from alphaspace.errors import AlphaSpaceError
+from alphaspace.errors import AlphaSpaceError, SuiteError
 from alphaspace.runtime import configure_process
 
 Runner = Callable[[argparse.Namespace], int]
@@ -122,7 +122,7 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--train-minutes",
         type=float,
-        help="a wall-clock training budget instead of the config's step budget (~15 minutes on 2 cores)",
+        help="a wall-clock training budget instead of the config's step budget (1,600 steps: 7-10 minutes on 2 cores)",
     )
     parser.add_argument("--config", type=Path, help="training config (default: configs/cpu-tiny.yaml)")
     parser.add_argument(
@@ -240,6 +240,53 @@ def add_rejection(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
+def add_scene(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "scene", help="sample a scene (and a task for it) and write it as JSON, for plan, render and the API"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="the scene JSON file to write (Scene.to_json)")
+    from alphaspace.tasks.kinds import task_kinds
+
+    parser.add_argument("--kind", choices=task_kinds(), default="place", help="the task kind to sample")
+    parser.add_argument("--profile", choices=("paper", "default", "hard"), default="default")
+    parser.add_argument(
+        "--spatial", action="store_true", help="built like EB-Manipulation's spatial scenes, named by position"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sampled scene")
+    parser.add_argument("--episode-out", type=Path, help="also write {'scene', 'task'} for render --episode")
+
+    def run(args: argparse.Namespace) -> int:
+        import json
+        import random
+
+        from alphaspace.tasks import sample_episode, sample_spatial_episode
+        from alphaspace.world import get_profile
+
+        rng, profile = random.Random(args.seed), get_profile(args.profile)
+        if args.spatial:
+            scene, task = sample_spatial_episode(rng, args.kind, profile, eb_wording=True)
+        else:
+            scene, task = sample_episode(rng, args.kind, profile)
+        _write_text(args.out, scene.to_json())
+        if args.episode_out:
+            _write_text(args.episode_out, json.dumps({"scene": scene.to_dict(), "task": task.to_dict()}))
+        for obj in scene.objects:
+            print(f"  {obj.color} {obj.shape} at x {obj.x}, y {obj.y}, height {obj.height}")
+        print(f"a task for it: {task.instruction}")
+        print(f"wrote {args.out}" + (f" and {args.episode_out}" if args.episode_out else ""))
+        return 0
+
+    parser.set_defaults(run=run)
+
+
+def _write_text(path: Path, text: str) -> None:
+    """``text`` into ``path`` atomically: a reader never sees half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.name}.partial")
+    temporary.write_text(text)
+    temporary.replace(path)
+
+
 def add_plan(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("plan", help="plan one task with a trained checkpoint; prints the reasoning and the plan")
     parser.add_argument("--checkpoint", type=Path, required=True, help="a run folder written by alphaspace train")
@@ -302,13 +349,27 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--api-concurrency", type=int, default=1, help="api: requests in flight at once")
     parser.add_argument("--judge", choices=("physics", "kinematic"), default="physics")
     parser.add_argument("--workers", type=int, default=0, help="simulation processes (default: all cores)")
-    parser.add_argument("--out", type=Path, default=Path("runs/eval"), help="folder for results.json and report.md")
+    parser.add_argument(
+        "--episodes", type=int, default=0, help="evaluate only N episodes of each suite, spread evenly over it"
+    )
+    parser.add_argument(
+        "--out", type=Path, help="folder for results.json and report.md (default: a new runs/eval/<time>-<policy>)"
+    )
 
     def run(args: argparse.Namespace) -> int:
-        from alphaspace.evaluation.runner import evaluate, make_policy, markdown_table, write_results
+        from alphaspace.evaluation.runner import (
+            evaluate,
+            make_policy,
+            markdown_table,
+            new_run_folder,
+            shared_request_error,
+            write_results,
+        )
         from alphaspace.evaluation.suites import load_suite
 
-        suites = [load_suite(name) for name in args.suite]
+        if args.episodes < 0:
+            raise SuiteError(f"--episodes must be 0 (every episode) or more, got {args.episodes}")
+        suites = [load_suite(name, args.episodes) for name in args.suite]
         policy = make_policy(
             args.policy,
             checkpoint=args.checkpoint,
@@ -323,13 +384,17 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
             concurrency=args.api_concurrency,
         )
         results = [evaluate(suite, policy, args.judge, workers=args.workers or None) for suite in suites]
-        path = write_results(results, args.out)
+        path = write_results(results, args.out or new_run_folder(Path("runs/eval"), args.policy))
         print(markdown_table(results))
         for suite in suites:
             for error in suite.errors:
                 print(f"lost: {error}")
         print(f"wrote {path} and {path.with_name('report.md')}")
-        return 0
+        failed = [(result.suite, shared_request_error(result)) for result in results]
+        for suite_name, error in failed:
+            if error:
+                print(f"alphaspace eval: error: every episode of {suite_name} failed: {error}", file=sys.stderr)
+        return 1 if any(error for _, error in failed) else 0
 
     parser.set_defaults(run=run)
 
@@ -473,6 +538,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     add_train,
     add_rl,
     add_rejection,
+    add_scene,
     add_plan,
     add_eval,
     add_serve,
@@ -480,13 +546,18 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
 ]
 
 
-def main(argv: list[str] | None = None) -> int:
-    configure_process()  # before torch or mujoco is imported (alphaspace.runtime)
+def build_parser() -> argparse.ArgumentParser:
+    """The ``alphaspace`` command's parser, every subcommand registered (nothing is run)."""
     parser = argparse.ArgumentParser(prog="alphaspace", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = parser.add_subparsers(dest="command", required=True)
     for add in COMMANDS:
         add(sub)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    configure_process()  # before torch or mujoco is imported (alphaspace.runtime)
+    args = build_parser().parse_args(argv)
     try:
         return int(args.run(args))
     except AlphaSpaceError as error:

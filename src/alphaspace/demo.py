@@ -1,10 +1,10 @@
 """``alphaspace demo``: the main job on a CPU, end to end.
 
 1. generate a compact dataset (validated row by row) and draw a few of its scenes;
-2. train the ``tiny`` model on it (``configs/cpu-tiny.yaml``: a fixed number of steps, which takes
-   about 15 minutes of this project's 2-core machine);
+2. train the ``tiny`` model on it (``configs/cpu-tiny.yaml``: a fixed number of steps, 1,600, which
+   take 7-10 minutes of this project's 2-core machine);
 3. evaluate the trained model on ``eb-spatial-24`` and ``eb-subset-24`` in the physics simulator and
-   on ``standard-900`` and ``spatial-600`` with the kinematic judge (physics would take half an hour
+   on ``standard-900`` and ``spatial-600`` with the kinematic judge (physics would take about 5 minutes
    more on 2 cores; the oracle's plans pass both judges alike), and the oracle and random policies on
    ``eb-spatial-24`` in physics;
 4. write the table (``report.md``), every episode (``results.json``), a bar chart beside the published
@@ -33,6 +33,11 @@ from alphaspace.plot import save_scenes
 from alphaspace.tasks import Task
 from alphaspace.validate import validate_path
 from alphaspace.world import Scene
+
+# What a demo's run folder holds; the README's later commands read the dataset and the model.
+DATASET_FOLDER = "dataset"
+MODEL_FOLDER = "model"
+OUTPUTS = (DATASET_FOLDER, MODEL_FOLDER, "scenes.png", "results.json", "report.md", "success.png")
 
 
 @dataclass(frozen=True)
@@ -76,12 +81,12 @@ def _stage(number: int, text: str, started: float) -> None:
 def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     from alphaspace.evaluation.plots import success_chart
     from alphaspace.evaluation.runner import SUITE_NOTE, evaluate, make_policy, markdown_table, write_results
-    from alphaspace.evaluation.suites import LoadedSuite
+    from alphaspace.evaluation.suites import LoadedSuite, load_suite
     from alphaspace.policies import ModelPolicy
 
     started = time.perf_counter()
     out = Path(out)
-    data = out / "dataset"
+    data = out / DATASET_FOLDER
     _stage(1, f"generating {settings.samples} compact samples into {data}", started)
     generate_dataset(data, settings)
     first_split = split_files(data)["test"] or split_files(data)["train"]
@@ -90,7 +95,7 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     print(f"scenes: {save_scenes(episodes, out / 'scenes.png')}")
 
     _stage(2, "training the tiny model", started)
-    result = train_model(data, out / "model", settings)
+    result = train_model(data, out / MODEL_FOLDER, settings)
     print(result.describe())
 
     _stage(3, "evaluating in the simulator", started)
@@ -99,7 +104,7 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     results = []
 
     def suite(name: str) -> LoadedSuite:
-        return limited_suite(name, settings.episode_limit)
+        return load_suite(name, settings.episode_limit)
 
     for name, judge in settings.suites:
         results.append(evaluate(suite(name), model, judge, workers=settings.workers))
@@ -148,19 +153,6 @@ def train_model(data: Path, run_dir: Path, settings: DemoSettings, overrides: Se
     if settings.train_minutes is not None:
         settings_overrides += [f"max_minutes={settings.train_minutes}", "budget_clock=wall", "max_steps=-1"]
     return train(load_config(settings.config or default_config(), [*settings_overrides, *overrides]))
-
-
-def limited_suite(name: str, limit: int = 0) -> Any:
-    """A suite by name, cut to ``limit`` of its episodes spread evenly over it (0: all): a suite lists
-    its episodes kind by kind, so each kind keeps its share."""
-    from alphaspace.evaluation.suites import LoadedSuite, load_suite
-
-    loaded = load_suite(name)
-    if not limit or limit >= len(loaded.episodes):
-        return loaded
-    count = len(loaded.episodes)
-    chosen = [loaded.episodes[k * count // limit] for k in range(limit)]
-    return LoadedSuite(loaded.name, chosen, loaded.errors)
 
 
 def _episode_gifs(results: list[Any], out: Path) -> list[Path]:

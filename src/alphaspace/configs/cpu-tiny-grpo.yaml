@@ -3,7 +3,7 @@
 #   alphaspace rl --config configs/cpu-tiny-grpo.yaml
 #   alphaspace rl --config configs/cpu-tiny-grpo.yaml --smoke     # 2 steps on 16 prompts (CI)
 checkpoint: demo-output/model
-dataset: demo-output/data
+dataset: demo-output/dataset
 output_dir: runs/cpu-tiny-grpo
 max_train_samples: 4000
 num_generations: 8

@@ -1,4 +1,4 @@
-# The CPU preset: a random Qwen2 `tiny` model learning the compact encoding on 2 cores in ~15 minutes.
+# The CPU preset: a random Qwen2 `tiny` model learning the compact encoding on 2 cores in 7-10 minutes.
 #   alphaspace generate --out data/compact --samples 120000 --encoding compact --mix place=1,stack=1,move=1
 #   alphaspace train --config configs/cpu-tiny.yaml
 model: tiny
@@ -16,8 +16,8 @@ lr_scheduler_type: cosine
 warmup_ratio: 0.05
 weight_decay: 0.0
 num_train_epochs: 1
-# A step budget, so that a seed gives the same model on any machine load: 1,600 steps take about 15
-# minutes of this project's 2-core machine (1.8 steps/s measured). `max_minutes: 15` (with
+# A step budget, so that a seed gives the same model on any machine load: 1,600 steps take 7-10
+# minutes of this project's 2-core machine with nothing else running. `max_minutes: 15` (with
 # `max_steps: -1`) trains by time instead; the result then depends on the machine's speed.
 max_steps: 1600
 seed: 0

@@ -166,6 +166,29 @@ def write_results(results: Sequence[EvalResult], folder: Path) -> Path:
     return folder / "results.json"
 
 
+def new_run_folder(parent: Path, policy: str) -> Path:
+    """A folder under ``parent`` that no earlier run has used: ``<UTC time>-<policy>``, numbered on
+    when two runs start within one second."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    candidate, number = Path(parent) / f"{stamp}-{policy}", 1
+    while candidate.exists():
+        number += 1
+        candidate = Path(parent) / f"{stamp}-{policy}-{number}"
+    return candidate
+
+
+# Why an episode may have no plan that says nothing of the episode itself: the request never got an answer.
+REQUEST_ERRORS = ("api-error", "timeout", "setup")
+
+
+def shared_request_error(result: EvalResult) -> str | None:
+    """The error every episode of ``result`` failed on, when they all failed on the same request error
+    (an unknown model, a server that is down, a missing key): the run measured nothing."""
+    reasons = {e["reason"] for e in result.episodes if e["error_kind"] in REQUEST_ERRORS}
+    everyone = result.episodes and all(e["error_kind"] in REQUEST_ERRORS for e in result.episodes)
+    return reasons.pop() if everyone and len(reasons) == 1 else None
+
+
 POLICIES = ("oracle", "random", "model", "api")
 
 

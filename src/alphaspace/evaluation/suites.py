@@ -212,8 +212,10 @@ class LoadedSuite:
     errors: list[str]  # one message per malformed line; those episodes are lost, the rest run
 
 
-def load_suite(name_or_path: str | Path) -> LoadedSuite:
-    """A suite by name (the packaged file) or from a JSONL path; malformed lines are reported, not fatal."""
+def load_suite(name_or_path: str | Path, limit: int = 0) -> LoadedSuite:
+    """A suite by name (the packaged file) or from a JSONL path; malformed lines are reported, not fatal.
+    With ``limit``, only that many of its episodes, spread evenly over it: a suite lists its episodes
+    kind by kind, so each kind keeps its share."""
     text_name = str(name_or_path)
     path = suite_path(text_name) if text_name in SUITES else Path(name_or_path)
     if not path.is_file():
@@ -228,4 +230,6 @@ def load_suite(name_or_path: str | Path) -> LoadedSuite:
             except (json.JSONDecodeError, KeyError, TypeError, ValueError, AlphaSpaceError) as error:
                 errors.append(f"{path.name} line {number}: {type(error).__name__}: {error}")
     name = episodes[0].suite if episodes else path.stem
+    if 0 < limit < len(episodes):
+        episodes = [episodes[k * len(episodes) // limit] for k in range(limit)]
     return LoadedSuite(name, episodes, errors)

@@ -308,7 +308,7 @@ def prepare_rl(config: RLConfig, resume: bool = False) -> Run:
 
     from alphaspace.policies.model import chat_prefill
     from alphaspace.train import rewards as reward_module
-    from alphaspace.train.sft import lora_config, resume_point
+    from alphaspace.train.sft import check_resume_origin, check_resume_vocabulary, lora_config, resume_point
     from alphaspace.train.tokenizer import load_tokenizer
 
     config.check()
@@ -318,6 +318,9 @@ def prepare_rl(config: RLConfig, resume: bool = False) -> Run:
         torch.set_num_threads(config.torch_threads)
     run_dir = Path(config.output_dir)
     last = resume_point(run_dir, resume)
+    check_resume_origin(run_dir, last, "checkpoint", config.checkpoint)
+    vocabulary = json.loads((checkpoint / "config.json").read_text()).get("vocab_size")
+    check_resume_vocabulary(last, int(vocabulary), f"checkpoint {checkpoint}")
     prompts = load_prompts(config, encoding)
     tokenizer = load_tokenizer(checkpoint)
     dtype = torch.bfloat16 if config.bf16 else torch.float32

@@ -35,20 +35,22 @@ TOKENIZER_DIR = "tokenizer"
 @dataclass
 class TrainResult:
     run_dir: Path
-    steps: int
+    steps: int  # the model's step count at the end
     seconds: float
-    train_tokens: int
+    train_tokens: int  # the input tokens of the steps this run trained (a resumed run's own)
     eval_loss: float | None
     stopped_by_budget: bool
     cpu_seconds: float = 0.0
     threads: int = 1
+    resumed_at: int = 0  # the step a resumed run started from (0: a fresh run)
 
     def describe(self) -> str:
         speed = self.train_tokens / self.seconds if self.seconds else 0.0
         loss = f"{self.eval_loss:.4f}" if self.eval_loss is not None else "n/a"
         budget = " (stopped by the time budget)" if self.stopped_by_budget else ""
+        steps = f"steps {self.resumed_at + 1}-{self.steps}" if self.resumed_at else f"{self.steps} steps"
         return (
-            f"trained {self.steps} steps in {self.seconds / 60:.1f} min{budget}: {self.train_tokens} tokens "
+            f"trained {steps} in {self.seconds / 60:.1f} min{budget}: {self.train_tokens} tokens "
             f"({speed:.0f} tokens/s), eval loss {loss}\n"
             f"CPU time {self.cpu_seconds / 60:.1f} min on {self.threads} threads "
             f"({self.cpu_seconds / max(self.seconds, 1e-9):.2f} cores busy on average)\nmodel: {self.run_dir}"
@@ -340,6 +342,58 @@ def resume_point(run_dir: Path, resume: bool) -> str | None:
     return last
 
 
+def _same_origin(saved: Any, wanted: str) -> bool:
+    """Whether a run folder's recorded origin (a preset, a Hub id or a folder) is ``wanted``."""
+    if saved is None:
+        return False
+    if Path(str(saved)).exists() or Path(wanted).exists():
+        return Path(str(saved)).resolve() == Path(wanted).resolve()
+    return str(saved) == wanted
+
+
+def check_resume_origin(run_dir: Path, last: str | None, key: str, origin: str) -> None:
+    """Before a resumed run touches its folder: the folder's ``config.yaml`` names the same ``key``
+    (the model or checkpoint it started from) as this run does. ``CheckpointError`` otherwise."""
+    import yaml
+
+    if last is None:
+        return
+    saved = run_dir / "config.yaml"
+    if not saved.is_file():
+        raise CheckpointError(
+            f"cannot resume {run_dir}: it holds checkpoints but no config.yaml, so what it was trained from "
+            "is unknown; choose another output_dir"
+        )
+    before = (yaml.safe_load(saved.read_text()) or {}).get(key)
+    if not _same_origin(before, origin):
+        raise CheckpointError(
+            f"cannot resume {run_dir}: it was started from {key} {before}, this run names {origin}; "
+            f"pass {key}={before} to continue it, or choose another output_dir"
+        )
+
+
+def check_resume_vocabulary(last: str | None, vocab_size: int, what: str) -> None:
+    """The checkpoint a run resumes from has the vocabulary of the model it is loaded into."""
+    if last is None:
+        return
+    saved = json.loads((Path(last) / "config.json").read_text()).get("vocab_size")
+    if saved != vocab_size:
+        raise CheckpointError(
+            f"cannot resume from {last}: its vocabulary has {saved} tokens, {what} has {vocab_size}; "
+            "choose another output_dir"
+        )
+
+
+def steps_and_tokens_before(last: str | None) -> tuple[int, int]:
+    """The steps and input tokens of the run a checkpoint ends (0, 0 for a fresh start), so that a
+    resumed run's speed counts only what it trained itself."""
+    state = Path(last) / "trainer_state.json" if last else None
+    if state is None or not state.is_file():
+        return 0, 0
+    values = json.loads(state.read_text())
+    return int(values.get("global_step", 0)), int(values.get("num_input_tokens_seen", 0))
+
+
 def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     """Run SFT as configured; with ``resume``, continue from the run folder's last checkpoint."""
     import torch
@@ -349,11 +403,13 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         torch.set_num_threads(config.torch_threads)
     run_dir = Path(config.output_dir)
     last = resume_point(run_dir, resume)
+    check_resume_origin(run_dir, last, "model", config.model)
 
     train_set, validation, encoding = load_conversations(config)
     run_dir.mkdir(parents=True, exist_ok=True)
     tokenizer, pretrained = prepare_tokenizer(config, train_set, run_dir)
     model = prepare_model(config, tokenizer, encoding)
+    check_resume_vocabulary(last, int(model.config.vocab_size), f"the model of {config.model}")
     config.save(run_dir / "config.yaml")
 
     schedule = (
@@ -376,6 +432,7 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     started, cpu_started = time.monotonic(), time.process_time()
     output = trainer.train(resume_from_checkpoint=last if resume else None)
     seconds, cpu_seconds = time.monotonic() - started, time.process_time() - cpu_started
+    steps_before, tokens_before = steps_and_tokens_before(last)
     eval_loss = trainer.evaluate()["eval_loss"] if validation is not None else None
 
     final = trainer.model
@@ -391,9 +448,10 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         run_dir=run_dir,
         steps=int(output.global_step),
         seconds=seconds,
-        train_tokens=int(trainer.state.num_input_tokens_seen),
+        train_tokens=int(trainer.state.num_input_tokens_seen) - tokens_before,
         eval_loss=eval_loss,
         stopped_by_budget=bool(callbacks[0].stopped),
         cpu_seconds=cpu_seconds,
         threads=torch.get_num_threads(),
+        resumed_at=steps_before,
     )
