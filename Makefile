@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test smoke lint bench clean
 
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
@@ -22,6 +22,10 @@ test: $(STAMP)
 	$(BIN)/ruff check src tests bench
 	$(BIN)/ruff format --check src tests bench
 	$(BIN)/pytest -n 2
+
+# The README's commands as written, at small sizes, in a fresh folder (CI runs it after the tests).
+smoke: $(STAMP)
+	$(BIN)/python tests/readme_smoke.py
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_generate.py

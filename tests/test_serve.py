@@ -360,15 +360,17 @@ def test_sigterm_drains_the_requests_in_flight(checkpoint):
             answer = json.loads(response.read())["choices"][0]["message"]["content"]
             return response.status if tokens.parse_answer(answer) else 0, time.monotonic()
 
-        with ThreadPoolExecutor(3) as pool:
-            answers = pool.map(ask, range(3))
-            time.sleep(0.3)  # the three are read and decoding (an untrained model writes its whole budget)
+        with ThreadPoolExecutor(6) as pool:
+            answers = pool.map(ask, range(6))
+            # The six are read and decoding (an untrained model writes its whole budget); on a quiet
+            # machine three answers took under 0.3 s, so the signal comes sooner.
+            time.sleep(0.1)
             server.send_signal(signal.SIGTERM)
             signalled = time.monotonic()
             results = list(answers)
-        assert [status for status, _ in results] == [200, 200, 200]
+        assert [status for status, _ in results] == [200] * 6
         # At least one was still in flight at the signal (on a loaded machine the first may finish
-        # within the 0.3 s), and every one was answered whole.
+        # within the 0.1 s), and every one was answered whole.
         assert any(answered > signalled for _, answered in results)
         # uvicorn drains, shuts the app down, then re-raises the signal: the process ends by SIGTERM.
         assert server.wait(timeout=60) in (0, -signal.SIGTERM)
