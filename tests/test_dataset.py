@@ -194,3 +194,13 @@ def test_no_held_out_family_reaches_any_split(tmp_path):
     assert {"grab", "take", "pile", "balance"} <= held_only
     assert not any(held_only & set(r["instruction"].lower().split()) for r in nonce)
     assert 0.2 < sum(r["relative"] for r in rows) / len(rows) < 0.7
+    # A share is worded as people write, in training families only (none of natural-900's words).
+    from alphaspace.tasks.language import HELD_OUT_POST, POST_PREPOSITIONS, RELATION_SYNONYMS, is_natural
+
+    natural = [r for r in rows if is_natural(r["family"])]
+    assert 0.12 < len(natural) / len(rows) < 0.3
+    styles = {part.split("-")[0] for r in natural for part in r["family"].split("/")[2:]}
+    assert {"bare", "post", "syn"} <= styles
+    held_words = {w for _, held in RELATION_SYNONYMS.values() for w in held} | {"belongs", "ought", "see", "there"}
+    held_words |= {POST_PREPOSITIONS[p] for p in HELD_OUT_POST}
+    assert not any(f" {w} " in f" {r['instruction'].lower()} " for r in rows for w in held_words)

@@ -147,3 +147,93 @@ def test_nonce_verbs_replace_the_frames_verbs_and_nothing_else():
         # The names are untouched, so the reasoning copies the same phrases and plans the same.
         assert name_phrases(made.text) == name_phrases(task.instruction)
         assert planner.plan(scene, task.with_instruction(made)) == planner.plan(scene, task)
+
+
+# ---------------------------------------------------------------------------------------------
+# Names and sentences as people write them
+
+
+@pytest.mark.parametrize(
+    ("text", "phrases"),
+    [
+        ("place olive moon into white container", ["olive moon", "white container"]),  # no article
+        ("The navy star should be in the box.", ["The navy star", "the box"]),  # a goal: the head ends it
+        ("Lift the silver cube. Set it down in the bin", ["the silver cube", "the bin"]),
+        ("drop the moon over on the left-hand side in the container at the back", None),
+        ("put the cylinder nearest to gray star on top of cube", ["the cylinder nearest to gray star", "cube"]),
+        ("stack the star on the left star", ["the star", "the left star"]),  # a noun after "the left": its own
+        ("put a star in this bowl", ["a star", "this bowl"]),
+        ("take a look, then stack the star on it", ["the star"]),  # "a look" describes nothing
+    ],
+)
+def test_noun_phrases_need_no_article_and_keep_a_direction_after_the_noun(text, phrases):
+    expected = phrases or ["the moon over on the left-hand side", "the container at the back"]
+    assert name_phrases(text) == expected
+
+
+@pytest.mark.parametrize(
+    ("phrase", "ours"),
+    [
+        ("olive moon", "the olive moon"),
+        ("the cube off to the right", "the right cube"),
+        ("the container toward the rear", "the rear container"),
+        ("The back cylinder", "the rear cylinder"),
+        ("the left-hand star", "the left star"),
+        ("the far-left object", "the leftmost object"),
+        ("the hindmost cube", "the rearmost cube"),
+        ("cube closest to grey star", "the cube nearest to the gray star"),
+        ("the bowl", "the container"),
+    ],
+)
+def test_canonical_names_are_our_generators_words(phrase, ours):
+    from alphaspace.tasks.language import canonical_name, describe
+
+    assert canonical_name(phrase) == ours
+    assert describe(phrase) == describe(ours)
+
+
+def test_natural_phrasings_name_the_same_objects_and_the_planner_copies_them():
+    from alphaspace.tasks import natural_phrase, sample_spatial_episode
+    from alphaspace.tasks.language import NAME_STYLES, is_natural
+
+    rng = random.Random(4)
+    profile = get_profile("default")
+    seen = set()
+    for index in range(300):
+        kind = ("place", "stack", "move")[index % 3]
+        sample = sample_spatial_episode if index % 2 else sample_episode
+        scene, task = sample(rng, kind, profile)
+        held_out = index % 4 == 3
+        style = NAME_STYLES[(index // 2) % len(NAME_STYLES)]
+        phrasing = natural_phrase(scene, task, rng, held_out=held_out, style=style)
+        worded = task.with_instruction(phrasing)
+        assert is_natural(phrasing.family) and is_held_out(phrasing.family) == held_out, phrasing
+        seen |= {part.split("-")[0] for part in phrasing.family.split("/")[2:]}
+        # The reader reads it back as the same task ...
+        parsed = parse_instruction(scene, worded.instruction)
+        assert (parsed.kind, parsed.source, parsed.target, parsed.target_cell) == (
+            task.kind,
+            task.source,
+            task.target,
+            task.target_cell,
+        ), phrasing.text
+        # ... and the oracle's reasoning copies the instruction's own phrase for every named role.
+        heads = [line for line in planner.plan(scene, worded).reasoning.splitlines() if line.startswith("Source, ")]
+        assert heads and heads[0].split(", ", 1)[1].split(":")[0].split(", by")[0] in name_phrases(phrasing.text)
+    assert {"bare", "post", "syn"} <= seen
+
+
+def test_held_out_names_and_natural_frames_never_reach_training_wordings():
+    from alphaspace.tasks import natural_phrase, sample_spatial_episode
+    from alphaspace.tasks.language import HELD_OUT_POST, POST_PREPOSITIONS, RELATION_SYNONYMS
+
+    held_words = {w for _, held in RELATION_SYNONYMS.values() for w in held}
+    held_words |= {POST_PREPOSITIONS[p] for p in HELD_OUT_POST}
+    rng = random.Random(8)
+    for index in range(600):
+        kind = ("place", "stack", "move")[index % 3]
+        scene, task = sample_spatial_episode(rng, kind, get_profile("default"))
+        phrasing = natural_phrase(scene, task, rng)
+        assert not is_held_out(phrasing.family), phrasing
+        text = f" {phrasing.text.lower()} "
+        assert not [w for w in held_words if f" {w} " in text or f" {w}-" in text], phrasing.text

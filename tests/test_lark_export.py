@@ -70,3 +70,13 @@ def test_the_grounded_export_takes_oracle_answers_and_rejects_what_it_can_expres
                 checked.add(rule)
                 assert not _accepts(lltokenizer, tokenizer, lark, bad), rule
     assert {"step 1 at the target's cell", "a tallest that is not the tallest", "the source as the target"} <= checked
+
+
+def test_the_grounded_export_takes_the_oracle_answers_to_natural_wordings(tokenizer, lltokenizer):
+    from alphaspace.evaluation.suites import load_suite
+
+    natural = load_suite("natural-900").episodes
+    for episode in natural[::60]:  # every form of wording, each kind
+        lark = _grounded(tokenizer, episode.scene, episode.task)
+        answer = tokens.encode_answer(planner.plan(episode.scene, episode.task))
+        assert _accepts(lltokenizer, tokenizer, lark, answer), episode.task.instruction

@@ -119,3 +119,19 @@ def test_the_reasoning_copies_a_phrase_the_grounded_grammar_offers():
         assert named_as(scene, task, task.source, task.source_ref) in offered, task.instruction
         if task.target is not None:
             assert named_as(scene, task, task.target, task.target_ref) in offered, task.instruction
+
+
+def test_our_own_wordings_are_read_and_planned_as_before_the_natural_ones():
+    """Every older suite's compact prompts and oracle answers, byte for byte, as at commit 2c57e4c
+    (before phrases could open without "the" or carry a direction after the noun)."""
+    import hashlib
+
+    from alphaspace import tokens
+    from alphaspace.evaluation.suites import load_suite
+
+    digest = hashlib.sha256()
+    for name in ("eb-subset-24", "standard-900", "hard", "unique", "eb-spatial-24", "spatial-600", "paraphrase-900"):
+        for episode in load_suite(name).episodes:
+            digest.update(tokens.encode_answer(plan(episode.scene, episode.task)).encode())
+            digest.update(tokens.encode_prompt(episode.scene, episode.task.instruction, "compact").encode())
+    assert digest.hexdigest() == "1d7f70e34599ce4efd78d7f57553e3528bab52097b32d2a0ac369b87c0611a4f"

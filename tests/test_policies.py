@@ -88,6 +88,16 @@ def test_grounded_grammar_accepts_every_oracle_answer(grammar, tokenizer):
     assert grammar.is_final(_walk(grammar, tokenizer, tokens.encode_answer(planner.plan(scene, task))))
 
 
+def test_grounded_grammar_accepts_the_oracle_answers_to_natural_wordings(grammar, tokenizer):
+    """Names without "the", directions after the noun, other direction words, goals and "it"."""
+    from alphaspace.evaluation.suites import load_suite
+
+    for episode in load_suite("natural-900").episodes[::15]:
+        grounded = _grounded(grammar, episode.scene, episode.task)
+        state = _walk(grounded, tokenizer, tokens.encode_answer(planner.plan(episode.scene, episode.task)))
+        assert state is not None and grounded.is_final(state), episode.task.instruction
+
+
 def test_grounded_masks_shared_between_steps_equal_the_per_state_ones(tokenizer):
     shared = AnswerGrammar(tokenizer, reasoning_budget=4000)
     per_state = AnswerGrammar(tokenizer, reasoning_budget=4000)

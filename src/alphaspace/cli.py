@@ -55,6 +55,12 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
         default=0.25,
         help="share of samples whose frame's verbs are made-up words ('Blick the cube onto the star')",
     )
+    parser.add_argument(
+        "--natural-fraction",
+        type=float,
+        default=0.2,
+        help="share of samples worded as people write them ('place green star into the container on the left')",
+    )
     parser.add_argument("--encoding", choices=("desk", "compact"), default="desk")
     parser.add_argument("--profile", choices=("paper", "default", "hard"), default="default")
     parser.add_argument(
@@ -80,6 +86,7 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
             relative_fraction=args.relative_fraction,
             sequence_fraction=args.sequence_fraction,
             nonce_fraction=args.nonce_fraction,
+            natural_fraction=args.natural_fraction,
             encoding=args.encoding,
             profile=args.profile,
             seed=args.seed,

@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from alphaspace import planner, tokens
 from alphaspace.errors import AlphaSpaceError, DatasetError
-from alphaspace.tasks import Task, language, phrase, sample_episode, sample_spatial_episode
+from alphaspace.tasks import Task, language, natural_phrase, phrase, sample_episode, sample_spatial_episode
 from alphaspace.tasks.kinds import task_kinds
 from alphaspace.world import CONTAINER, Scene, get_profile
 
@@ -81,6 +81,10 @@ class GenerateConfig:
     # Share of samples whose frame's verbs are made-up words ("Blick the red cube onto the star"):
     # the roles must then be read from the frame's structure, as in a wording never generated.
     nonce_fraction: float = 0.25
+    # Share of samples worded as people write (``tasks.natural_phrase``): names without an article,
+    # the direction after the noun or another direction word, a goal stated, an object named and
+    # then called "it".
+    natural_fraction: float = 0.2
     encoding: str = "desk"
     profile: str = "default"
     seed: int = 0
@@ -97,7 +101,8 @@ class GenerateConfig:
             raise DatasetError(
                 f"--mix needs non-negative weights for {', '.join(task_kinds())} with a positive total, got {self.mix}"
             )
-        for name in ("unique_fraction", "spatial_fraction", "relative_fraction", "sequence_fraction", "nonce_fraction"):
+        fractions = ("unique_fraction", "spatial_fraction", "relative_fraction", "sequence_fraction")
+        for name in (*fractions, "nonce_fraction", "natural_fraction"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise DatasetError(f"--{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
         if self.encoding not in tokens.ENCODINGS:
@@ -175,6 +180,8 @@ def make_sample(config: GenerateConfig, index: int, kind: str) -> dict[str, Any]
         scene, task = sample_episode(rng, kind, profile, unique, references=config.relative_fraction)
     if kind == "stack" and rng.random() < config.sequence_fraction:
         task = task.with_instruction(phrase(scene, task, rng, frame="in-sequence"))
+    if config.natural_fraction and rng.random() < config.natural_fraction:
+        task = task.with_instruction(natural_phrase(scene, task, rng))
     if rng.random() < config.nonce_fraction:
         phrasing = language.with_nonce_verbs(language.Phrasing(task.instruction, task.family), rng)
         task = task.with_instruction(phrasing)
@@ -222,6 +229,7 @@ class Stats:
     unique: int = 0
     relative: int = 0
     nonce: int = 0
+    natural: int = 0
     prompt_chars: int = 0
     answer_chars: int = 0
     token_samples: int = 0
@@ -235,6 +243,7 @@ class Stats:
         self.unique += row["unique"]
         self.relative += row["relative"]
         self.nonce += row["family"].endswith("/nonce")
+        self.natural += language.is_natural(row["family"])
         objects = json.loads(row["Object"])
         self.objects[len(objects)] += 1
         for item in objects:
@@ -255,6 +264,7 @@ class Stats:
             "unique",
             "relative",
             "nonce",
+            "natural",
             "prompt_chars",
             "answer_chars",
             "token_samples",
@@ -277,6 +287,7 @@ class Stats:
             "unique_scenes": self.unique,
             "relative_references": self.relative,
             "nonce_instructions": self.nonce,
+            "natural_instructions": self.natural,
             "objects_per_scene": {str(k): v for k, v in sorted(self.objects.items())},
             "object_heights": {str(h): c for (kind, h), c in sorted(self.heights.items()) if kind == "object"},
             "container_heights": {str(h): c for (kind, h), c in sorted(self.heights.items()) if kind == "container"},
@@ -366,6 +377,7 @@ class Summary:
             f"  tasks: {kinds}\n  splits: {splits}\n  uniqueness-variant scenes: {d['unique_scenes']}\n"
             f"  instructions with relative references: {d['relative_references']}\n"
             f"  instructions with made-up verbs: {d['nonce_instructions']}\n"
+            f"  instructions worded as people write them: {d['natural_instructions']}\n"
             f"  objects per scene: {d['objects_per_scene']}\n"
             f"  mean prompt: {d['mean_prompt_chars']:.0f} chars, ~{d['mean_prompt_tokens_rough']:.0f} tokens; "
             f"mean answer: {d['mean_answer_chars']:.0f} chars, ~{d['mean_answer_tokens_rough']:.0f} tokens"
@@ -482,6 +494,9 @@ Instructions naming an object by a relative reference ("the left star", "the rea
 {d["relative_references"]}. Instruction families held out for evaluation (`paraphrase-900`) never
 appear here; the `family` column names each row's. Rows whose family ends in `/nonce` had their
 frame's verbs replaced by made-up words ("Blick the red cube onto the star"): {d["nonce_instructions"]}.
+Rows worded as people write them (names without an article, a direction after the noun or another
+direction word, a goal stated, an object named and then called "it"; `natural-900` holds the
+held-out ones): {d["natural_instructions"]}.
 
 ## Objects per scene
 

@@ -33,7 +33,7 @@ import random
 from alphaspace.errors import TaskError
 from alphaspace.tasks import Task
 from alphaspace.tasks.kinds import get_kind
-from alphaspace.tasks.language import direct_names, name_phrases
+from alphaspace.tasks.language import canonical_name, direct_names, name_phrases
 from alphaspace.tasks.references import Reference
 from alphaspace.tokens import compact_line, compact_order, point_line
 from alphaspace.world import (
@@ -148,7 +148,9 @@ def named_as(scene: Scene, task: Task, index: int, reference: Reference | None) 
     cube", "the red one"), as the reasoning copies it; "" when the instruction holds none of its names."""
     names = [reference.words(scene)] if reference is not None else []
     names += direct_names(scene, index)
-    offered = {phrase.lower(): phrase for phrase in name_phrases(task.instruction)}
+    # In our own words: "red cube", "the cube on the left" and "the back cube" are "the red cube",
+    # "the left cube" and "the rear cube".
+    offered = {canonical_name(phrase): phrase for phrase in name_phrases(task.instruction)}
     return next((offered[name] for name in names if name in offered), "")
 
 

@@ -118,7 +118,9 @@ def grounded_lark(
     count = len(lines)
     rules = [f"line{k}: {_text(line, tokenizer)}" for k, line in enumerate(lines)]
     phrases = name_phrases(instruction)
-    copy = f'(", " ({_alternatives([json.dumps(p) for p in phrases])}))?' if phrases else ""
+    # One literal a phrase, its comma included: split in two, llguidance's lexer lost a phrase that
+    # the tokenizer cuts after the comma's space (", " "blue one" against "," " " "b" ...).
+    copy = f"({_alternatives([json.dumps(', ' + p) for p in phrases])})?" if phrases else ""
     # A resolution's candidates: each line with its own value of the measure.
     measures = []
     for measure, column in (("x", 0), ("y", 1), ("height", 2)):

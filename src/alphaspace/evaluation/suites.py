@@ -19,6 +19,11 @@ episode ever shares a seed with a training sample.
   half in EB-like scenes, half in ordinary ones.
 * ``paraphrase-900``: ``standard-900``'s scenes and tasks, its instructions drawn only from the
   held-out families (``tasks.language.HELD_OUT``) that no dataset contains.
+* ``natural-900``: 300 each of place, stack and move in new scenes, worded as people write and only
+  from held-out families: names without an article, an object named and then called "it", a
+  direction after the noun ("the cube off to the left"), direction words no dataset holds ("the
+  left-side cube", "the hindmost object"), a goal stated ("the red cube belongs in the box"), a
+  fifth each.
 
 Version 2: the instructions come from the compositional generator, and "Stack the A and the B in
 sequence" names the base first (version 1's standard suites hold the same scenes and tasks).
@@ -35,7 +40,16 @@ from pathlib import Path
 
 from alphaspace.dataset import splitmix64
 from alphaspace.errors import AlphaSpaceError, ConstraintError, SuiteError
-from alphaspace.tasks import Episode, Task, free_cell, phrase, sample_episode, sample_spatial_episode
+from alphaspace.tasks import (
+    Episode,
+    Task,
+    free_cell,
+    natural_phrase,
+    phrase,
+    sample_episode,
+    sample_spatial_episode,
+)
+from alphaspace.tasks.kinds import get_kind
 from alphaspace.world import (
     COLORS,
     CONTAINER,
@@ -57,7 +71,12 @@ SUITES: dict[str, dict[str, int]] = {
     "eb-spatial-24": {"place": 12, "stack": 12},
     "spatial-600": {"place": 200, "stack": 200, "move": 200},
     "paraphrase-900": {"place": 300, "stack": 300, "move": 300},
+    "natural-900": {"place": 300, "stack": 300, "move": 300},
 }
+# What each natural-900 episode's instruction does, in turn: (frames, name style) for
+# ``tasks.natural_phrase``, all held out.
+NATURAL_FORMS = (("ordinary", "bare"), ("natural-it", "article"), ("ordinary", "post"), ("ordinary", "synonym"))
+NATURAL_FORMS += (("natural-goal", "article"),)
 HARD_PROFILE = get_profile("hard")
 
 
@@ -162,6 +181,27 @@ def _relative_episode(rng: random.Random, kind: str, spatial: bool) -> tuple[Sce
             return scene, task
 
 
+def _natural_episode(rng: random.Random, kind: str, index: int) -> tuple[Scene, Task]:
+    """A new episode worded as people write, from held-out families only: names without an article,
+    an object named and then called "it", a direction after the noun, a direction word we never
+    train on, a goal stated; in turn. A direction needs two of a kind, so those scenes are built
+    like EB-Manipulation's."""
+    frames, style = NATURAL_FORMS[index % len(NATURAL_FORMS)]
+    profile = get_profile("default")
+    if style in ("post", "synonym"):
+        scene, task = sample_spatial_episode(rng, kind, profile)
+    else:
+        scene, task = sample_episode(rng, kind, profile, references=0.5)
+    get = get_kind(kind)
+    wanted = {"natural-it": "it", "natural-goal": "goal"}.get(frames)
+    for _ in range(100):  # a natural frame of the wanted form: a goal, or "it"
+        phrasing = natural_phrase(scene, task, rng, held_out=True, frames=frames.split("-")[0], style=style)
+        frame = phrasing.family.split("/")[1]
+        if wanted is None or (frame.startswith("goal-") == (wanted == "goal") and frame in get.natural_frames):
+            return scene, task.with_instruction(phrasing)
+    raise ConstraintError(f"no natural {kind} wording of form {frames} in 100 draws")
+
+
 def build_suite(name: str) -> list[Episode]:
     """The suite's episodes, rebuilt from their seeds (what the committed file holds)."""
     if name not in SUITES:
@@ -178,6 +218,8 @@ def build_suite(name: str) -> list[Episode]:
                 scene, task = sample_spatial_episode(rng, kind, get_profile("default"), eb_wording=True)
             elif name == "spatial-600":
                 scene, task = _relative_episode(rng, kind, spatial=index % 2 == 0)
+            elif name == "natural-900":
+                scene, task = _natural_episode(rng, kind, index)
             elif name == "paraphrase-900":
                 # standard-900's episode of the same index, worded from a held-out family
                 seed = suite_seed("standard-900", index)

@@ -169,6 +169,38 @@ def phrase(
     return language.compose(task.kind, source, target, task.target_cell, rng, held_out, frame, request)
 
 
+def natural_phrase(
+    scene: Scene,
+    task: Task,
+    rng: random.Random,
+    held_out: bool = False,
+    frames: str = "",
+    style: str = "",
+) -> language.Phrasing:
+    """An instruction for ``task`` written as people write them rather than as our frames do: each
+    name in a style of ``language.name_style`` (no article, the direction after the noun, another
+    direction word) and, half the time or when both names keep ours, a natural frame of the kind
+    (a goal stated, or the object named and then called "it"). The family gains each style used.
+    ``held_out``: held-out frames, prepositions and synonyms only (the ``natural-900`` suite).
+    ``frames`` (``natural`` or ``ordinary``) and ``style`` (one of ``language.NAME_STYLES``) fix
+    those choices where the task allows them."""
+    names: list[str | None] = []
+    styles = []
+    for index, reference in ((task.source, task.source_ref), (task.target, task.target_ref)):
+        if index is None:
+            names.append(None)
+            continue
+        chosen = language.name_style(reference, rng, held_out, style)
+        names.append(language.styled_name(language.reference_words(scene, index, reference, rng), reference, chosen))
+        styles.append(chosen)
+    natural = frames == "natural" or (frames != "ordinary" and (rng.random() < 0.5 or set(styles) == {"article"}))
+    source, target = names
+    assert source is not None
+    phrasing = language.compose(task.kind, source, target, task.target_cell, rng, held_out, natural=natural)
+    parts = [s for s in dict.fromkeys(styles) if s != "article"]
+    return language.Phrasing(phrasing.text, "/".join([phrasing.family, *parts]))
+
+
 def parse_instruction(scene: Scene, instruction: str) -> Task:
     """The task an instruction in one of our phrasings (``language``) asks for in ``scene``;
     ``TaskError`` saying which part could not be read."""

@@ -62,6 +62,11 @@ class TaskKind:
     # Frames that open with the target ("into {target}, put {source}"): they take a request form
     # only at their end.
     opening_target_frames: ClassVar[tuple[str, ...]] = ()
+    # Frames that are whole sentences of their own: a goal stated ("{source} should be in {target}")
+    # or an object named first and then called "it" ("pick up {source}. Then put it into {target}").
+    # They take no request form and are drawn only for natural phrasings (``language.natural_phrase``);
+    # those in ``held_out_frames`` too are the natural suite's only.
+    natural_frames: ClassVar[frozenset[str]] = frozenset()
     # EB-Manipulation's own sentence for the kind (a frame name), where it has one.
     eb_frame: ClassVar[str | None] = None
 

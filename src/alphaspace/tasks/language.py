@@ -74,9 +74,26 @@ HELD_OUT = frozenset(
 )
 
 
+def _held_out_styles() -> frozenset[str]:
+    """The name styles (family parts) only the natural suite uses: held-out prepositions after the
+    noun, held-out synonyms."""
+    synonyms = {f"syn-{word}" for _, held in RELATION_SYNONYMS.values() for word in held}
+    return frozenset({f"post-{name}" for name in HELD_OUT_POST} | synonyms)
+
+
+def is_natural(family: str) -> bool:
+    """Whether an instruction family is one ``tasks.natural_phrase`` writes: a natural frame, or a
+    name in another style than ours."""
+    parts = family.split("/")
+    frame = parts[1] if len(parts) > 1 else ""
+    kind = parts[0] if parts[0] in task_kinds() else None
+    styled = any(part == "bare" or part.startswith(("post-", "syn-")) for part in parts[2:])
+    return styled or (kind is not None and frame in get_kind(kind).natural_frames)
+
+
 def is_held_out(family: str) -> bool:
     """Whether an instruction family (``kind/frame/request[/coordinates]``) uses a held-out part."""
-    return any(part in HELD_OUT for part in family.split("/")[1:])
+    return any(part in HELD_OUT or part in _held_out_styles() for part in family.split("/")[1:])
 
 
 def _parts(table: dict[str, str], held_out: bool | None, held: frozenset[str] = HELD_OUT) -> list[str]:
@@ -124,19 +141,25 @@ def compose(
     held_out: bool = False,
     frame: str | None = None,
     request: str | None = None,
+    natural: bool = False,
 ) -> Phrasing:
     """An instruction from its parts. ``held_out``: the frame is always a held-out one, the request
     form and coordinate format any; otherwise every part is a training one. ``frame`` and
-    ``request`` fix those parts (then it ends with a full stop, in sentence case)."""
+    ``request`` fix those parts (then it ends with a full stop, in sentence case). ``natural``: the
+    frame is one of the kind's ``natural_frames`` (a whole sentence, with no request form)."""
     fixed = frame is not None or request is not None
     task_kind = get_kind(kind)
     frames = task_kind.frames
-    frame = frame or rng.choice(_parts(frames, held_out, HELD_OUT | task_kind.held_out_frames))
-    # A frame that opens with the target's preposition ("into the box, put ...") only reads well alone.
+    if frame is None:
+        pool = _parts(frames, held_out, HELD_OUT | task_kind.held_out_frames)
+        frame = rng.choice([name for name in pool if (name in task_kind.natural_frames) == natural])
+    # A frame that opens with the target's preposition ("into the box, put ...") only reads well
+    # alone; a natural frame is a sentence of its own.
     requests = [
         r
         for r in _parts(REQUESTS, None if held_out else False)
-        if frame not in task_kind.opening_target_frames or r in ("plain", "please-end")
+        if (frame not in task_kind.opening_target_frames or r in ("plain", "please-end"))
+        and (frame not in task_kind.natural_frames or r == "plain")
     ]
     request = request or rng.choice(requests)
     family = f"{kind}/{frame}/{request}"
@@ -155,6 +178,49 @@ def compose(
     if rng.random() < 0.1:
         text = text.lower()
     return Phrasing(text, family)
+
+
+# ---------------------------------------------------------------------------------------------
+# Names as people write them: no article, the direction after the noun, other direction words
+
+NAME_STYLES = ("article", "bare", "post", "synonym")
+
+
+def name_style(reference: Reference | None, rng: random.Random, held_out: bool = False, style: str = "") -> str:
+    """A way to write a name (a family part): ``article`` (ours: "the left cube"), ``bare`` ("left
+    cube"), ``post-<preposition>`` ("the cube on the left", for left / right / front / rear) or
+    ``syn-<word>`` ("the left-hand cube"); ``held_out`` takes the held-out prepositions and
+    synonyms. ``style`` asks for one of ``NAME_STYLES`` where the reference allows it."""
+    relation = reference.relation if reference is not None else None
+    synonyms = RELATION_SYNONYMS.get(relation or "", ((), ()))[held_out]
+    allowed = ["article", "bare"]
+    if relation in PAIR_RELATIONS:
+        allowed.append("post")
+    if synonyms:
+        allowed.append("synonym")
+    chosen = style if style in allowed else rng.choice(allowed)
+    if chosen == "post":
+        axis = "lr" if relation in ("left", "right") else "fr"
+        fitting = [p for p in POST_PREPOSITIONS if (p in HELD_OUT_POST) == held_out and POST_DIRECTIONS[p] == axis]
+        return "post-" + rng.choice(fitting)
+    if chosen == "synonym":
+        return f"syn-{rng.choice(synonyms)}"
+    return chosen
+
+
+def styled_name(words: str, reference: Reference | None, style: str) -> str:
+    """A name (``Reference.words`` or a direct name, "the ...") written in ``style`` (``name_style``)."""
+    if style == "bare":
+        return re.sub(r"\bthe ", "", words)
+    if reference is None or style == "article":
+        return words
+    relation = reference.relation
+    if style.startswith("post-"):
+        noun = words.removeprefix(f"the {relation} ")
+        return f"the {noun} {POST_PREPOSITIONS[style.removeprefix('post-')]} the {relation}"
+    if style.startswith("syn-"):
+        return words.replace(f"the {relation} ", f"the {style.removeprefix('syn-')} ", 1)
+    raise TaskError(f"unknown name style {style!r}; allowed: {', '.join(NAME_STYLES)}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -211,7 +277,9 @@ def _known_words(kinds: tuple[str, ...]) -> frozenset[str]:
     texts = [*frames, *REQUESTS.values(), *COORDINATES.values()]
     words = {w.lower() for text in texts for w in _WORD.findall(text)}
     words |= {w for name in (*COLORS, *SHAPES) for w in name.split()}
-    words |= set(SHAPE_WORDS) | GRASPABLE_WORDS | set(RELATION_WORDS) | _STOP_WORDS | {"the", "one", "nearest"}
+    words |= set(SHAPE_WORDS) | GRASPABLE_WORDS | _STOP_WORDS | {"the", "one", "nearest"}
+    words |= {part for word in (*RELATION_WORDS, *COLOR_WORDS) for part in word.split("-")}
+    words |= {part for preposition in POST_PREPOSITIONS.values() for part in preposition.split()} | _DETERMINERS
     return frozenset(words)
 
 
@@ -344,7 +412,7 @@ _FRAME_PATTERNS = [(kind, name, _pattern(t)) for kind, frames in FRAMES.items() 
 def parse_instruction(scene: Scene, instruction: str) -> tuple[str, int, int | None, tuple[int, int] | None, str]:
     """(kind, source, target, point, family) of an instruction this module writes; ``TaskError``
     saying which part could not be read."""
-    text = " ".join(instruction.split()).lower().rstrip(".!? ")
+    text = _in_our_words(" ".join(instruction.split()).lower().rstrip(".!? "))
     bodies = []
     for request, pattern in _REQUEST_PATTERNS:
         match = pattern.fullmatch(text)
@@ -377,6 +445,19 @@ def parse_instruction(scene: Scene, instruction: str) -> tuple[str, int, int | N
     if not problems:
         raise TaskError(f"instruction not understood: {instruction!r} matches none of our phrasings")
     raise TaskError(f"instruction not understood: {instruction!r}; " + "; ".join(dict.fromkeys(problems)))
+
+
+def _in_our_words(text: str) -> str:
+    """``text`` with each noun phrase in our generator's words (``canonical_name``): "put green star
+    into the container on the left" reads as "put the green star into the left container"."""
+    pieces, position = [], 0
+    for phrase in name_phrases(text):
+        at = text.find(phrase, position)
+        if at < 0:
+            continue
+        pieces += [text[position:at], canonical_name(phrase)]
+        position = at + len(phrase)
+    return "".join([*pieces, text[position:]])
 
 
 def mentioned_objects(scene: Scene, text: str) -> set[int] | None:
@@ -463,6 +544,21 @@ _STOP_WORDS = frozenset(
         "are",
         "was",
         "be",
+        # the verbs of a sentence that states the goal ("the red cube should be in ...")
+        "should",
+        "must",
+        "goes",
+        "go",
+        "belongs",
+        "needs",
+        "has",
+        "have",
+        "will",
+        "can",
+        "ends",
+        "sits",
+        "sitting",
+        "ought",
     ]
 )
 _CHAIN_WORDS = frozenset({"nearest", "closest"})  # "the cube nearest to the star": "to" continues it
@@ -483,45 +579,172 @@ SHAPE_WORDS: dict[str, str] = {
     "basket": CONTAINER,
 }
 GRASPABLE_WORDS = frozenset({"object", "item", "thing", "piece"})  # "the left object": not a container
+COLOR_WORDS: dict[str, str] = {**{color: color for color in COLORS}, "grey": "gray", "pink": "rose"}
+# Direction and size words, ours and their synonyms (a hyphenated word is one word here); each says
+# the relation it means.
 RELATION_WORDS: dict[str, str] = {
     **{relation: relation for relation in RELATIONS},
     "back": "rear",
     "backmost": "rearmost",
+    "hindmost": "rearmost",
+    "foremost": "frontmost",
+    "left-hand": "left",
+    "right-hand": "right",
+    "left-side": "left",
+    "right-side": "right",
+    "front-side": "front",
+    "rear-side": "rear",
+    "back-side": "rear",
+    "far-left": "leftmost",
+    "far-right": "rightmost",
+    "left-most": "leftmost",
+    "right-most": "rightmost",
     "closest": "nearest",
     "highest": "tallest",
     "lowest": "shortest",
 }
+# The synonyms the generator writes for a relation: (in training data, held out for evaluation).
+RELATION_SYNONYMS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "rear": (("back",), ("rear-side",)),
+    "front": ((), ("front-side",)),
+    "left": (("left-hand",), ("left-side",)),
+    "right": (("right-hand",), ("right-side",)),
+    "rearmost": (("backmost",), ("hindmost",)),
+    "frontmost": ((), ("foremost",)),
+    "leftmost": ((), ("far-left",)),
+    "rightmost": ((), ("far-right",)),
+    "tallest": (("highest",), ()),
+    "shortest": (("lowest",), ()),
+}
+# A direction said after its noun ("the cube on the left"): the words before "the <direction>", by
+# the directions they go with; the last two of each are held out for evaluation.
+POST_PREPOSITIONS: dict[str, str] = {
+    "on": "on",
+    "to": "to",
+    "at": "at",
+    "in": "in",
+    # held out
+    "over-on": "over on",
+    "off-to": "off to",
+    "over-at": "over at",
+    "toward": "toward",
+}
+POST_DIRECTIONS = {"on": "lr", "to": "lr", "at": "fr", "in": "fr", "over-on": "lr", "off-to": "lr"}
+POST_DIRECTIONS |= {"over-at": "fr", "toward": "fr"}
+HELD_OUT_POST = frozenset({"over-on", "off-to", "over-at", "toward"})
+_DETERMINERS = frozenset({"the", "a", "an", "this", "that"})
+_SHAPE_SYNONYMS = {word: shape for word, shape in SHAPE_WORDS.items() if word not in SHAPES and word != "prism"}
+# Words that end a noun phrase's head: a shape, "object", "one" ("the red one").
+_HEAD_WORDS = frozenset(w for w in SHAPE_WORDS) | GRASPABLE_WORDS | {"one"}
+# Words a noun phrase without a determiner may open with ("place green star into yellow container").
+_OPENING_WORDS = (
+    frozenset(COLOR_WORDS) | _HEAD_WORDS | {"triangular"} | (frozenset(RELATION_WORDS) - {"nearest", "closest"})
+)
+_COMPOUND = re.compile(r"[A-Za-z']+(?:-[A-Za-z']+)*")
+_POST_DIRECTION = re.compile(
+    r"(?: (?:over|off|way|out))? (?:on|in|at|to|towards|toward) the "
+    r"(left|right|front|rear|back)(?:-hand|-side)?\b(?: (?:side|end|edge)\b)?",
+    re.IGNORECASE,
+)
 
 
 def name_phrases(instruction: str) -> list[str]:
-    """The noun phrases of ``instruction`` that may name an object, as written: from each "the" to
-    the word before the next stop word or punctuation ("the left cube" of "put the left cube into
-    ..."), a "nearest to" / "closest to" running on into its anchor ("the cube nearest to the red
-    star", whose anchor is not a phrase of its own there); at most ``PHRASE_WORDS`` words and
-    ``PHRASE_CHARACTERS`` characters. Found in any wording, not from our templates; only whole
-    phrases, so a copy cannot stop half-way."""
+    """The noun phrases of ``instruction`` that may name an object, as written.
+
+    A phrase opens with a determiner ("the", "a", "this", ...) or, where there is none, with a word
+    that describes an object ("green star" of "place green star into ..."); it ends at its head noun
+    (a shape, "object", "one"), or before the next stop word or punctuation where the head is not a
+    word we know ("the red cueb"). A "nearest to" / "closest to" runs on into its anchor ("the cube
+    nearest to the red star", whose anchor is not a phrase of its own there), and a direction after
+    the head belongs to the phrase ("the container in the rear", "the cube over on the left-hand
+    side"). At most ``PHRASE_WORDS`` words and ``PHRASE_CHARACTERS`` characters. Found in any
+    wording, not from our templates; only whole phrases, so a copy cannot stop half-way. A phrase
+    without "the" that describes nothing is left out."""
     phrases, covered = [], 0
-    for start in _PHRASE_START.finditer(instruction):
+    for start in _COMPOUND.finditer(instruction):
         if start.start() < covered:
-            continue  # a "nearest to" phrase's anchor: part of that phrase, not a name of its own
-        position, end, count, previous, chaining = start.end(), None, 0, "", False
-        while count < PHRASE_WORDS and instruction[position : position + 1] == " ":
-            word = _WORD.match(instruction, position + 1)
-            if word is None or word.end() - start.start() > PHRASE_CHARACTERS:
-                break
-            lowered = word[0].lower()
-            chained = (lowered == "to" and previous in _CHAIN_WORDS) or (lowered == "the" and chaining)
-            if (lowered in _STOP_WORDS or lowered == "the") and not chained:
-                break
-            count, previous, chaining, position = count + 1, lowered, lowered == "to", word.end()
-            if not chained:
-                end = position
-            if instruction[position : position + 1] != " ":
-                break  # punctuation ends it
-        if end is not None:
-            phrases.append(instruction[start.start() : end])
-            covered = end
+            continue  # inside an earlier phrase (a "nearest to" phrase's anchor, a direction after it)
+        first = start[0].lower()
+        if first not in _DETERMINERS and first not in _OPENING_WORDS:
+            continue
+        if first in _OPENING_WORDS and _after_determiner(instruction, start.start()):
+            continue
+        end = _phrase_end(instruction, start)
+        if end is None:
+            continue
+        post = _POST_DIRECTION.match(instruction, end)
+        if post is not None and _ends_phrase(instruction, post.end()) and post.end() - start.start() <= PHRASE_CHARACTERS:
+            end = post.end()
+        phrase = instruction[start.start() : end]
+        covered = end
+        if first == "the" or describe(phrase).says_something:
+            phrases.append(phrase)
     return list(dict.fromkeys(phrases))
+
+
+def _after_determiner(text: str, position: int) -> bool:
+    before = _COMPOUND.findall(text[max(0, position - 8) : position])
+    return bool(before) and before[-1].lower() in _DETERMINERS and text[position - 1 : position] == " "
+
+
+def _ends_phrase(text: str, position: int) -> bool:
+    """Whether a phrase may end at ``position``: the text ends, punctuation follows, or a word that
+    is not a noun phrase's own ("the cube on the left into ...", not "on the left container")."""
+    if position >= len(text) or text[position] != " ":
+        return True
+    word = _COMPOUND.match(text, position + 1)
+    return word is None or word[0].lower() not in _OPENING_WORDS
+
+
+def _phrase_end(text: str, start: re.Match[str]) -> int | None:
+    """Where the phrase that opens with ``start`` ends (None: it has no word after a determiner)."""
+    first = start[0].lower()
+    end = None if first in _DETERMINERS else start.end()
+    position, count, previous, chaining = start.end(), 1, first, False
+    if first in _HEAD_WORDS and not _chain_follows(text, position):
+        return end
+    while count < PHRASE_WORDS and text[position : position + 1] == " ":
+        word = _COMPOUND.match(text, position + 1)
+        if word is None or word.end() - start.start() > PHRASE_CHARACTERS:
+            break
+        lowered = word[0].lower()
+        chained = (lowered == "to" and previous in _CHAIN_WORDS) or (lowered in _DETERMINERS and chaining)
+        if (lowered in _STOP_WORDS or lowered in _DETERMINERS) and not chained:
+            break
+        count, previous, position = count + 1, lowered, word.end()
+        chaining = lowered == "to" or (chaining and lowered in _DETERMINERS)
+        if not chained:
+            end = position
+        if text[position : position + 1] != " ":
+            break  # punctuation ends it
+        if lowered in _HEAD_WORDS and not _chain_follows(text, position):
+            break  # the head noun ends it
+    return end
+
+
+def _chain_follows(text: str, position: int) -> bool:
+    word = _COMPOUND.match(text, position + 1) if text[position : position + 1] == " " else None
+    return word is not None and word[0].lower() in _CHAIN_WORDS
+
+
+def canonical_name(phrase: str) -> str:
+    """A noun phrase in our generator's own words: "the", colour, relation, shape, so that "green
+    star", "the cube on the left", "the back container" and "the left-hand cube" read as "the green
+    star", "the left cube", "the rear container" and "the left cube"."""
+    words = [w.lower() for w in _COMPOUND.findall(phrase)]
+    if words[:1] and words[0] in _DETERMINERS:
+        words = words[1:]
+    for k, word in enumerate(words):
+        if RELATION_WORDS.get(word) == "nearest":
+            anchor = canonical_name(" ".join(words[k + 2 :] if words[k + 1 : k + 2] == ["to"] else words[k + 1 :]))
+            return f"{canonical_name(' '.join(words[:k]))} nearest to {anchor}"
+    joined = " " + " ".join(words)
+    post = _POST_DIRECTION.search(joined)
+    if post is not None:
+        words = [post[1].lower(), *joined[: post.start()].split()]
+    words = [COLOR_WORDS.get(w, RELATION_WORDS.get(w, _SHAPE_SYNONYMS.get(w, w))) for w in words]
+    words = [w for w in words if w not in ("side", "end", "edge")]
+    return " ".join(["the", *words])
 
 
 @dataclass(frozen=True)
@@ -559,9 +782,12 @@ def describe(phrase: str) -> Description:
             anchor = describe(" ".join(rest[1:] if rest[:1] == ["to"] else rest)) if rest else None
             head = describe(" ".join(words[:k]))
             return Description(head.color, head.shape, head.graspable, "nearest", anchor)
-    color = next((w for w in words if w in COLORS), None)
+    color = next((COLOR_WORDS[w] for w in words if w in COLOR_WORDS), None)
     shape = next((SHAPE_WORDS[w] for w in words if w in SHAPE_WORDS), None)
-    relation = next((RELATION_WORDS[w] for w in words if w in RELATION_WORDS), None)
+    compounds = _COMPOUND.findall(phrase.lower())
+    relation = next((RELATION_WORDS[w] for w in compounds if w in RELATION_WORDS), None)
+    if relation is None:
+        relation = next((RELATION_WORDS[w] for w in words if w in RELATION_WORDS), None)
     return Description(color, shape, any(w in GRASPABLE_WORDS for w in words), relation)
 
 

@@ -27,8 +27,24 @@ class Place(TaskKind):
         "take-place": "take {source} and place it in {target}",
         "get-into": "get {source} into {target}",
         "deposit": "deposit {source} in {target}",
+        # natural: a goal stated, or the object named first and then called "it"
+        "goal-should-in": "{source} should be in {target}",
+        "goal-goes-into": "{source} goes into {target}",
+        "then-it-into": "pick up {source}. Then put it into {target}",
+        "look-drop-it": "look at {source}. Drop it in {target}",
+        # natural, held out
+        "goal-belongs-in": "{source} belongs in {target}",
+        "goal-end-inside": "{source} has to end up inside {target}",
+        "see-it-into": "see {source}? Move it into {target}",
+        "there-it-in": "there is {source}. Place it in {target}",
     }
-    held_out_frames = frozenset({"grab-put", "take-place", "get-into", "deposit"})
+    held_out_frames = frozenset(
+        {"grab-put", "take-place", "get-into", "deposit", "goal-belongs-in", "goal-end-inside", "see-it-into", "there-it-in"}
+    )
+    natural_frames = frozenset(
+        {"goal-should-in", "goal-goes-into", "then-it-into", "look-drop-it"}
+        | {"goal-belongs-in", "goal-end-inside", "see-it-into", "there-it-in"}
+    )
     opening_target_frames = ("into-put",)
     summary = "put a graspable object into a container"
     eb_frame = "pick-place"

@@ -29,8 +29,24 @@ class Stack(TaskKind):
         "pile": "pile {source} on {target}",
         "take-set": "take {source} and set it on {target}",
         "balance": "balance {source} on top of {target}",
+        # natural: a goal stated, or the object named first and then called "it"
+        "goal-should-on": "{source} should be on top of {target}",
+        "goal-goes-on": "{source} goes on {target}",
+        "then-it-on": "pick up {source}. Then set it on {target}",
+        "look-stack-it": "look at {source}. Stack it onto {target}",
+        # natural, held out
+        "goal-belongs-on": "{source} belongs on top of {target}",
+        "goal-sitting-on": "{source} ought to sit on {target}",
+        "see-it-on": "see {source}? Put it on top of {target}",
+        "there-it-onto": "there is {source}. Place it onto {target}",
     }
-    held_out_frames = frozenset({"grab-put-on", "pile", "take-set", "balance"})
+    held_out_frames = frozenset(
+        {"grab-put-on", "pile", "take-set", "balance", "goal-belongs-on", "goal-sitting-on", "see-it-on", "there-it-onto"}
+    )
+    natural_frames = frozenset(
+        {"goal-should-on", "goal-goes-on", "then-it-on", "look-stack-it"}
+        | {"goal-belongs-on", "goal-sitting-on", "see-it-on", "there-it-onto"}
+    )
     opening_target_frames = ("onto-stack",)
     summary = "put a graspable object on top of another graspable object"
     eb_frame = "in-sequence"
