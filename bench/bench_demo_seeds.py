@@ -29,7 +29,7 @@ from alphaspace.cli import parse_mix
 from alphaspace.runtime import configure_process
 
 JUDGES = ("physics", "kinematic")
-SUITES = ("eb-spatial-24", "standard-900", "spatial-600", "paraphrase-900", "hard", "unique")
+SUITES = ("eb-spatial-24", "standard-900", "spatial-600", "paraphrase-900", "natural-900", "hard", "unique")
 
 
 def _save(record: dict[str, Any], saved: Path) -> None:

@@ -5,7 +5,7 @@ import pytest
 
 from alphaspace.errors import TaskError
 from alphaspace.planner import plan
-from alphaspace.tasks import Task, parse_instruction, phrase, sample_episode
+from alphaspace.tasks import Task, natural_phrase, parse_instruction, phrase, sample_episode
 from alphaspace.tasks.language import FRAMES, HELD_OUT, REQUESTS
 from alphaspace.world import Scene, SceneObject, get_profile
 
@@ -38,8 +38,9 @@ def test_every_training_frame_and_request_appears():
     seen = set()
     for _ in range(1500):
         kind = rng.choice(list(FRAMES))
-        _, task = sample_episode(rng, kind, get_profile("paper"))
+        scene, task = sample_episode(rng, kind, get_profile("paper"))
         seen.update(task.family.split("/")[1:3])
+        seen.update(natural_phrase(scene, task, rng, frames="natural").family.split("/")[1:3])
     training = {name for table in (*FRAMES.values(), REQUESTS) for name in table if name not in HELD_OUT}
     assert training <= seen and not seen & HELD_OUT
 

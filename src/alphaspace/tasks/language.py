@@ -152,7 +152,8 @@ def compose(
     frames = task_kind.frames
     if frame is None:
         pool = _parts(frames, held_out, HELD_OUT | task_kind.held_out_frames)
-        frame = rng.choice([name for name in pool if (name in task_kind.natural_frames) == natural])
+        chosen = [name for name in pool if (name in task_kind.natural_frames) == natural]
+        frame = rng.choice(chosen or pool)  # a kind without natural frames words it its own way
     # A frame that opens with the target's preposition ("into the box, put ...") only reads well
     # alone; a natural frame is a sentence of its own.
     requests = [
@@ -673,7 +674,8 @@ def name_phrases(instruction: str) -> list[str]:
         if end is None:
             continue
         post = _POST_DIRECTION.match(instruction, end)
-        if post is not None and _ends_phrase(instruction, post.end()) and post.end() - start.start() <= PHRASE_CHARACTERS:
+        fits = post is not None and post.end() - start.start() <= PHRASE_CHARACTERS
+        if post is not None and fits and _ends_phrase(instruction, post.end()):
             end = post.end()
         phrase = instruction[start.start() : end]
         covered = end

@@ -39,7 +39,8 @@ class Place(TaskKind):
         "there-it-in": "there is {source}. Place it in {target}",
     }
     held_out_frames = frozenset(
-        {"grab-put", "take-place", "get-into", "deposit", "goal-belongs-in", "goal-end-inside", "see-it-into", "there-it-in"}
+        {"grab-put", "take-place", "get-into", "deposit"}
+        | {"goal-belongs-in", "goal-end-inside", "see-it-into", "there-it-in"}
     )
     natural_frames = frozenset(
         {"goal-should-in", "goal-goes-into", "then-it-into", "look-drop-it"}

@@ -41,7 +41,8 @@ class Stack(TaskKind):
         "there-it-onto": "there is {source}. Place it onto {target}",
     }
     held_out_frames = frozenset(
-        {"grab-put-on", "pile", "take-set", "balance", "goal-belongs-on", "goal-sitting-on", "see-it-on", "there-it-onto"}
+        {"grab-put-on", "pile", "take-set", "balance"}
+        | {"goal-belongs-on", "goal-sitting-on", "see-it-on", "there-it-onto"}
     )
     natural_frames = frozenset(
         {"goal-should-on", "goal-goes-on", "then-it-on", "look-stack-it"}
