@@ -178,7 +178,12 @@ def test_no_held_out_family_reaches_any_split(tmp_path):
     from alphaspace.tasks.language import FRAMES, HELD_OUT, is_held_out
 
     config = GenerateConfig(
-        samples=1500, encoding="compact", shard_size=500, validation_fraction=0.2, test_fraction=0.2
+        samples=1500,
+        encoding="compact",
+        shard_size=500,
+        validation_fraction=0.2,
+        test_fraction=0.2,
+        natural_fraction=0.2,
     )
     generate(config, tmp_path / "data", workers=2, progress=False)
     rows = [r for f in sorted((tmp_path / "data" / "data").glob("*.parquet")) for r in pq.read_table(f).to_pylist()]
@@ -204,3 +209,12 @@ def test_no_held_out_family_reaches_any_split(tmp_path):
     held_words = {w for _, held in RELATION_SYNONYMS.values() for w in held} | {"belongs", "ought", "see", "there"}
     held_words |= {POST_PREPOSITIONS[p] for p in HELD_OUT_POST}
     assert not any(f" {w} " in f" {r['instruction'].lower()} " for r in rows for w in held_words)
+
+
+def test_by_default_no_sample_is_worded_naturally():
+    """--natural-fraction is off by default, and then the rows are those of before it existed."""
+    from alphaspace.tasks.language import is_natural
+
+    config = GenerateConfig(samples=300, encoding="compact")
+    rows = [make_sample(config, index, ("place", "stack", "move")[index % 3]) for index in range(300)]
+    assert not any(is_natural(row["family"]) for row in rows)

@@ -58,7 +58,7 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--natural-fraction",
         type=float,
-        default=0.2,
+        default=0.0,
         help="share of samples worded as people write them ('place green star into the container on the left')",
     )
     parser.add_argument("--encoding", choices=("desk", "compact"), default="desk")

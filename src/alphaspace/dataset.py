@@ -83,8 +83,9 @@ class GenerateConfig:
     nonce_fraction: float = 0.25
     # Share of samples worded as people write (``tasks.natural_phrase``): names without an article,
     # the direction after the noun or another direction word, a goal stated, an object named and
-    # then called "it".
-    natural_fraction: float = 0.2
+    # then called "it". Off by default: at 0.2 the demo's model gained on natural-900 but lost a
+    # point on paraphrase-900 (docs/benchmarks.md).
+    natural_fraction: float = 0.0
     encoding: str = "desk"
     profile: str = "default"
     seed: int = 0
