@@ -60,7 +60,9 @@ def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
     model = folder / "model"
     if "steps" not in record or not (model / "config.json").is_file():
         mix = DemoSettings.mix if args.mix is None else tuple(args.mix.items())
-        settings = DemoSettings(samples=args.samples, mix=mix, seed=seed, workers=args.workers)
+        settings = DemoSettings(
+            samples=args.samples, mix=mix, seed=seed, workers=args.workers, natural_fraction=args.natural_fraction
+        )
         started = time.perf_counter()
         generate_dataset(folder / "dataset", settings)
         overrides = [*args.overrides, *([] if args.steps is None else [f"max_steps={args.steps}"])]
@@ -153,6 +155,9 @@ def main() -> None:
         "--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE", help="training config overrides"
     )
     parser.add_argument("--mix", type=parse_mix, help="the dataset's task mix, e.g. place=1,stack=2,move=1")
+    parser.add_argument(
+        "--natural-fraction", type=float, default=0.0, help="the dataset's share worded as people write them"
+    )
     parser.add_argument("--episodes", type=int, default=0, help="only N episodes of each suite, spread evenly")
     parser.add_argument(
         "--plain-episodes",

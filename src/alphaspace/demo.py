@@ -60,6 +60,7 @@ class DemoSettings:
     )
     baseline_suite: str = "eb-spatial-24"
     episode_limit: int = 0  # 0: every episode of each suite (tests use a few)
+    natural_fraction: float = 0.0  # the dataset's share worded as people write (GenerateConfig)
     workers: int | None = None
     seed: int = 0
 
@@ -131,7 +132,13 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
 
 def generate_dataset(data: Path, settings: DemoSettings) -> None:
     """The demo's dataset for ``settings.seed``, validated row by row."""
-    config = GenerateConfig(samples=settings.samples, mix=dict(settings.mix), encoding="compact", seed=settings.seed)
+    config = GenerateConfig(
+        samples=settings.samples,
+        mix=dict(settings.mix),
+        encoding="compact",
+        seed=settings.seed,
+        natural_fraction=settings.natural_fraction,
+    )
     print(generate(config, data, workers=settings.workers, overwrite=True).describe())
     print(validate_path(data, workers=settings.workers).describe(examples=2))
 
