@@ -398,10 +398,10 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
                 print(f"lost: {error}")
         print(f"wrote {path} and {path.with_name('report.md')}")
         failed = [(result.suite, shared_request_error(result)) for result in results]
-        for suite_name, error in failed:
-            if error:
-                print(f"alphaspace eval: error: every episode of {suite_name} failed: {error}", file=sys.stderr)
-        return 1 if any(error for _, error in failed) else 0
+        for suite_name, reason in failed:
+            if reason:
+                print(f"alphaspace eval: error: every episode of {suite_name} failed: {reason}", file=sys.stderr)
+        return 1 if any(reason for _, reason in failed) else 0
 
     parser.set_defaults(run=run)
 

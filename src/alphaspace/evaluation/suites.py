@@ -75,8 +75,13 @@ SUITES: dict[str, dict[str, int]] = {
 }
 # What each natural-900 episode's instruction does, in turn: (frames, name style) for
 # ``tasks.natural_phrase``, all held out.
-NATURAL_FORMS = (("ordinary", "bare"), ("natural-it", "article"), ("ordinary", "post"), ("ordinary", "synonym"))
-NATURAL_FORMS += (("natural-goal", "article"),)
+NATURAL_FORMS: tuple[tuple[str, str], ...] = (
+    ("ordinary", "bare"),
+    ("natural-it", "article"),
+    ("ordinary", "post"),
+    ("ordinary", "synonym"),
+    ("natural-goal", "article"),
+)
 HARD_PROFILE = get_profile("hard")
 
 
