@@ -74,6 +74,11 @@ def test_held_out_families_never_reach_training_episodes():
         assert is_held_out(held.family) and held.family.split("/")[1] in HELD_OUT
 
 
+def _what(task):
+    """What a task asks, whatever its wording."""
+    return task.kind, task.source, task.target, task.target_cell
+
+
 def test_the_reader_reads_every_family_back():
     rng = random.Random(5)
     profile = get_profile("default")
@@ -81,12 +86,7 @@ def test_the_reader_reads_every_family_back():
         kind = ("place", "stack", "move")[index % 3]
         scene, task = sample_episode(rng, kind, profile, references=0.5, held_out=index % 2 == 1)
         parsed = parse_instruction(scene, task.instruction)
-        assert (parsed.kind, parsed.source, parsed.target, parsed.target_cell) == (
-            task.kind,
-            task.source,
-            task.target,
-            task.target_cell,
-        ), task.instruction
+        assert _what(parsed) == _what(task), task.instruction
         assert parsed.family.split("/")[:3] == task.family.split("/")[:3]
 
 
@@ -210,13 +210,7 @@ def test_natural_phrasings_name_the_same_objects_and_the_planner_copies_them():
         assert is_natural(phrasing.family) and is_held_out(phrasing.family) == held_out, phrasing
         seen |= {part.split("-")[0] for part in phrasing.family.split("/")[2:]}
         # The reader reads it back as the same task ...
-        parsed = parse_instruction(scene, worded.instruction)
-        assert (parsed.kind, parsed.source, parsed.target, parsed.target_cell) == (
-            task.kind,
-            task.source,
-            task.target,
-            task.target_cell,
-        ), phrasing.text
+        assert _what(parse_instruction(scene, worded.instruction)) == _what(task), phrasing.text
         # ... and the oracle's reasoning copies the instruction's own phrase for every named role.
         heads = [line for line in planner.plan(scene, worded).reasoning.splitlines() if line.startswith("Source, ")]
         assert heads and heads[0].split(", ", 1)[1].split(":")[0].split(", by")[0] in name_phrases(phrasing.text)
