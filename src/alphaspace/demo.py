@@ -34,10 +34,10 @@ from alphaspace.tasks import Task
 from alphaspace.validate import validate_path
 from alphaspace.world import Scene
 
-# What a demo's run folder holds; the README's later commands read the dataset and the model.
+# What a demo's run folder holds that later commands read (the README's among them).
 DATASET_FOLDER = "dataset"
 MODEL_FOLDER = "model"
-OUTPUTS = (DATASET_FOLDER, MODEL_FOLDER, "scenes.png", "results.json", "report.md", "success.png")
+OUTPUTS = (DATASET_FOLDER, MODEL_FOLDER)
 
 
 @dataclass(frozen=True)

@@ -74,13 +74,6 @@ HELD_OUT = frozenset(
 )
 
 
-def _held_out_styles() -> frozenset[str]:
-    """The name styles (family parts) only the natural suite uses: held-out prepositions after the
-    noun, held-out synonyms."""
-    synonyms = {f"syn-{word}" for _, held in RELATION_SYNONYMS.values() for word in held}
-    return frozenset({f"post-{name}" for name in HELD_OUT_POST} | synonyms)
-
-
 def is_natural(family: str) -> bool:
     """Whether an instruction family is one ``tasks.natural_phrase`` writes: a natural frame, or a
     name in another style than ours."""
@@ -93,7 +86,7 @@ def is_natural(family: str) -> bool:
 
 def is_held_out(family: str) -> bool:
     """Whether an instruction family (``kind/frame/request[/coordinates]``) uses a held-out part."""
-    return any(part in HELD_OUT or part in _held_out_styles() for part in family.split("/")[1:])
+    return any(part in HELD_OUT or part in HELD_OUT_STYLES for part in family.split("/")[1:])
 
 
 def _parts(table: dict[str, str], held_out: bool | None, held: frozenset[str] = HELD_OUT) -> list[str]:
@@ -563,7 +556,6 @@ _STOP_WORDS = frozenset(
     ]
 )
 _CHAIN_WORDS = frozenset({"nearest", "closest"})  # "the cube nearest to the star": "to" continues it
-_PHRASE_START = re.compile(r"\bthe\b", re.IGNORECASE)
 _WORD = re.compile(r"[A-Za-z']+")
 PHRASE_WORDS = 10
 PHRASE_CHARACTERS = 64
@@ -633,6 +625,10 @@ POST_PREPOSITIONS: dict[str, str] = {
 POST_DIRECTIONS = {"on": "lr", "to": "lr", "at": "fr", "in": "fr", "over-on": "lr", "off-to": "lr"}
 POST_DIRECTIONS |= {"over-at": "fr", "toward": "fr"}
 HELD_OUT_POST = frozenset({"over-on", "off-to", "over-at", "toward"})
+# The name styles (family parts) only the natural suite uses: the held-out prepositions and synonyms.
+HELD_OUT_STYLES = frozenset(
+    {f"post-{name}" for name in HELD_OUT_POST} | {f"syn-{w}" for _, held in RELATION_SYNONYMS.values() for w in held}
+)
 _DETERMINERS = frozenset({"the", "a", "an", "this", "that"})
 _SHAPE_SYNONYMS = {word: shape for word, shape in SHAPE_WORDS.items() if word not in SHAPES and word != "prism"}
 # Words that end a noun phrase's head: a shape, "object", "one" ("the red one").
@@ -668,8 +664,6 @@ def name_phrases(instruction: str) -> list[str]:
         first = start[0].lower()
         if first not in _DETERMINERS and first not in _OPENING_WORDS:
             continue
-        if first in _OPENING_WORDS and _after_determiner(instruction, start.start()):
-            continue
         end = _phrase_end(instruction, start)
         if end is None:
             continue
@@ -682,11 +676,6 @@ def name_phrases(instruction: str) -> list[str]:
         if first == "the" or describe(phrase).says_something:
             phrases.append(phrase)
     return list(dict.fromkeys(phrases))
-
-
-def _after_determiner(text: str, position: int) -> bool:
-    before = _COMPOUND.findall(text[max(0, position - 8) : position])
-    return bool(before) and before[-1].lower() in _DETERMINERS and text[position - 1 : position] == " "
 
 
 def _ends_phrase(text: str, position: int) -> bool:
