@@ -4,9 +4,9 @@
 2. train the ``tiny`` model on it (``configs/cpu-tiny.yaml``: a fixed number of steps, 1,600, which
    take 7-10 minutes of this project's 2-core machine);
 3. evaluate the trained model on ``eb-spatial-24`` and ``eb-subset-24`` in the physics simulator and
-   on ``standard-900`` and ``spatial-600`` with the kinematic judge (physics would take an estimated 4-5
-   minutes more on 2 cores, at 2.9 episodes per CPU-second; the oracle's plans pass both judges alike), and the oracle and random policies on
-   ``eb-spatial-24`` in physics;
+   on ``standard-900`` and ``spatial-600`` with the kinematic judge (physics would take an estimated
+   4-5 minutes more on 2 cores, at 2.9 episodes per CPU-second; the oracle's plans pass both judges
+   alike), and the oracle and random policies on ``eb-spatial-24`` in physics;
 4. write the table (``report.md``), every episode (``results.json``), a bar chart beside the published
    EB-Manipulation numbers, and a GIF of one success and one failure.
 
