@@ -336,7 +336,7 @@ def _write_shard(job: tuple[GenerateConfig, Path, int, int, list[str]]) -> Stats
         if not buffers[split]:
             return
         if split not in writers:
-            path = folder / f"{split}-{shard:05d}.parquet"
+            path = folder / f".{split}-{shard:05d}.parquet.partial"
             writers[split] = pq.ParquetWriter(path, SCHEMA, compression="zstd", compression_level=1)
         writers[split].write_table(rows_to_table(buffers[split]))
         buffers[split] = []
@@ -358,6 +358,8 @@ def _write_shard(job: tuple[GenerateConfig, Path, int, int, list[str]]) -> Stats
     finally:
         for writer in writers.values():
             writer.close()
+    for split in writers:  # a shard gets its name once it is whole
+        os.replace(folder / f".{split}-{shard:05d}.parquet.partial", folder / f"{split}-{shard:05d}.parquet")
     return stats
 
 
