@@ -123,6 +123,8 @@ def test_a_failed_overwrite_keeps_the_old_dataset(tmp_path, monkeypatch):
     real_replace, calls = os.replace, []
 
     def replace(source, destination):
+        if Path(destination).suffix == ".parquet":  # a shard taking its name inside the new dataset
+            return real_replace(source, destination)
         calls.append((Path(source).name, Path(destination).name))
         if len(calls) == 2:  # the new dataset into place
             raise OSError("disk full")
