@@ -31,9 +31,9 @@ from __future__ import annotations
 import random
 
 from alphaspace.errors import TaskError
-from alphaspace.tasks import Task
+from alphaspace.tasks import Impossible, Task
 from alphaspace.tasks.kinds import get_kind
-from alphaspace.tasks.language import canonical_name, direct_names, name_phrases
+from alphaspace.tasks.language import canonical_name, describe, direct_names, name_phrases
 from alphaspace.tasks.references import Reference
 from alphaspace.tokens import compact_line, compact_order, point_line
 from alphaspace.world import (
@@ -46,6 +46,7 @@ from alphaspace.world import (
     OPEN,
     Action,
     Plan,
+    Refusal,
     Scene,
     grasp_height,
 )
@@ -193,6 +194,43 @@ def resolution_lines(scene: Scene, head: str, reference: Reference, exclude: int
     best = min(values) if reference.direction == "min" else max(values)
     lines.append(f"{reference.direction} {best}")
     return lines
+
+
+def refuse(scene: Scene, request: Impossible) -> Refusal:
+    """The oracle's refusal of ``request``, with a reasoning that says where the request fails:
+
+    ``Tallest: <line>``, then ``Request: unsupported``, or the role whose phrase fails with the reason
+    (``Source, the purple cube: absent``; ``Target, the container: ambiguous``; ``Source, the blue
+    box: not-graspable``), after the source's own line where the target fails (``Target: off-table``,
+    ``Target: <point line>: unreachable``). An ambiguous refusal lists the objects that fit (in the
+    prompt's order)."""
+    request.check(scene)
+    order = compact_order(scene)
+    lines = [f"Tallest: {compact_line(scene.objects[order[0]])}"]
+    candidates: tuple[int, ...] = ()
+    if request.role == "request":
+        lines.append("Request: unsupported")
+    else:
+        if request.role == "target":
+            assert request.source is not None
+            lines.append(f"Source, {request.source_phrase}: {compact_line(scene.objects[request.source])}")
+        role = request.role.capitalize()
+        if request.reason == "off-table":
+            lines.append("Target: off-table")
+        elif request.reason == "unreachable":
+            assert request.point is not None
+            lines.append(f"Target: {point_line(*request.point)}: unreachable")
+        else:
+            lines.append(f"{role}, {request.phrase}: {request.reason}")
+        if request.reason == "ambiguous":
+            said = describe(request.phrase)
+            eligible = [k for k in order if k != request.source]
+            if request.role == "source":
+                eligible = [k for k in eligible if not scene.objects[k].is_container]
+            candidates = tuple(k for k in eligible if said.fits(scene.objects[k].shape, scene.objects[k].color))
+            if len(candidates) < 2:
+                raise TaskError(f"'{request.phrase}' fits {len(candidates)} object(s), so it is not ambiguous")
+    return Refusal(request.reason, "\n".join(lines), tuple(scene.objects[k] for k in candidates))
 
 
 def published_plan(scene: Scene, task: Task, rng: random.Random) -> Plan:

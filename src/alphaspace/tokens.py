@@ -30,10 +30,12 @@ from alphaspace.world import (
     LOCAL_SIZE,
     MAX_ROTATION,
     MAX_Z,
+    REFUSAL_REASONS,
     SHAPES,
     Action,
     Cell,
     Plan,
+    Refusal,
     Scene,
     SceneObject,
 )
@@ -248,9 +250,18 @@ def encode_step(action: Action) -> str:
     )
 
 
-def encode_answer(plan: Plan) -> str:
-    steps = "\n".join(f"Step {k}: {encode_step(a)}" for k, a in enumerate(plan.actions, 1))
-    return f"<think>\n{plan.reasoning}\n</think>\n\n{steps}"
+REFUSE = "Refuse: "
+CANDIDATE = "Candidate: "
+
+
+def encode_answer(answer: Plan | Refusal) -> str:
+    """A plan's answer (its reasoning, then its steps), or a refusal's: its reasoning, then
+    ``Refuse: <reason>`` and one ``Candidate: <compact line>`` per object that fits."""
+    if isinstance(answer, Refusal):
+        tail = "".join(f"\n{CANDIDATE}{compact_line(o)}" for o in answer.candidates)
+        return f"<think>\n{answer.reasoning}\n</think>\n\n{REFUSE}{answer.reason}{tail}"
+    steps = "\n".join(f"Step {k}: {encode_step(a)}" for k, a in enumerate(answer.actions, 1))
+    return f"<think>\n{answer.reasoning}\n</think>\n\n{steps}"
 
 
 _STEP_RE = re.compile(r"step\s*(\d+)\s*:?\s*(.*)", re.IGNORECASE)
@@ -294,11 +305,21 @@ def _parse_step(body: str, line: int) -> Action:
 
 
 def parse_answer(text: str, steps: int | None = STEP_COUNT) -> Plan:
-    """Answer text -> ``Plan``, or ``ParseError`` saying what is wrong and on which line.
+    """Answer text -> ``Plan``, or ``ParseError`` saying what is wrong and on which line (a
+    refusal included: ``parse_reply`` reads those).
 
     Accepts the published format with any spacing; the ``<think>`` block is optional. ``steps`` is
     the required number of steps (``None``: any number, at least one).
     """
+    reply = parse_reply(text, steps)
+    if isinstance(reply, Refusal):
+        raise ParseError(f"the answer is a refusal ({reply.reason}), not a plan")
+    return reply
+
+
+def parse_reply(text: str, steps: int | None = STEP_COUNT) -> Plan | Refusal:
+    """Answer text -> ``Plan`` or ``Refusal`` (``Refuse: <reason>`` and its ``Candidate:`` lines
+    after the reasoning), or ``ParseError``."""
     if not isinstance(text, str):
         raise ParseError(f"an answer must be text, got {type(text).__name__}")
     lines = text.splitlines()
@@ -315,6 +336,9 @@ def parse_answer(text: str, steps: int | None = STEP_COUNT) -> Plan:
         tail = lines[closing][lines[closing].rindex("</think>") + len("</think>") :]
         lines = [*([""] * closing), tail, *lines[closing + 1 :]]
         start = closing
+    body = [(n, lines[n].strip()) for n in range(start, len(lines)) if lines[n].strip()]
+    if body and body[0][1].startswith(REFUSE.strip()):
+        return _parse_refusal(body, reasoning)
     actions: list[Action] = []
     for number in range(start, len(lines)):
         line = lines[number].strip()
@@ -331,3 +355,23 @@ def parse_answer(text: str, steps: int | None = STEP_COUNT) -> Plan:
     if steps is not None and len(actions) != steps:
         raise ParseError(f"the answer has {len(actions)} steps, expected {steps}")
     return Plan(tuple(actions), reasoning)
+
+
+def _parse_refusal(body: list[tuple[int, str]], reasoning: str) -> Refusal:
+    """``Refuse: <reason>`` and ``Candidate: <line>`` lines (numbered as in the answer) -> ``Refusal``."""
+    (number, first), *rest = body
+    reason = first[len(REFUSE.strip()) :].strip()
+    if reason not in REFUSAL_REASONS:
+        raise ParseError(f"unknown refusal reason; allowed: {', '.join(REFUSAL_REASONS)}", number + 1, reason)
+    candidates = []
+    for number, line in rest:
+        if not line.startswith(CANDIDATE.strip()):
+            raise ParseError("expected a line 'Candidate: <object line>' after the refusal", number + 1, line)
+        match = _COMPACT_LINE_RE.fullmatch(line[len(CANDIDATE.strip()) :].strip())
+        if match is None:
+            raise ParseError(
+                "a candidate is a scene line <|shape|><|color|><|r-c|><|local-i-j|> height", number + 1, line
+            )
+        x, y = _cell_to_fine(*(int(v) for v in match.group(3, 4, 5, 6)), number + 1)
+        candidates.append(_make_object(match[2], match[1], x, y, int(match[7]), number + 1))
+    return Refusal(reason, reasoning, tuple(candidates))

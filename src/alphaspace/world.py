@@ -314,6 +314,33 @@ class Plan:
         return [action.to_list() for action in self.actions]
 
 
+# Why a request cannot be done, in the order a reader checks them: no object fits a phrase, several
+# fit and nothing tells them apart, the thing to move cannot be grasped, no task kind does this, a
+# point off the table, a plan that would break a physical rule of its kind.
+REFUSAL_REASONS = ("absent", "ambiguous", "not-graspable", "unsupported", "off-table", "unreachable")
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """The answer to a request that cannot be done: one of ``REFUSAL_REASONS``, the reasoning that
+    led to it, and for ``ambiguous`` the objects that fit (so that a person can ask again)."""
+
+    reason: str
+    reasoning: str = ""
+    candidates: tuple[SceneObject, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.reason not in REFUSAL_REASONS:
+            raise ActionError(f"unknown refusal reason {self.reason!r}; allowed: {', '.join(REFUSAL_REASONS)}")
+        object.__setattr__(self, "candidates", tuple(self.candidates))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "reason": self.reason,
+            "candidates": [{"name": o.name, "x": o.x, "y": o.y, "height": o.height} for o in self.candidates],
+        }
+
+
 # ---------------------------------------------------------------------------------------------
 # Sampling profiles
 

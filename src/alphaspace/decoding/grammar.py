@@ -10,6 +10,7 @@ from typing import Any
 from alphaspace.decoding.expressions import line_value, pending_value
 from alphaspace.decoding.grounding import (
     HEADER_START,
+    REFUSED,
     Header,
     HeaderContext,
     grounded_pieces,
@@ -22,6 +23,7 @@ from alphaspace.decoding.pieces import (
     Choice,
     Cited,
     End,
+    Fork,
     Literal,
     Number,
     Quote,
@@ -181,10 +183,28 @@ class AnswerGrammar:
     # -- symbol level
     def _following(self, index: int, memory: Memory) -> State:
         """The start of the piece after ``index``."""
-        after = self.pieces[index + 1]
-        if isinstance(after, Header):
-            return (index + 1, (HEADER_START, (), 0), memory)
-        return (index + 1, (0, "") if isinstance(after, Reasoning) and after.calculates else 0, memory)
+        return self._start_of(index + 1, memory)
+
+    def _start_of(self, index: int, memory: Memory) -> State:
+        piece = self.pieces[index]
+        if isinstance(piece, Header):
+            return (index, (HEADER_START, (), 0), memory)
+        return (index, (0, "") if isinstance(piece, Reasoning) and piece.calculates else 0, memory)
+
+    def can_end(self, state: State) -> bool:
+        """Whether the answer may end in ``state``: at the ``End``, a ``Fork`` one of whose
+        alternatives is the end, or a number with digits before one."""
+        index, progress, memory = state
+        piece = self.pieces[index]
+        if isinstance(piece, End):
+            return True
+        if isinstance(piece, Fork):
+            return any(self.can_end(self._start_of(alt, memory)) for alt in piece.alternatives)
+        if isinstance(piece, Number) and progress:
+            return self.can_end(self._following(index, memory))
+        if isinstance(piece, Quote) and progress and tuple(progress) in piece.options:
+            return self.can_end(self._following(index, memory))
+        return False
 
     def _resolve(self, piece: Any, memory: Memory) -> Any:
         """A Cited piece as the Quote (or fallback) it stands for under ``memory``; other pieces as they are."""
@@ -277,6 +297,12 @@ class AnswerGrammar:
             return self._following(index, memory)
         if isinstance(piece, Choice):
             return self._following(index, memory) if symbol in piece.options else None
+        if isinstance(piece, Fork):
+            for alternative in piece.alternatives:
+                result = self._advance_symbol(self._start_of(alternative, memory), symbol)
+                if result is not None:
+                    return result
+            return None
         if isinstance(piece, Number):
             digits = progress or ""
             if symbol.isdigit() and len(symbol) == 1:
@@ -305,6 +331,8 @@ class AnswerGrammar:
                 return (index, (context, (*prefix, symbol), spent), memory)
             if after[0] == "end":
                 return self._header_end(index, piece, after, memory)
+            if after == REFUSED:  # the line wrote the refusal: the answer ends
+                return (len(self.pieces) - 1, 0, memory)
             return (index, (after, (), spent), memory)
         if isinstance(piece, Reasoning):
             if symbol in (THINK_OPEN, "<"):  # as in reasoning_ids
@@ -334,6 +362,8 @@ class AnswerGrammar:
             return [piece.symbols[progress]]
         if isinstance(piece, Choice):
             return sorted(piece.options)
+        if isinstance(piece, Fork):
+            return sorted({s for alt in piece.alternatives for s in self._first_symbols(self._start_of(alt, memory))})
         if isinstance(piece, Number):
             digits = [str(d) for d in range(10)]
             return digits + self._first_symbols(self._following(index, memory)) if progress else digits
@@ -386,8 +416,8 @@ class AnswerGrammar:
         cached = following.get((key, token_id))
         if cached is not None:
             return (*cached, state[2]) if kind == "stripped" else cached
-        if token_id in self.eos_ids and self.is_final(state):
-            return state
+        if token_id in self.eos_ids and self.can_end(state):
+            return (len(self.pieces) - 1, 0, state[2]) if not self.is_final(state) else state
         result = self._advance_token(state, token_id)
         if result is None:
             raise ValueError(f"token {token_id} is not allowed in grammar state {state}")
@@ -447,6 +477,8 @@ class AnswerGrammar:
                 if result is not None:
                     allowed.append(token_id)
                     next_cache[(next_key, token_id)] = result[:2] if kind == "stripped" else result
+            if self.can_end(state):
+                allowed = sorted({*allowed, *self.eos_ids})
         allowed_cache[key] = allowed
         return allowed
 

@@ -4,21 +4,24 @@ the quoted values, and the height lines follow from the lines chosen."""
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 from alphaspace.decoding.pieces import (
+    THINK_CLOSE,
     Reasoning,
     answer_pieces,
     symbols,
 )
 from alphaspace.planner import height_lines, rest_on
-from alphaspace.tasks.language import PHRASE_CHARACTERS, Description, describe, name_phrases
+from alphaspace.tasks.language import PHRASE_CHARACTERS, Description, describe, name_phrases, named_point, off_table
 from alphaspace.tasks.references import MEASURES, RELATIONS
-from alphaspace.tokens import STEP_COUNT
-from alphaspace.world import CONTAINER, MAX_Z
+from alphaspace.tasks.refusals import TAKEN_DISTANCE
+from alphaspace.tokens import CANDIDATE, REFUSE, STEP_COUNT
+from alphaspace.world import CONTAINER, MAX_Z, PROFILES
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,8 @@ class Header:
     values: tuple[tuple[int, int, int], ...]
     names: tuple[Name, ...] = (Name(()),)  # the phrases a role may copy; (Name(()),): none
     kinds: tuple[tuple[str, str], ...] = ()
+    point_at: tuple[int, int] | None = None  # the named point's (x, y)
+    off_table: bool = False  # the instruction names a point off the table
 
 
 _LINE_VALUES = re.compile(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s*(\d+)$")
@@ -98,11 +103,26 @@ def grounded_pieces(
         raise ValueError("a grounded grammar needs the scene's lines")
     values, kinds = zip(*(line_values(line) for line in lines), strict=True)
     names = tuple(read_phrase(phrase, kinds) for phrase in name_phrases(instruction)) or (Name(()),)
+    named = named_point(instruction)
+    point_at = None
+    if point:
+        found = _POINT_VALUES.match(point)
+        point_at = (int(found[1]), int(found[2])) if found else None
     header = Header(
-        tuple(symbols(line) for line in lines), symbols(point) if point else None, tuple(values), names, tuple(kinds)
+        tuple(symbols(line) for line in lines),
+        symbols(point) if point else None,
+        tuple(values),
+        names,
+        tuple(kinds),
+        point_at,
+        named is not None and off_table(named),
     )
     free = answer_pieces(steps, grounded=True)
     return [*free[:1], header, Reasoning(calculates=True), *free[2:]]  # the header ends with its "\n"
+
+
+_POINT_VALUES = re.compile(r"\[(\d+), (\d+)\]")
+REFUSED = ("refuse",)  # a header line's context after it when it ends the answer with a refusal
 
 
 class HeaderContext(NamedTuple):
@@ -129,8 +149,8 @@ def role_names(header: Header, stage: int, source: int, used: int) -> list[tuple
     """(index, name, lines it may name) of each phrase the role may copy: the lines the role may take
     (the source a graspable one, the target any but the source) that the phrase fits. A phrase
     that fits none of them is left out, and the source's phrase from the target's where another
-    phrase or the instruction's point remains (a move's target is then the point alone); when none
-    is left, every phrase, read as saying nothing."""
+    phrase or the instruction's point remains (a move's target is then the point alone). When none
+    is left, the role has no line to quote: only a refusal remains (``refusal_options``)."""
     count = len(header.lines)
     eligible = frozenset(k for k in range(count) if k != source)
     if stage == 1:
@@ -142,10 +162,55 @@ def role_names(header: Header, stage: int, source: int, used: int) -> list[tuple
         if pool:
             found.append((n, name, pool))
     if stage == 2:
-        others = [item for item in found if item[0] != used]
-        if others or header.point is not None:
-            return others  # another phrase names the target, or the point does
-    return found or [(n, Name(name.symbols), eligible) for n, name in enumerate(header.names)]
+        return [item for item in found if item[0] != used]  # another phrase names the target, or the point does
+    return found
+
+
+def refusal_options(header: Header, stage: int, source: int, used: int) -> list[tuple[tuple[str, ...], Any]]:
+    """The refusals the role's line may be instead (each ending the answer: ``REFUSED``), those the
+    scene and the instruction allow:
+
+    * ``Request: unsupported``: always (the model judges what the request asks);
+    * ``<Role>, <phrase>: absent``: the phrase fits no line the role may take;
+    * ``Source, <phrase>: not-graspable``: it fits containers only;
+    * ``<Role>, <phrase>: ambiguous``: it says no relation and fits two or more of them, which the
+      refusal lists as its candidates;
+    * ``Target: off-table``: the instruction names a point off the table;
+    * ``Target: <point line>: unreachable``: another object stands at the named point."""
+    role = _ROLES[stage]
+    count = len(header.lines)
+    options = [_refusal(header, "Request: unsupported", "unsupported")]
+    if stage == 2 and header.off_table:
+        options.append(_refusal(header, "Target: off-table", "off-table"))
+    if stage == 2 and header.point is not None and header.point_at is not None:
+        taken = any(
+            k != source and math.dist(header.values[k][:2], header.point_at) < TAKEN_DISTANCE for k in range(count)
+        )
+        if taken:
+            options.append(_refusal(header, f"Target: {''.join(header.point)}: unreachable", "unreachable"))
+    for n, name in enumerate(header.names):
+        if name.fits is None or (stage == 2 and n == used):
+            continue
+        head = f"{role}{''.join(name.symbols)}"
+        fits = name.fits - {source}
+        if not fits:
+            options.append(_refusal(header, f"{head}: absent", "absent"))
+            continue
+        if stage == 1:
+            fits = frozenset(k for k in fits if header.kinds[k][0] != CONTAINER)
+            if not fits:
+                options.append(_refusal(header, f"{head}: not-graspable", "not-graspable"))
+                continue
+        if name.relation is None and len(fits) >= 2:
+            options.append(_refusal(header, f"{head}: ambiguous", "ambiguous", sorted(fits)))
+    return options
+
+
+def _refusal(header: Header, line: str, reason: str, candidates: Sequence[int] = ()) -> tuple[tuple[str, ...], Any]:
+    """A refusal line and the answer's end after it: ``</think>``, ``Refuse: <reason>``, and a
+    ``Candidate:`` line for each candidate (``tokens.encode_answer``)."""
+    tail = "".join(f"\n{CANDIDATE}{''.join(header.lines[k])}" for k in candidates)
+    return symbols(f"{line}\n{THINK_CLOSE}\n\n{REFUSE}{reason}{tail}"), REFUSED
 
 
 def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[str, ...], Any], ...]:
@@ -204,7 +269,7 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
             options += [(head + name.symbols + rest, after) for rest, after in resolutions or direct]
         if stage == 2 and header.point is not None:
             options.append((symbols(f"Target: {''.join(header.point)}\n"), HeaderContext(3, source, None, -1, tallest)))
-        return tuple(options)
+        return tuple(options + refusal_options(header, stage, source, used))
     measure, direction, anchor, candidates, done, pool, exhaustive = block
     values = {k: _measure(header, measure, anchor, k) for k in candidates}
     if done:
@@ -250,9 +315,9 @@ def shortest_lines(options: Sequence[tuple[tuple[str, ...], Any]], context: Head
     if context[0] in (0, 3) or (block is not None and (block[4] or len(block[3]) < 2)):
         return list(options)  # the Tallest line, the heights, a chosen line, a second candidate: all needed
     if block is not None:
-        shortest = [o for o in options if o[1][2] is not None and o[1][2][4]]  # the best value
+        shortest = [o for o in options if o[1] != REFUSED and o[1][2] is not None and o[1][2][4]]  # the best value
     else:
-        shortest = [o for o in options if o[1][2] is None]  # the role's line itself
+        shortest = [o for o in options if o[1] == REFUSED or o[1][2] is None]  # the role's line, or a refusal
     return shortest or list(options)
 
 
@@ -260,8 +325,12 @@ def shortest_lines(options: Sequence[tuple[tuple[str, ...], Any]], context: Head
 # candidate, the best value, the source's line, the target's line (the longest header line each), and
 # the three height lines.
 _LONGEST_LINE = "<|triangular prism|><|maroon|><|24-24|><|local-3-3|> 30"
-HEADER_OVERRUN = 5 * len(symbols(f"Target, {'x' * PHRASE_CHARACTERS}, by distance to {_LONGEST_LINE}, max:\n")) + len(
-    symbols("\n".join(height_lines(MAX_Z, MAX_Z, "floor", MAX_Z)[0]) + "\n")
+# A refusal instead ends the answer: its line, and a candidate line for each object the scene may hold.
+HEADER_OVERRUN = max(
+    5 * len(symbols(f"Target, {'x' * PHRASE_CHARACTERS}, by distance to {_LONGEST_LINE}, max:\n"))
+    + len(symbols("\n".join(height_lines(MAX_Z, MAX_Z, "floor", MAX_Z)[0]) + "\n")),
+    len(symbols(f"Target, {'x' * PHRASE_CHARACTERS}: ambiguous\n</think>\n\nRefuse: ambiguous"))
+    + max(p.max_objects for p in PROFILES.values()) * len(symbols(f"\nCandidate: {_LONGEST_LINE}")),
 )
 
 

@@ -9,8 +9,17 @@ from dataclasses import dataclass
 from typing import Any
 
 from alphaspace.planner import STEP_AT, STEP_Z
-from alphaspace.tokens import COARSE_TOKENS, LOCAL_TOKENS, SEMANTIC_TOKENS, STEP_COUNT
-from alphaspace.world import MAX_ROTATION, MAX_Z
+from alphaspace.tokens import (
+    CANDIDATE,
+    COARSE_TOKENS,
+    COLOR_TOKENS,
+    LOCAL_TOKENS,
+    REFUSE,
+    SEMANTIC_TOKENS,
+    SHAPE_TOKENS,
+    STEP_COUNT,
+)
+from alphaspace.world import MAX_HEIGHT, MAX_ROTATION, MAX_Z, REFUSAL_REASONS
 
 THINK_OPEN, THINK_CLOSE = "<think>", "</think>"
 SEMANTIC = set(SEMANTIC_TOKENS)
@@ -73,6 +82,14 @@ class Reasoning:
 
 
 @dataclass(frozen=True)
+class Fork:
+    """The answer goes on at one of ``alternatives`` (piece indices): the one whose first symbol
+    comes next (they start differently), or it ends there where one is the ``End``."""
+
+    alternatives: tuple[int, ...]
+
+
+@dataclass(frozen=True)
 class End:
     pass
 
@@ -97,6 +114,27 @@ def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
             pieces += [number, Literal(symbols(", "))]
         pieces += [Number(1), Literal(symbols("]\n" if k < steps else "]"))]
     pieces.append(End())
+    if grounded:
+        return pieces  # the grounded header writes a refusal whole (``grounding.refusal_options``)
+    # After the blank line, the steps or a refusal: ``Refuse: <reason>`` and any ``Candidate:`` lines.
+    refusal = len(pieces)
+    pieces.insert(3, Fork((4, refusal + 1)))
+    candidate, end = refusal + 4, refusal + 12
+    pieces += [
+        Literal(symbols(REFUSE)),
+        Quote(tuple(symbols(reason) for reason in REFUSAL_REASONS)),
+        Fork((end, candidate)),
+        Literal(symbols(f"\n{CANDIDATE}")),
+        Choice(frozenset(SHAPE_TOKENS)),
+        Choice(frozenset(COLOR_TOKENS)),
+        coarse,
+        local,
+        Literal((" ",)),
+        Number(MAX_HEIGHT),
+        Fork((end, candidate)),
+        End(),
+    ]
+    assert isinstance(pieces[candidate], Literal) and isinstance(pieces[end], End)
     return pieces
 
 

@@ -15,7 +15,7 @@ from alphaspace import tokens
 from alphaspace.errors import PolicyError
 from alphaspace.policies.base import EpisodeLike
 from alphaspace.tasks import Task
-from alphaspace.world import Plan, Scene
+from alphaspace.world import Plan, Refusal, Scene
 
 FORMAT_INSTRUCTIONS = (
     "You plan a robot arm's pick-and-place on a tabletop described with semantic tokens. Think inside "
@@ -114,8 +114,8 @@ class ChatAPIPolicy:
         with ThreadPoolExecutor(self.concurrency) as pool:
             return list(pool.map(one, episodes))
 
-    def plan(self, scene: Scene, task: Task) -> Plan:
-        return tokens.parse_answer(self.answer(scene, task))
+    def plan(self, scene: Scene, task: Task) -> Plan | Refusal:
+        return tokens.parse_reply(self.answer(scene, task))
 
-    def plan_batch(self, episodes: Sequence[EpisodeLike]) -> list[Plan]:
+    def plan_batch(self, episodes: Sequence[EpisodeLike]) -> list[Plan | Refusal]:
         return [self.plan(scene, task) for scene, task in episodes]

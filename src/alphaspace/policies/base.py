@@ -1,8 +1,9 @@
 """What every policy shares: the ``Policy`` protocol, the episodes it answers, and ``respond``, the
 common way to ask any policy for answers.
 
-``respond(policy, episodes)`` returns one ``Response`` per episode: the raw answer, the parsed plan,
-or the reason there is none (``format`` for an answer that does not parse, ``timeout``, ``api-error``).
+``respond(policy, episodes)`` returns one ``Response`` per episode: the raw answer, the parsed plan
+or refusal, or the reason there is neither (``format`` for an answer that does not parse,
+``timeout``, ``api-error``).
 """
 
 from __future__ import annotations
@@ -13,15 +14,15 @@ from typing import Any, Protocol, runtime_checkable
 
 from alphaspace import tokens
 from alphaspace.errors import ParseError, PolicyError
-from alphaspace.tasks import Episode, Task
-from alphaspace.world import Plan, Scene
+from alphaspace.tasks import Episode, Impossible, Task
+from alphaspace.world import Plan, Refusal, Scene
 
 # An episode (``tasks.Episode``) or a (scene, task) pair: both unpack as ``scene, task``.
-EpisodeLike = Episode | tuple[Scene, Task]
+EpisodeLike = Episode | tuple[Scene, Task | Impossible]
 Request = tuple[Scene, "Task | str"]  # a task, or any instruction text (ModelPolicy)
 
 
-def instruction_of(item: Task | str) -> str:
+def instruction_of(item: Task | Impossible | str) -> str:
     return item if isinstance(item, str) else item.instruction
 
 
@@ -29,9 +30,9 @@ def instruction_of(item: Task | str) -> str:
 class Policy(Protocol):
     name: str
 
-    def plan(self, scene: Scene, task: Task) -> Plan: ...
+    def plan(self, scene: Scene, task: Task) -> Plan | Refusal: ...
 
-    def plan_batch(self, episodes: Sequence[EpisodeLike]) -> list[Plan]: ...
+    def plan_batch(self, episodes: Sequence[EpisodeLike]) -> list[Plan | Refusal]: ...
 
 
 @dataclass(frozen=True)
@@ -40,11 +41,18 @@ class Response:
     plan: Plan | None
     error_kind: str | None = None  # format | timeout | api-error
     error: str = ""
+    refusal: Refusal | None = None
+
+
+def _response(answer: str, reply: Plan | Refusal) -> Response:
+    if isinstance(reply, Refusal):
+        return Response(answer, None, refusal=reply)
+    return Response(answer, reply)
 
 
 def _parse(answer: str) -> Response:
     try:
-        return Response(answer, tokens.parse_answer(answer))
+        return _response(answer, tokens.parse_reply(answer))
     except ParseError as error:
         return Response(answer, None, "format", str(error))
 
@@ -60,4 +68,4 @@ def respond(policy: Any, episodes: Sequence[EpisodeLike]) -> list[Response]:
             else:
                 results.append(_parse(answer))
         return results
-    return [Response(tokens.encode_answer(plan), plan) for plan in policy.plan_batch(episodes)]
+    return [_response(tokens.encode_answer(reply), reply) for reply in policy.plan_batch(episodes)]

@@ -18,7 +18,7 @@ from typing import Any
 from alphaspace import planner, tokens
 from alphaspace.policies.base import Request, instruction_of
 from alphaspace.tasks import Task
-from alphaspace.world import Plan, Scene
+from alphaspace.world import Plan, Refusal, Scene
 
 
 class ModelPolicy:
@@ -106,15 +106,18 @@ class ModelPolicy:
         import random
 
         from alphaspace.tasks import TASK_KINDS, sample_episode, sample_spatial_episode
-        from alphaspace.world import get_profile
+        from alphaspace.tasks.refusals import sample_impossible
+        from alphaspace.world import REFUSAL_REASONS, get_profile
 
         rng = random.Random(0)
         ids: list[int] = []
         profile = get_profile("default")
         examples = [sample_episode(rng, kind, profile) for kind in TASK_KINDS]
         examples += [sample_spatial_episode(rng, kind, profile) for kind in TASK_KINDS]  # resolutions too
-        for scene, task in examples:
-            text = tokens.encode_answer(planner.plan(scene, task))
+        answers = [planner.plan(scene, task) for scene, task in examples]
+        answers += [planner.refuse(*sample_impossible(rng, profile, reason)) for reason in REFUSAL_REASONS]
+        for answer in answers:
+            text = tokens.encode_answer(answer)
             ids += self.tokenizer(text, add_special_tokens=False)["input_ids"] + sorted(self.eos_ids)
         return ids
 
@@ -196,13 +199,13 @@ class ModelPolicy:
             results.append(row[:cut])
         return results
 
-    def plan(self, scene: Scene, task: Task | str) -> Plan:
+    def plan(self, scene: Scene, task: Task | str) -> Plan | Refusal:
         return self.plan_batch([(scene, task)])[0]
 
-    def plan_batch(self, episodes: Sequence[Request]) -> list[Plan]:
-        """Plans for every episode; ``ParseError`` on an answer that does not parse (only possible
-        with ``constrained=False``)."""
-        return [tokens.parse_answer(text) for text in self.answer_batch(episodes)]
+    def plan_batch(self, episodes: Sequence[Request]) -> list[Plan | Refusal]:
+        """A plan or a refusal for every episode; ``ParseError`` on an answer that does not parse
+        (only possible with ``constrained=False``)."""
+        return [tokens.parse_reply(text) for text in self.answer_batch(episodes)]
 
 
 def render_prompt(tokenizer: Any, prompt: str) -> str:

@@ -27,6 +27,7 @@ from alphaspace.world import (
     COLORS,
     CONTAINER,
     GRASPABLE_SHAPES,
+    REFUSAL_REASONS,
     SHAPES,
     Scene,
     SceneProfile,
@@ -120,14 +121,90 @@ class Task:
         )
 
 
+ROLES = ("source", "target", "request")
+
+
+@dataclass(frozen=True)
+class Impossible:
+    """A request that cannot be done in its scene (``tasks.refusals`` samples them), and why: one of
+    ``world.REFUSAL_REASONS``. ``role``: what the reason is about, the ``source`` or ``target``
+    phrase ``phrase`` of the instruction, or the ``request`` as a whole (unsupported); ``source``
+    and ``source_phrase``: the object the instruction names fine as its source, where the reason is
+    about the target; ``point``: the point a move names (off the table, or taken). ``kind``: the
+    task kind whose sentence it borrows ("" for none); ``family``: the instruction's family."""
+
+    kind: str
+    reason: str
+    instruction: str = ""
+    role: str = "request"
+    phrase: str = ""
+    source: int | None = None
+    source_phrase: str = ""
+    point: tuple[int, int] | None = None
+    family: str = ""
+
+    def __post_init__(self) -> None:
+        if self.reason not in REFUSAL_REASONS:
+            raise TaskError(f"unknown refusal reason {self.reason!r}; allowed: {', '.join(REFUSAL_REASONS)}")
+        if self.role not in ROLES:
+            raise TaskError(f"unknown role {self.role!r}; allowed: {', '.join(ROLES)}")
+        if self.kind:
+            get_kind(self.kind)
+        if self.point is not None:
+            object.__setattr__(self, "point", tuple(self.point))
+
+    def check(self, scene: Scene) -> None:
+        """Raise ``TaskError`` unless the request's parts fit ``scene``."""
+        count = len(scene.objects)
+        if self.source is not None and not 0 <= self.source < count:
+            raise TaskError(f"source index {self.source} out of range [0, {count - 1}]")
+        if self.role == "target" and self.source is None:
+            raise TaskError("a refusal about the target needs the source the instruction names")
+        if self.reason in ("off-table", "unreachable") and self.point is None:
+            raise TaskError(f"an {self.reason} refusal needs the point the instruction names")
+
+    def to_dict(self) -> dict[str, Any]:
+        data: dict[str, Any] = {"refusal": self.reason, "kind": self.kind, "instruction": self.instruction}
+        data |= {"role": self.role, "phrase": self.phrase, "source": self.source, "source_phrase": self.source_phrase}
+        data["point"] = list(self.point) if self.point is not None else None
+        if self.family:
+            data["family"] = self.family
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Impossible:
+        if not isinstance(data, dict) or "refusal" not in data:
+            raise TaskError("an impossible request must be a mapping with a 'refusal' reason")
+        point = data.get("point")
+        return cls(
+            str(data.get("kind", "")),
+            data["refusal"],
+            str(data.get("instruction", "")),
+            str(data.get("role", "request")),
+            str(data.get("phrase", "")),
+            data.get("source"),
+            str(data.get("source_phrase", "")),
+            tuple(point) if point else None,
+            str(data.get("family", "")),
+        )
+
+
+def request_from_dict(data: dict[str, Any]) -> Task | Impossible:
+    """A suite's or dataset's task: a ``Task``, or an ``Impossible`` request (it has ``refusal``)."""
+    if isinstance(data, dict) and "refusal" in data:
+        return Impossible.from_dict(data)
+    return Task.from_dict(data)
+
+
 @dataclass(frozen=True)
 class Episode:
     """A scene and a task: what a policy answers, a judge scores and a suite lists. ``suite``,
     ``episode`` and ``seed`` say where it comes from (a suite's name, its index and seed there).
-    It unpacks as ``scene, task``."""
+    It unpacks as ``scene, task``; the task may be an ``Impossible`` request, which a policy
+    should refuse."""
 
     scene: Scene
-    task: Task
+    task: Task | Impossible
     suite: str = ""
     episode: int = 0
     seed: int = 0
@@ -146,7 +223,7 @@ class Episode:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Episode:
         scene = Scene.from_dict(data["scene"])
-        task = Task.from_dict(data["task"])
+        task = request_from_dict(data["task"])
         task.check(scene)
         return cls(scene, task, str(data["suite"]), int(data["episode"]), int(data["seed"]))
 

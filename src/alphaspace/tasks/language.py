@@ -61,8 +61,49 @@ COORDINATES: dict[str, str] = {
     "colon": "x: {x}, y: {y}",
     "spelled": "x = {x} and y = {y}",
 }
+# Requests no task kind does (``tasks.refusals``): one object and nothing to do with it, a relation no
+# kind places by, nothing at all. {source}, {target}: names of objects in the scene.
+UNSUPPORTED_FRAMES: dict[str, str] = {
+    "wave-at": "wave at {source}",
+    "rotate": "rotate {source}",
+    "point-at": "point at {source}",
+    "shake": "shake {source}",
+    "next-to": "put {source} next to {target}",
+    "beside": "place {source} beside {target}",
+    "under": "put {source} under {target}",
+    "behind": "set {source} behind {target}",
+    "do-nothing": "do nothing",
+    "wait": "wait",
+    "stop": "stop moving",
+    # held out
+    "tap": "tap {source}",
+    "spin": "spin {source} around",
+    "left-of": "put {source} to the left of {target}",
+    "near": "move {source} near {target}",
+    "below": "place {source} below {target}",
+    "stay": "stay where you are",
+    "never-mind": "never mind",
+}
+# Two requests in one: until plans hold several tasks, a sequence is refused as unsupported.
+SEQUENCE_JOINS: dict[str, str] = {
+    "then": "{first}, then {second}",
+    "and-then": "{first} and then {second}",
+    "after-that": "{first}. After that, {second}",
+    # held out
+    "next": "{first}. Next, {second}",
+    "afterwards": "{first}; afterwards {second}",
+}
 HELD_OUT = frozenset(
     {
+        "tap",
+        "spin",
+        "left-of",
+        "near",
+        "below",
+        "stay",
+        "never-mind",
+        "next",
+        "afterwards",
         *(name for kind in (PLACE, STACK, MOVE) for name in kind.held_out_frames),
         "would-you",
         "like",
@@ -322,15 +363,25 @@ _POINT_PATTERNS = (
 )
 
 
-def find_point(text: str) -> tuple[int, int] | None:
-    """The first point of the table ``text`` names, in any of ``COORDINATES``' formats (and
-    ``[x, y, z]``); None without one or when it is off the table."""
+def named_point(text: str) -> tuple[int, int] | None:
+    """The first point ``text`` names, in any of ``COORDINATES``' formats (and ``[x, y, z]``), on
+    the table or not; None without one."""
     found = [m for pattern in _POINT_PATTERNS for m in [pattern.search(text)] if m is not None]
     if not found:
         return None
     match = min(found, key=lambda m: m.start())
-    x, y = int(match[1]), int(match[2])
-    return (x, y) if 0 <= x < GRID_SIZE and 0 <= y < GRID_SIZE else None
+    return int(match[1]), int(match[2])
+
+
+def find_point(text: str) -> tuple[int, int] | None:
+    """The first point of the table ``text`` names (``named_point``); None without one or when it
+    is off the table."""
+    point = named_point(text)
+    return point if point is not None and not off_table(point) else None
+
+
+def off_table(point: tuple[int, int]) -> bool:
+    return not all(0 <= v < GRID_SIZE for v in point)
 
 
 _COLOR = "|".join(COLORS)
