@@ -26,10 +26,20 @@ from pathlib import Path
 from typing import Any
 
 from alphaspace.cli import parse_mix
+from alphaspace.dataset import GenerateConfig
 from alphaspace.runtime import configure_process
 
 JUDGES = ("physics", "kinematic")
-SUITES = ("eb-spatial-24", "standard-900", "spatial-600", "paraphrase-900", "natural-900", "hard", "unique")
+SUITES = (
+    "eb-spatial-24",
+    "standard-900",
+    "spatial-600",
+    "paraphrase-900",
+    "natural-900",
+    "refuse-300",
+    "hard",
+    "unique",
+)
 
 
 def _save(record: dict[str, Any], saved: Path) -> None:
@@ -61,7 +71,12 @@ def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
     if "steps" not in record or not (model / "config.json").is_file():
         mix = DemoSettings.mix if args.mix is None else tuple(args.mix.items())
         settings = DemoSettings(
-            samples=args.samples, mix=mix, seed=seed, workers=args.workers, natural_fraction=args.natural_fraction
+            samples=args.samples,
+            mix=mix,
+            seed=seed,
+            workers=args.workers,
+            natural_fraction=args.natural_fraction,
+            refusal_fraction=args.refusal_fraction,
         )
         started = time.perf_counter()
         generate_dataset(folder / "dataset", settings)
@@ -99,6 +114,9 @@ def run_seed(seed: int, out: Path, args: argparse.Namespace) -> dict[str, Any]:
                 "successes": summary["successes"],
                 "episodes": summary["episodes"],
                 "by_kind": {k: v["successes"] for k, v in summary["by_kind"].items()},
+                "refused": summary["refused"],
+                "refused_right_reason": summary["refused_right_reason"],
+                "refusal_confusion": summary["refusal_confusion"],
                 "minutes": (time.perf_counter() - started) / 60,
             }
             _save(record, saved)
@@ -157,6 +175,12 @@ def main() -> None:
     parser.add_argument("--mix", type=parse_mix, help="the dataset's task mix, e.g. place=1,stack=2,move=1")
     parser.add_argument(
         "--natural-fraction", type=float, default=0.0, help="the dataset's share worded as people write them"
+    )
+    parser.add_argument(
+        "--refusal-fraction",
+        type=float,
+        default=GenerateConfig.refusal_fraction,
+        help="the dataset's share of requests that cannot be done, answered with a refusal",
     )
     parser.add_argument("--episodes", type=int, default=0, help="only N episodes of each suite, spread evenly")
     parser.add_argument(

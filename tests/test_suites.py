@@ -4,8 +4,16 @@ import pytest
 
 from alphaspace.dataset import GenerateConfig, make_sample
 from alphaspace.errors import SuiteError
-from alphaspace.evaluation.suites import SUITE_BIT, SUITES, build_suite, load_suite, suite_path, write_suite
-from alphaspace.planner import plan, plan_violations
+from alphaspace.evaluation.suites import (
+    REFUSAL_SUITES,
+    SUITE_BIT,
+    SUITES,
+    build_suite,
+    load_suite,
+    suite_path,
+    write_suite,
+)
+from alphaspace.planner import plan, plan_violations, refuse
 from alphaspace.world import get_profile
 
 
@@ -17,9 +25,13 @@ def test_committed_suite_matches_its_seeds(name):
     assert [e.to_dict() for e in loaded.episodes] == [e.to_dict() for e in rebuilt]
     counts = {}
     for episode in loaded.episodes:
-        counts[episode.task.kind] = counts.get(episode.task.kind, 0) + 1
         assert episode.seed & SUITE_BIT  # disjoint from the 63-bit dataset seeds
         assert get_profile(episode.scene.profile).violations(episode.scene) == []
+        if name in REFUSAL_SUITES:  # counted by reason, and every one refused for it
+            counts[episode.task.reason] = counts.get(episode.task.reason, 0) + 1
+            assert refuse(episode.scene, episode.task).reason == episode.task.reason
+            continue
+        counts[episode.task.kind] = counts.get(episode.task.kind, 0) + 1
         assert plan_violations(episode.scene, episode.task, plan(episode.scene, episode.task)) == []
     assert counts == SUITES[name]
 

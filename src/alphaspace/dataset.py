@@ -34,7 +34,8 @@ from alphaspace import planner, tokens
 from alphaspace.errors import AlphaSpaceError, DatasetError
 from alphaspace.tasks import Task, language, natural_phrase, phrase, sample_episode, sample_spatial_episode
 from alphaspace.tasks.kinds import task_kinds
-from alphaspace.world import CONTAINER, Scene, get_profile
+from alphaspace.tasks.refusals import sample_impossible
+from alphaspace.world import CONTAINER, REFUSAL_REASONS, Scene, get_profile
 
 PAPER_MIX = {"place": 100_000, "stack": 120_000, "move": 40_000}
 SPLITS = ("train", "validation", "test")
@@ -61,8 +62,10 @@ SCHEMA = pa.schema(
         ("unique", pa.bool_()),
         ("family", pa.string()),
         ("relative", pa.bool_()),
+        ("refusal", pa.string()),  # why the request cannot be done (world.REFUSAL_REASONS); "" for a plan
     ]
 )
+REFUSAL_KIND = "refusal"  # the task_kind of a row whose answer is a refusal
 
 
 @dataclass(frozen=True)
@@ -86,6 +89,9 @@ class GenerateConfig:
     # then called "it". Off by default: at 0.2 the demo's model gained on natural-900 but lost a
     # point on paraphrase-900 (docs/benchmarks.md).
     natural_fraction: float = 0.0
+    # Share of samples whose request cannot be done (``tasks.refusals``), answered with a refusal:
+    # each reason of ``world.REFUSAL_REASONS`` equally often, in the kinds' training frames.
+    refusal_fraction: float = 0.05
     encoding: str = "desk"
     profile: str = "default"
     seed: int = 0
@@ -103,7 +109,7 @@ class GenerateConfig:
                 f"--mix needs non-negative weights for {', '.join(task_kinds())} with a positive total, got {self.mix}"
             )
         fractions = ("unique_fraction", "spatial_fraction", "relative_fraction", "sequence_fraction")
-        for name in (*fractions, "nonce_fraction", "natural_fraction"):
+        for name in (*fractions, "nonce_fraction", "natural_fraction", "refusal_fraction"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise DatasetError(f"--{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
         if self.encoding not in tokens.ENCODINGS:
@@ -168,9 +174,18 @@ def target_label(scene: Scene, task: Task) -> str:
     return scene.objects[task.target].key
 
 
+def is_refusal(row: dict[str, Any]) -> bool:
+    """Whether a dataset row's answer is a refusal (rows of datasets made before refusals are not)."""
+    return bool(row.get("refusal"))
+
+
 def make_sample(config: GenerateConfig, index: int, kind: str) -> dict[str, Any]:
     """One dataset row, determined by ``config.seed``, ``index`` and ``kind`` alone."""
     seed = sample_seed(config.seed, index)
+    # Whether the row is a refusal comes from a stream of its own, so the other rows stay as they were.
+    refusing = random.Random(seed ^ 0x5EF05A1)
+    if config.refusal_fraction and refusing.random() < config.refusal_fraction:
+        return _refusal_sample(config, seed, refusing)
     rng = random.Random(seed)
     unique = rng.random() < config.unique_fraction
     profile = get_profile(config.profile)
@@ -208,6 +223,37 @@ def make_sample(config: GenerateConfig, index: int, kind: str) -> dict[str, Any]
         "unique": unique,
         "family": task.family,
         "relative": task.source_ref is not None or task.target_ref is not None,
+        "refusal": "",
+    }
+
+
+def _refusal_sample(config: GenerateConfig, seed: int, rng: random.Random) -> dict[str, Any]:
+    """A row whose request cannot be done (``tasks.refusals``, training frames only) and the
+    oracle's refusal of it."""
+    profile = get_profile(config.profile)
+    reason = rng.choice(REFUSAL_REASONS)
+    scene, request = sample_impossible(rng, profile, reason)
+    refusal = planner.refuse(scene, request)
+    prompt = tokens.encode_prompt(scene, request.instruction, config.encoding)
+    answer = tokens.encode_answer(refusal)
+    return {
+        "Source_Obj": scene.objects[request.source].key if request.source is not None else "",
+        "Target_Obj": "",
+        "Thinking": refusal.reasoning,
+        "Object": json.dumps([{o.key: [o.x, o.y, o.height]} for o in scene.objects]),
+        "instruction": request.instruction,
+        "solution": [],
+        "Conversation": [{"role": "user", "content": prompt}, {"role": "assistant", "content": answer}],
+        "task_kind": REFUSAL_KIND,
+        "scene": scene.to_json(),
+        "task": json.dumps(request.to_dict(), separators=(",", ":")),
+        "seed": seed,
+        "encoding": config.encoding,
+        "profile": config.profile,
+        "unique": False,
+        "family": request.family,
+        "relative": False,
+        "refusal": reason,
     }
 
 
@@ -499,7 +545,10 @@ appear here; the `family` column names each row's. Rows whose family ends in `/n
 frame's verbs replaced by made-up words ("Blick the red cube onto the star"): {d["nonce_instructions"]}.
 Rows worded as people write them (names without an article, a direction after the noun or another
 direction word, a goal stated, an object named and then called "it"; `natural-900` holds the
-held-out ones): {d["natural_instructions"]}.
+held-out ones): {d["natural_instructions"]}. Rows of task `refusal` ask what cannot be done (an
+absent or ambiguous object, a container to move, an unsupported request, a point off the table or
+taken) and are answered with a refusal (the `refusal` column names its reason; `refuse-300` holds
+the held-out wordings).
 
 ## Objects per scene
 

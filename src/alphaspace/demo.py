@@ -61,6 +61,7 @@ class DemoSettings:
     baseline_suite: str = "eb-spatial-24"
     episode_limit: int = 0  # 0: every episode of each suite (tests use a few)
     natural_fraction: float = 0.0  # the dataset's share worded as people write (GenerateConfig)
+    refusal_fraction: float = GenerateConfig.refusal_fraction  # the share of requests to refuse
     workers: int | None = None
     seed: int = 0
 
@@ -91,7 +92,7 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     _stage(1, f"generating {settings.samples} compact samples into {data}", started)
     generate_dataset(data, settings)
     first_split = split_files(data)["test"] or split_files(data)["train"]
-    picked = pq.read_table(first_split[0]).slice(0, 6).to_pylist()
+    picked = [r for r in pq.read_table(first_split[0]).slice(0, 60).to_pylist() if not r.get("refusal")][:6]
     episodes = [(Scene.from_json(r["scene"]), Task.from_dict(json.loads(r["task"]))) for r in picked]
     print(f"scenes: {save_scenes(episodes, out / 'scenes.png')}")
 
@@ -138,6 +139,7 @@ def generate_dataset(data: Path, settings: DemoSettings) -> None:
         encoding="compact",
         seed=settings.seed,
         natural_fraction=settings.natural_fraction,
+        refusal_fraction=settings.refusal_fraction,
     )
     print(generate(config, data, workers=settings.workers, overwrite=True).describe())
     print(validate_path(data, workers=settings.workers).describe(examples=2))

@@ -22,10 +22,10 @@ from typing import Any
 
 import pyarrow.parquet as pq
 
-from alphaspace import tokens
+from alphaspace import planner, tokens
 from alphaspace.dataset import SPLITS, read_info
 from alphaspace.errors import AlphaSpaceError, DatasetError
-from alphaspace.tasks import Task, parse_instruction
+from alphaspace.tasks import Impossible, Task, parse_instruction
 from alphaspace.tasks.kinds import get_kind
 from alphaspace.tasks.language import find_point
 from alphaspace.world import Action, Plan, Scene, SceneObject, get_profile
@@ -109,8 +109,29 @@ class Report:
 # Our format
 
 
+def check_refusal_row(row: dict[str, Any]) -> list[tuple[str, str]]:
+    """Every violation in one row whose answer is a refusal: the request must be one the oracle
+    refuses for the row's reason, and the answer that refusal."""
+    try:
+        scene = Scene.from_json(row["scene"])
+        request = Impossible.from_dict(json.loads(row["task"]))
+        answer = row["Conversation"][1]["content"]
+    except (KeyError, TypeError, ValueError, IndexError) as error:
+        return [("malformed-row", f"{type(error).__name__}: {error}")]
+    try:
+        expected = planner.refuse(scene, request)
+        given = tokens.parse_reply(answer)
+    except AlphaSpaceError as error:
+        return [("parse", str(error))]
+    if request.reason != row["refusal"] or given != expected:
+        return [("refusal-mismatch", f"the answer is not the oracle's {row['refusal']} refusal of the request")]
+    return []
+
+
 def check_row(row: dict[str, Any]) -> list[tuple[str, str]]:
     """Every violation in one row of our format."""
+    if row.get("refusal"):
+        return check_refusal_row(row)
     try:
         scene = Scene.from_json(row["scene"])
         task = Task.from_dict(json.loads(row["task"]))
@@ -404,9 +425,12 @@ def published_row(row: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_published(rows: list[dict[str, Any]], path: Path) -> None:
-    """Rows of our format as a published-format JSONL file (``published_row``), written atomically."""
+    """Rows of our format as a published-format JSONL file (``published_row``), written atomically;
+    refusals are left out (the published format has none)."""
     temporary = path.with_name(path.name + ".partial")
     with temporary.open("w") as handle:
         for row in rows:
+            if row.get("refusal"):
+                continue
             handle.write(json.dumps(published_row(row)) + "\n")
     os.replace(temporary, path)

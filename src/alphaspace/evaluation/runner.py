@@ -4,6 +4,12 @@ kinematic checker), in parallel, with a progress bar; results.json and a Markdow
 Policies answer in the main process (batched); plans are judged over worker processes in episode
 order, so the results are identical for any number of workers. An episode without a plan (an answer
 that does not parse, a timeout, an API error) counts as a failure with that reason.
+
+Each episode's ``outcome`` is ``planned``, ``refused`` or ``lost`` (no answer to judge). A request
+that can be done succeeds only with a plan the judge passes; a refusal of it is a failure. A request
+that cannot be done (``tasks.Impossible``) succeeds only when refused, and a plan for it is a
+failure; whether the refusal gave the right reason is counted beside it (``right_reason``, and the
+confusion of reasons given against reasons expected).
 """
 
 from __future__ import annotations
@@ -21,7 +27,9 @@ from tqdm import tqdm
 from alphaspace.evaluation.suites import LoadedSuite
 from alphaspace.policies import Response, respond
 from alphaspace.sim.parallel import iter_evaluate
+from alphaspace.tasks import Impossible
 from alphaspace.tasks.kinds import task_kinds
+from alphaspace.world import REFUSAL_REASONS
 
 JUDGES = ("physics", "kinematic")
 
@@ -49,6 +57,11 @@ class EvalResult:
         statuses = Counter(s for e in self.episodes for s in e["statuses"])
         lost = Counter(e["error_kind"] for e in self.episodes if e["error_kind"])
         n = max(1, len(self.episodes))
+        impossible = [e for e in self.episodes if e.get("expected_refusal")]
+        confusion: dict[str, Counter] = {}
+        for e in impossible:
+            given = e.get("refusal") or ("planned" if e.get("outcome") == "planned" else "lost")
+            confusion.setdefault(e["expected_refusal"], Counter())[given] += 1
         return {
             "suite": self.suite,
             "policy": self.policy,
@@ -63,6 +76,10 @@ class EvalResult:
             "unreachable_steps": statuses.get("unreachable", 0),
             "collision_steps": statuses.get("collided", 0),
             "dropped_steps": statuses.get("dropped", 0),
+            "refused": sum(e.get("outcome") == "refused" for e in self.episodes),
+            "impossible_episodes": len(impossible),
+            "refused_right_reason": sum(e.get("refusal") == e["expected_refusal"] for e in impossible),
+            "refusal_confusion": {expected: dict(given) for expected, given in sorted(confusion.items())},
             "plans_per_second": len(self.episodes) / self.plan_seconds if self.plan_seconds else None,
         }
 
@@ -91,7 +108,7 @@ def evaluate(
             responses.extend(respond(policy, batch))
             bar.update(len(batch))
     plan_seconds = time.perf_counter() - started
-    jobs = [(e.scene, e.task, r.plan) for e, r in zip(episodes, responses, strict=True) if r.plan is not None]
+    jobs = [(e.scene, e.task, r.plan) for e, r in zip(episodes, responses, strict=True) if _judged(e, r)]
     started = time.perf_counter()
     verdicts = []
     with tqdm(total=len(jobs), desc=f"{suite.name}: {name} {judge}", unit="ep", disable=not progress) as bar:
@@ -109,26 +126,53 @@ def evaluate(
     records = []
     verdict_iter = iter(verdicts)
     for episode, response in zip(episodes, responses, strict=True):
+        impossible = isinstance(episode.task, Impossible)
+        refusal = response.refusal
         record: dict[str, Any] = {
             "episode": episode.episode,
-            "kind": episode.task.kind,
+            "kind": episode.task.reason if isinstance(episode.task, Impossible) else episode.task.kind,
             "instruction": episode.task.instruction,
             "answer": response.answer,
             "plan": response.plan.to_lists() if response.plan else None,
             "error_kind": response.error_kind,
+            "outcome": "planned" if response.plan else "refused" if refusal else "lost",
+            "refusal": refusal.reason if refusal else None,
+            "expected_refusal": episode.task.reason if isinstance(episode.task, Impossible) else None,
         }
-        if response.plan is None:
-            record.update(success=False, reason=f"{response.error_kind}: {response.error}", statuses=[], feedback=[])
-        else:
+        empty: dict[str, Any] = {"statuses": [], "feedback": []}
+        if _judged(episode, response):
             record.update(next(verdict_iter))
+        elif refusal is not None:
+            why = f"refused ({refusal.reason})" + ("" if impossible else " a request that can be done")
+            record.update(success=impossible, reason=why, **empty)
+        elif response.plan is not None:
+            record.update(success=False, reason="planned a request that cannot be done", **empty)
+        else:
+            record.update(success=False, reason=f"{response.error_kind}: {response.error}", **empty)
         records.append(record)
     return EvalResult(suite.name, name, judge, records, list(suite.errors), plan_seconds, judge_seconds)
+
+
+def _judged(episode: Any, response: Response) -> bool:
+    """Whether the judge runs the episode: a plan for a request that can be done."""
+    return response.plan is not None and not isinstance(episode.task, Impossible)
+
+
+def refusal_table(result: EvalResult) -> str:
+    """The reasons given (columns; ``planned`` and ``lost`` where there was no refusal) against the
+    reasons expected (rows), over the suite's requests that cannot be done."""
+    confusion = result.summary()["refusal_confusion"]
+    given = [*REFUSAL_REASONS, "planned", "lost"]
+    lines = ["| expected \\ given | " + " | ".join(given) + " |", "|" + "---|" * (len(given) + 1)]
+    for expected, counts in confusion.items():
+        lines.append(f"| {expected} | " + " | ".join(str(counts.get(g, 0)) for g in given) + " |")
+    return "\n".join(lines)
 
 
 def markdown_table(results: Sequence[EvalResult]) -> str:
     """One row per (suite, policy): success overall and by task kind, lost episodes, step failures, speed."""
     names = task_kinds()
-    columns = ["suite", "policy", "judge", "success", *names, "format errors", "other lost"]
+    columns = ["suite", "policy", "judge", "success", *names, "refused", "format errors", "other lost"]
     columns += ["unreachable steps", "collision steps", "plans/s"]
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for result in results:
@@ -141,7 +185,7 @@ def markdown_table(results: Sequence[EvalResult]) -> str:
         speed = f"{s['plans_per_second']:.1f}" if s["plans_per_second"] else "–"
         lines.append(
             f"| {s['suite']} | {s['policy']} | {s['judge']} | {s['successes']}/{s['episodes']} "
-            f"({100 * s['success_rate']:.1f}%) | {' | '.join(kinds)} | {100 * s['format_error_rate']:.1f}% "
+            f"({100 * s['success_rate']:.1f}%) | {' | '.join(kinds)} | {s['refused']} | {100 * s['format_error_rate']:.1f}% "
             f"| {other} | {s['unreachable_steps']} | {s['collision_steps']} | {speed} |"
         )
     return "\n".join(lines)
@@ -159,6 +203,9 @@ def write_results(results: Sequence[EvalResult], folder: Path) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     payload = {"runs": [r.to_dict() for r in results]}
     report = f"# Evaluation\n\n{markdown_table(results)}\n\n{SUITE_NOTE}\n"
+    for result in results:
+        if result.summary()["impossible_episodes"]:
+            report += f"\n## Refusals: {result.suite}, {result.policy}\n\n{refusal_table(result)}\n"
     for name, text in (("results.json", json.dumps(payload, indent=1)), ("report.md", report)):
         temporary = folder / f".{name}.partial"
         temporary.write_text(text)

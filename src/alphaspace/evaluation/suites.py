@@ -24,6 +24,10 @@ episode ever shares a seed with a training sample.
   direction after the noun ("the cube off to the left"), direction words no dataset holds ("the
   left-side cube", "the hindmost object"), a goal stated ("the red cube belongs in the box"), a
   fifth each.
+* ``refuse-300``: 50 requests of each refusal reason (``world.REFUSAL_REASONS``: an absent or
+  ambiguous object, a container to move, an unsupported request, a point off the table, a point
+  another object stands on) in ordinary scenes, worded from held-out families only
+  (``tasks.refusals``). Its counts are by reason, not by kind; a policy should refuse every one.
 
 Version 2: the instructions come from the compositional generator, and "Stack the A and the B in
 sequence" names the base first (version 1's standard suites hold the same scenes and tasks).
@@ -50,11 +54,13 @@ from alphaspace.tasks import (
     sample_spatial_episode,
 )
 from alphaspace.tasks.kinds import get_kind
+from alphaspace.tasks.refusals import sample_impossible
 from alphaspace.world import (
     COLORS,
     CONTAINER,
     GRASPABLE_SHAPES,
     MAX_HEIGHT,
+    REFUSAL_REASONS,
     Scene,
     SceneObject,
     SceneProfile,
@@ -72,7 +78,9 @@ SUITES: dict[str, dict[str, int]] = {
     "spatial-600": {"place": 200, "stack": 200, "move": 200},
     "paraphrase-900": {"place": 300, "stack": 300, "move": 300},
     "natural-900": {"place": 300, "stack": 300, "move": 300},
+    "refuse-300": {reason: 50 for reason in REFUSAL_REASONS},
 }
+REFUSAL_SUITES = frozenset({"refuse-300"})  # suites whose counts are by refusal reason
 # What each natural-900 episode's instruction does, in turn: (frames, name style) for
 # ``tasks.natural_phrase``, all held out.
 NATURAL_FORMS: tuple[tuple[str, str], ...] = (
@@ -225,6 +233,8 @@ def build_suite(name: str) -> list[Episode]:
                 scene, task = _relative_episode(rng, kind, spatial=index % 2 == 0)
             elif name == "natural-900":
                 scene, task = _natural_episode(rng, kind, index)
+            elif name in REFUSAL_SUITES:
+                scene, task = sample_impossible(rng, get_profile("default"), kind, held_out=True)
             elif name == "paraphrase-900":
                 # standard-900's episode of the same index, worded from a held-out family
                 seed = suite_seed("standard-900", index)

@@ -76,6 +76,8 @@ def held_out_samples(dataset: Path | str, split: str = "test", limit: int = 1000
     rows = rows.select(range(min(limit, len(rows))))
     samples = []
     for row in rows:
+        if row.get("refusal"):
+            continue  # the plan accuracy: refusals are measured on the refuse-300 suite
         scene = Scene.from_json(row["scene"])
         samples.append(
             {

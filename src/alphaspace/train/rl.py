@@ -97,6 +97,8 @@ def train_split(config: RLConfig, encoding: str) -> Any:
     train = load(path).get("train")
     if train is None:
         raise ConfigError(f"dataset {path} has no train split")
+    if "refusal" in train.column_names:  # the rewards judge plans: a refusal's row has no task to reward
+        train = train.filter(lambda row: not row["refusal"])
     if config.max_train_samples:
         train = train.select(range(min(config.max_train_samples, len(train))))
     return train
