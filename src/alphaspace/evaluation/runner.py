@@ -186,7 +186,8 @@ def markdown_table(results: Sequence[EvalResult]) -> str:
         lines.append(
             f"| {s['suite']} | {s['policy']} | {s['judge']} | {s['successes']}/{s['episodes']} "
             f"({100 * s['success_rate']:.1f}%) | {' | '.join(kinds)} | {s['refused']} "
-            f"| {100 * s['format_error_rate']:.1f}% | {other} | {s['unreachable_steps']} | {s['collision_steps']} | {speed} |"
+            f"| {100 * s['format_error_rate']:.1f}% | {other} | {s['unreachable_steps']} "
+            f"| {s['collision_steps']} | {speed} |"
         )
     return "\n".join(lines)
 
