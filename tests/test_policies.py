@@ -15,7 +15,7 @@ from alphaspace.policies.model import chat_prefill
 from alphaspace.tasks.language import describe, name_phrases
 from alphaspace.train.model import CheckpointError
 from alphaspace.train.tokenizer import build_offline_tokenizer
-from alphaspace.world import COLORS
+from alphaspace.world import COLORS, REFUSAL_REASONS, Plan, Refusal
 from train_helpers import corpus, episodes, tiny_checkpoint
 
 
@@ -317,8 +317,8 @@ def test_speculation_keeps_the_greedy_output(checkpoint):
 def test_constrained_answers_always_parse_and_unconstrained_ones_are_raw(checkpoint):
     batch = episodes(4, seed=11)
     policy = ModelPolicy(checkpoint, max_new_tokens=1000)
-    plans = policy.plan_batch(batch)  # an untrained model, yet every answer parses
-    assert all(len(plan.actions) == 7 for plan in plans)
+    plans = policy.plan_batch(batch)  # an untrained model, yet every answer parses: a plan or a refusal
+    assert all(len(plan.actions) == 7 if isinstance(plan, Plan) else plan.reason in REFUSAL_REASONS for plan in plans)
     assert policy.plan(*batch[0]) == plans[0]
     # Unconstrained, with a budget a whole answer fits in: the untrained model's raw text, which the
     # grammar would not have let through.
@@ -341,6 +341,10 @@ def test_grounded_answers_of_an_untrained_model_quote_the_scene(checkpoint):
                 lines.setdefault(role[1], role[3])
                 assert role[2] is None or role[2] in name_phrases(task.instruction)  # a phrase it was given
         scene_lines = {tokens.compact_line(obj) for obj in scene.objects}
+        reply = tokens.parse_reply(answer)
+        if isinstance(reply, Refusal):  # the grammar lets the model refuse, with the scene's own candidates
+            assert set(reply.candidates) <= set(scene.objects) and lines["Tallest"] in scene_lines
+            continue
         point = tokens.named_point_line(task.instruction)
         source, target, tallest = lines["Source"], lines["Target"], lines["Tallest"]
         assert source in scene_lines and tallest in scene_lines

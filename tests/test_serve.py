@@ -21,8 +21,9 @@ from alphaspace import tokens
 from alphaspace.errors import RequestError
 from alphaspace.policies import ChatAPIPolicy, ModelPolicy
 from alphaspace.serve import ServeSettings, create_app, eb
-from alphaspace.tasks import sample_episode, sample_spatial_episode
-from alphaspace.world import get_profile
+from alphaspace.serve.engines import Completion
+from alphaspace.tasks import Impossible, sample_episode, sample_spatial_episode
+from alphaspace.world import Refusal, get_profile
 from train_helpers import episodes, tiny_checkpoint
 
 MAX_NEW_TOKENS = 1000  # the steps and a reasoning: an untrained model fills its budget
@@ -70,6 +71,44 @@ class Running:
     def stop(self) -> None:
         self.server.should_exit = True
         self.thread.join(timeout=30)
+
+
+class OracleEngine:
+    """The oracle behind the server, as a model that always answers right would: the plan of the
+    task the instruction asks (``tasks.parse_instruction``), the refusal of a request registered as
+    ``Impossible``, and ``unsupported`` for an instruction it cannot read. It tests what the servers
+    make of a plan or a refusal; the model's own decoding is tested on the tiny model."""
+
+    encoding = "compact"
+
+    def __init__(self) -> None:
+        self.impossible: dict[str, Impossible] = {}
+
+    async def complete(self, prompt, scene, instruction, **_) -> Completion:
+        from alphaspace import planner
+        from alphaspace.errors import TaskError
+        from alphaspace.tasks import parse_instruction
+
+        request = self.impossible.get(instruction)
+        if request is not None:
+            answer = planner.refuse(scene, request)
+        else:
+            try:
+                answer = planner.plan(scene, parse_instruction(scene, instruction))
+            except TaskError:
+                answer = planner.refuse(scene, Impossible("", "unsupported", instruction))
+        return Completion(tokens.encode_answer(answer), 0, 0, "stop")
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.fixture(scope="module")
+def oracle():
+    engine = OracleEngine()
+    running = Running(None, ServeSettings(model_name="tiny"), engine)
+    yield running, engine
+    running.stop()
 
 
 @pytest.fixture(scope="module")
@@ -179,11 +218,13 @@ def test_sampling_follows_its_seed_and_stays_in_the_grammar(server):
     first, second = sample(1), sample(2)
     assert sample(1) == first
     assert first != second
-    for answer in (first, second):
-        assert len(tokens.parse_answer(answer).actions) == tokens.STEP_COUNT
+    for answer in (first, second):  # a plan of seven steps, or a refusal: what the grammar allows
+        reply = tokens.parse_reply(answer)
+        assert isinstance(reply, Refusal) or len(reply.actions) == tokens.STEP_COUNT
 
 
-def test_eb_manipulation_text_gets_eb_json_in_ebs_bins(server):
+def test_eb_manipulation_text_gets_eb_json_in_ebs_bins(oracle):
+    server, _ = oracle
     scene, task = sample_spatial_episode(random.Random(3), "place", get_profile("default"), eb_wording=True)
     named = {
         f"object {i + 1} ({o.color} {o.shape})": [o.x, o.y, 15 + o.height / 2] for i, o in enumerate(scene.objects)
@@ -230,12 +271,13 @@ def test_eb_observation_reading():
     assert eb.to_eb_action([4, 5, 0, 0, 60, 90, 1]) == [4, 5, eb.TABLE_BIN, 0, 60, 90, 1]
 
 
-def test_the_published_servers_api(server):
+def test_the_published_servers_api(oracle):
+    server, _ = oracle
     assert server.request("GET", "/health") == (200, {"status": "healthy"})
     scene, task = sample_episode(random.Random(9), "place", get_profile("default"))
     objects = [{o.key: [o.x, o.y, eb.TABLE_BIN + o.height / 2]} for o in scene.objects]
     status, reply = server.request("POST", "/robot/task", {"instruction": task.instruction, "objects": objects})
-    assert status == 200 and set(reply) == {"actions", "raw_output"}
+    assert status == 200 and set(reply) == {"actions", "refusal", "raw_output"} and reply["refusal"] is None
     assert len(reply["actions"]) == tokens.STEP_COUNT and all(len(a) == 7 for a in reply["actions"])
     steps = tokens.parse_answer(reply["raw_output"]).actions
     assert [a[2] for a in reply["actions"]] == [eb.TABLE_BIN + s.z for s in steps]
@@ -256,7 +298,8 @@ def test_two_objects_in_one_coarse_cell_are_both_kept():
     assert [o.height for o in grid.objects] == [18, 18]
 
 
-def test_plan_endpoint_checks_every_step(server):
+def test_plan_endpoint_checks_every_step(oracle):
+    server, _ = oracle
     scene, task = sample_episode(random.Random(2), "stack", get_profile("default"))
     status, reply = server.request("POST", "/v1/plan", {"scene": scene.to_dict(), "instruction": task.instruction})
     assert status == 200
@@ -266,7 +309,44 @@ def test_plan_endpoint_checks_every_step(server):
     status, free = server.request(
         "POST", "/v1/plan", {"scene": scene.to_dict(), "instruction": "do something nice with these"}
     )
-    assert status == 200 and free["success"] is None and len(free["steps"]) == tokens.STEP_COUNT
+    assert status == 200 and free["success"] is None and free["plan"] is None and free["steps"] == []
+    assert free["refusal"]["reason"] == "unsupported" and "no task kind does this" in free["refusal"]["message"]
+
+
+def _impossible(reason: str, seed: int):
+    from alphaspace.tasks.refusals import sample_impossible
+
+    return sample_impossible(random.Random(seed), get_profile("default"), reason)
+
+
+def test_every_server_says_a_refusal_plainly(oracle):
+    """``/v1/plan`` and ``/robot/task`` return the refusal as data, and EB's adapter an empty
+    ``executable_plan`` with the reason in ``reasoning_and_reflection``, all with status 200."""
+    server, engine = oracle
+    scene, request = _impossible("ambiguous", 3)
+    engine.impossible[request.instruction] = request
+    status, reply = server.request("POST", "/v1/plan", {"scene": scene.to_dict(), "instruction": request.instruction})
+    assert status == 200 and reply["plan"] is None and reply["steps"] == [] and reply["error"] is None
+    refusal = reply["refusal"]
+    assert refusal["reason"] == "ambiguous" and len(refusal["candidates"]) >= 2
+    assert all(c["name"] in refusal["message"] for c in refusal["candidates"])  # so that one can ask again
+    scene, request = _impossible("absent", 4)
+    engine.impossible[request.instruction] = request
+    objects = [{o.key: [o.x, o.y, eb.TABLE_BIN + o.height / 2]} for o in scene.objects]
+    status, reply = server.request("POST", "/robot/task", {"instruction": request.instruction, "objects": objects})
+    assert status == 200 and reply["actions"] == [] and reply["refusal"]["reason"] == "absent"
+    assert request.phrase in reply["refusal"]["message"]
+    scene, request = _impossible("not-graspable", 5)
+    engine.impossible[request.instruction] = request
+    named = {
+        f"object {i + 1} ({o.color} {o.shape})": [o.x, o.y, 15 + o.height / 2] for i, o in enumerate(scene.objects)
+    }
+    reply = client(server).chat.completions.create(
+        model="tiny", messages=[{"role": "user", "content": f"{request.instruction}\n{named}"}]
+    )
+    answer = json.loads(reply.choices[0].message.content)
+    assert answer["executable_plan"] == []
+    assert answer["reasoning_and_reflection"].startswith("Refused (not-graspable):")
 
 
 @pytest.mark.parametrize(
@@ -358,7 +438,7 @@ def test_sigterm_drains_the_requests_in_flight(checkpoint):
             connection.request("POST", "/v1/chat/completions", body, {"Content-Type": "application/json"})
             response = connection.getresponse()
             answer = json.loads(response.read())["choices"][0]["message"]["content"]
-            return response.status if tokens.parse_answer(answer) else 0, time.monotonic()
+            return response.status if tokens.parse_reply(answer) else 0, time.monotonic()
 
         with ThreadPoolExecutor(6) as pool:
             answers = pool.map(ask, range(6))

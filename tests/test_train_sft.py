@@ -1,16 +1,18 @@
 """A seconds-long SFT run on a handful of samples, resume, and the checks that run before training."""
 
 import json
+import re
 from pathlib import Path
 
 import pytest
 import trl  # noqa: F401  (a hard dependency: a broken install fails here, not skipped)
 
 from alphaspace import tokens
+from alphaspace.cli import REFUSED_EXIT
 from alphaspace.tokens import FORMAT_VERSION
 from alphaspace.train.config import ConfigError, load_config
 from alphaspace.train.model import CheckpointError
-from alphaspace.world import COLORS
+from alphaspace.world import COLORS, REFUSAL_REASONS, Plan
 from train_helpers import TINY_ARCHITECTURE, tiny_checkpoint, tiny_dataset
 
 
@@ -67,8 +69,8 @@ def test_the_trained_checkpoint_plans_with_constrained_decoding(trained):
     from train_helpers import episodes
 
     policy = ModelPolicy(trained.run_dir, max_new_tokens=1000)
-    plans = policy.plan_batch(episodes(2, seed=9))
-    assert all(len(plan.actions) == 7 for plan in plans)
+    plans = policy.plan_batch(episodes(2, seed=9))  # three steps of training: a plan, or a refusal
+    assert all(len(plan.actions) == 7 if isinstance(plan, Plan) else plan.reason in REFUSAL_REASONS for plan in plans)
 
 
 def test_resume_continues_from_the_last_checkpoint(trained, dataset):
@@ -189,13 +191,12 @@ def test_plan_command_prints_the_reasoning_and_the_plan(trained, tmp_path, capsy
     arguments = ["plan", "--checkpoint", str(trained.run_dir), "--scene", str(tmp_path / "scene.json")]
     assert main([*arguments, "--instruction", task.instruction, "--ungrounded"]) == 0
     assert "  7. [" in capsys.readouterr().out
-    # Any wording is answered; one that names nothing in the scene gets a plan and a warning.
+    # Any wording is answered; one that names nothing in the scene cannot be planned: the grammar
+    # leaves the model only refusals, which plan prints with its reason and exits 3.
     absent = next(c for c in COLORS if all(o.color != c for o in scene.objects))
-    assert main([*arguments, "--instruction", f"Could you juggle the {absent} moon, x=3, y=4?"]) == 0
-    captured = capsys.readouterr()
-    assert "  7. [" in captured.out
-    assert "not read as one of our phrasings" in captured.err
-    assert "which the instruction does not name (it names no object in the scene)" in captured.err
+    assert main([*arguments, "--instruction", f"Could you juggle the {absent} moon, x=3, y=4?"]) == REFUSED_EXIT
+    out = capsys.readouterr().out
+    assert "  1. [" not in out and re.search(r"Refused \((absent|unsupported)\): ", out)
 
 
 def test_train_command_reports_bad_config_before_training(tmp_path, capsys):

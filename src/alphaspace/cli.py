@@ -294,8 +294,15 @@ def _write_text(path: Path, text: str) -> None:
     temporary.replace(path)
 
 
+REFUSED_EXIT = 3  # alphaspace plan's exit status when the model refuses the request
+
+
 def add_plan(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("plan", help="plan one task with a trained checkpoint; prints the reasoning and the plan")
+    parser = sub.add_parser(
+        "plan",
+        help="plan one task with a trained checkpoint; prints the reasoning and the plan, or the refusal "
+        f"(exit {REFUSED_EXIT}) of a request that cannot be done",
+    )
     parser.add_argument("--checkpoint", type=Path, required=True, help="a run folder written by alphaspace train")
     parser.add_argument("--scene", type=Path, required=True, help="a scene JSON file (Scene.to_json)")
     parser.add_argument(
@@ -311,8 +318,9 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
         from alphaspace.errors import SceneError
         from alphaspace.policies import ModelPolicy
         from alphaspace.tasks.language import plan_warnings
-        from alphaspace.tokens import parse_answer
-        from alphaspace.world import Scene
+        from alphaspace.tasks.refusals import refusal_message
+        from alphaspace.tokens import parse_reply
+        from alphaspace.world import Refusal, Scene
 
         if not args.scene.is_file():
             raise SceneError(f"scene file {args.scene} does not exist")
@@ -321,7 +329,10 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
         answer = policy.answer_batch([(scene, args.instruction)])[0]  # any wording: the model reads it
         if args.raw:
             print(answer, end="\n\n")
-        plan = parse_answer(answer)
+        plan = parse_reply(answer)
+        if isinstance(plan, Refusal):
+            print(f"Reasoning:\n{plan.reasoning}\n\nRefused ({plan.reason}): {refusal_message(plan, args.instruction)}")
+            return REFUSED_EXIT
         print("Reasoning:\n" + plan.reasoning + "\n\nPlan (fine x, y, z, roll, pitch, yaw, gripper):")
         for number, action in enumerate(plan.actions, 1):
             print(f"  {number}. {action.to_list()}")

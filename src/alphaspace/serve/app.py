@@ -44,7 +44,8 @@ from alphaspace import tokens
 from alphaspace.errors import AlphaSpaceError, ParseError, RequestError
 from alphaspace.serve import eb
 from alphaspace.serve.engines import Completion, LocalEngine
-from alphaspace.world import Plan, Scene
+from alphaspace.tasks.refusals import refusal_message
+from alphaspace.world import Plan, Refusal, Scene
 
 MAX_STOP_SEQUENCES = 4
 
@@ -313,11 +314,17 @@ def create_app(policy: Any, settings: ServeSettings = ServeSettings(), engine: A
         prompt = tokens.encode_prompt(observation.scene, observation.instruction, engine.encoding)
         completion = await engine.complete(prompt, observation.scene, observation.instruction)
         try:
-            answer = tokens.parse_answer(completion.text)
+            answer = tokens.parse_reply(completion.text)
         except ParseError as error:
             return JSONResponse({"error": f"the answer does not parse: {error}", "raw_output": completion.text}, 422)
+        if isinstance(answer, Refusal):
+            return {
+                "actions": [],
+                "refusal": refusal_data(answer, observation.instruction),
+                "raw_output": completion.text,
+            }
         actions = [eb.to_eb_action(action.to_list(), z_mode) for action in answer.actions]
-        return {"actions": actions, "raw_output": completion.text}
+        return {"actions": actions, "refusal": None, "raw_output": completion.text}
 
     return app
 
@@ -330,11 +337,20 @@ def _usage(completion: Completion) -> dict[str, int]:
     }
 
 
+def refusal_data(refusal: Refusal, instruction: str) -> dict[str, Any]:
+    """A refusal as the servers return it: its reason, a sentence for a person, its candidates."""
+    return refusal.to_dict() | {"message": refusal_message(refusal, instruction)}
+
+
 def _eb_reply(observation: eb.Observation, text: str) -> str:
     try:
-        return eb.eb_answer(observation, tokens.parse_answer(text))
+        reply = tokens.parse_reply(text)
     except ParseError as error:
         return eb.eb_answer(observation, None, f"the answer does not parse: {error}")
+    if isinstance(reply, Refusal):
+        message = refusal_message(reply, observation.instruction)
+        return eb.eb_answer(observation, None, refusal=f"Refused ({reply.reason}): {message}.")
+    return eb.eb_answer(observation, reply)
 
 
 def _plan_reply(scene: Scene, instruction: str, task_data: Any, completion: Completion) -> dict[str, Any]:
@@ -359,12 +375,24 @@ def _plan_reply(scene: Scene, instruction: str, task_data: Any, completion: Comp
         "task": task.to_dict() if task else None,
     }
     try:
-        answer = tokens.parse_answer(completion.text)
+        answer = tokens.parse_reply(completion.text)
     except ParseError as error:
-        return reply | {"plan": None, "reasoning": "", "error": f"the answer does not parse: {error}", "steps": []}
+        return reply | {
+            "plan": None,
+            "refusal": None,
+            "reasoning": "",
+            "error": f"the answer does not parse: {error}",
+            "steps": [],
+        }
+    if isinstance(answer, Refusal):
+        told = {"success": False, "reason": "refused a task that can be done"} if task else {"success": None}
+        refusal = refusal_data(answer, instruction)
+        return (
+            reply | {"plan": None, "refusal": refusal, "reasoning": answer.reasoning, "error": None, "steps": []} | told
+        )
     first = answer.actions[0]
     source = next((i for i, o in enumerate(scene.objects) if (o.x, o.y) == (first.x, first.y)), None)
-    reply |= {"plan": answer.to_lists(), "reasoning": answer.reasoning, "error": None}
+    reply |= {"plan": answer.to_lists(), "refusal": None, "reasoning": answer.reasoning, "error": None}
     reply["warnings"] = plan_warnings(scene, instruction, source)
     judged = task or _stand_in(scene, answer)
     if judged is None:

@@ -177,9 +177,10 @@ def to_eb_action(values: list[int], z_mode: str = "eb") -> list[int]:
     return [x, y, TABLE_BIN + z if z_mode == "eb" else z, *rest]
 
 
-def eb_answer(observation: Observation, plan: Plan | None, error: str = "") -> str:
-    """EB-Manipulation's answer JSON for ``plan`` (None: no plan, with ``error``): the reasoning, a
-    language plan of one line per step and the executable plan in EB's bins."""
+def eb_answer(observation: Observation, plan: Plan | None, error: str = "", refusal: str = "") -> str:
+    """EB-Manipulation's answer JSON for ``plan`` (None: no plan, with ``error``, or the model's
+    ``refusal`` in words): the reasoning, a language plan of one line per step and the executable
+    plan in EB's bins. Without a plan the executable plan is empty, which ends only that episode."""
     from alphaspace.planner import STEP_NAMES
 
     objects = "; ".join(f"the {o.name} at [{o.x}, {o.y}], {o.height} tall" for o in observation.scene.objects)
@@ -189,7 +190,7 @@ def eb_answer(observation: Observation, plan: Plan | None, error: str = "") -> s
     if plan is None:
         answer = {
             "visual_state_description": objects,
-            "reasoning_and_reflection": " ".join([*notes, f"No plan: {error}"]),
+            "reasoning_and_reflection": " ".join([*notes, refusal or f"No plan: {error}"]),
             "language_plan": "",
             "executable_plan": [],
         }

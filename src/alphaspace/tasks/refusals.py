@@ -21,11 +21,12 @@ from __future__ import annotations
 
 import math
 import random
+import re
 
 from alphaspace.errors import ConstraintError
 from alphaspace.tasks import Impossible, Task, free_cell, language, sample_episode
-from alphaspace.tasks.kinds import get_kind
-from alphaspace.world import COLORS, CONTAINER, GRASPABLE_SHAPES, REFUSAL_REASONS, Scene, SceneProfile
+from alphaspace.tasks.kinds import get_kind, task_kinds
+from alphaspace.world import COLORS, CONTAINER, GRASPABLE_SHAPES, REFUSAL_REASONS, Refusal, Scene, SceneProfile
 
 # A move's point this close to another object's centre is where that object stands (the scenes keep
 # centres at least 4 apart, so no possible move's point is this close).
@@ -224,3 +225,34 @@ def sample_impossible(
         if made is not None:
             return scene, made
     raise ConstraintError(f"no {reason} request found in {attempts} scenes under profile {profile.name!r}")
+
+
+_REFUSAL_LINE = re.compile(r"^(?:Source|Target), (.+): (absent|ambiguous|not-graspable)$", re.MULTILINE)
+_SEQUENCE_WORDS = re.compile(r"\b(then|after that|afterwards|next|and also)\b", re.IGNORECASE)
+
+
+def refusal_message(refusal: Refusal, instruction: str) -> str:
+    """The refusal in a sentence for a person: what in the request cannot be done, and for an
+    ambiguous one the objects that fit, so that the request can be asked again."""
+    found = _REFUSAL_LINE.search(refusal.reasoning)
+    phrase = f"'{found[1]}'" if found else "the object named"
+    reason = refusal.reason
+    if reason == "absent":
+        return f"no object on the table fits {phrase}"
+    if reason == "ambiguous":
+        fits = ", ".join(f"the {o.name} at [{o.x}, {o.y}]" for o in refusal.candidates)
+        return f"{phrase} fits {len(refusal.candidates) or 'several'} objects ({fits}); say which one"
+    if reason == "not-graspable":
+        return f"{phrase} is a container: it cannot be grasped and moved"
+    if reason == "off-table":
+        point = language.named_point(instruction)
+        where = f"[{point[0]}, {point[1]}]" if point else "the point named"
+        return f"{where} is off the table (x and y run from 0 to 99)"
+    if reason == "unreachable":
+        point = language.find_point(instruction)
+        where = f"[{point[0]}, {point[1]}]" if point else "the point named"
+        return f"another object stands at {where}"
+    if _SEQUENCE_WORDS.search(instruction):
+        return "the request holds more than one task; a plan does one task at a time, so ask for each in turn"
+    kinds = "; ".join(f"{name}: {get_kind(name).summary}" for name in task_kinds())
+    return f"no task kind does this (the kinds: {kinds})"
