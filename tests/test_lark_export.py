@@ -80,3 +80,23 @@ def test_the_grounded_export_takes_the_oracle_answers_to_natural_wordings(tokeni
         lark = _grounded(tokenizer, episode.scene, episode.task)
         answer = tokens.encode_answer(planner.plan(episode.scene, episode.task))
         assert _accepts(lltokenizer, tokenizer, lark, answer), episode.task.instruction
+
+
+def test_both_exports_take_the_oracle_refusals():
+    """Every reason, held-out wordings (refuse-300); a candidate that is no line of the scene is not."""
+    from alphaspace.evaluation.suites import load_suite
+
+    tokenizer = build_offline_tokenizer(corpus(), vocab_size=300)
+    lltokenizer = llguidance.hf.from_tokenizer(tokenizer)
+    plain = answer_lark(tokenizer)
+    for episode in load_suite("refuse-300").episodes[::25]:
+        refusal = planner.refuse(episode.scene, episode.task)
+        answer = tokens.encode_answer(refusal)
+        lark = _grounded(tokenizer, episode.scene, episode.task)
+        assert _accepts(lltokenizer, tokenizer, lark, answer), episode.task.instruction
+        assert _accepts(lltokenizer, tokenizer, plain, answer)
+        if refusal.candidates:
+            stranger = "<|moon|><|white|><|0-0|><|local-0-0|> 3"
+            wrong = answer.replace(tokens.compact_line(refusal.candidates[0]), stranger)
+            assert not _accepts(lltokenizer, tokenizer, lark, wrong)
+            assert _accepts(lltokenizer, tokenizer, plain, wrong)  # the plain grammar knows no scene

@@ -2,15 +2,21 @@
 takes Lark), so that a served model decodes under the same format.
 
 * ``answer_lark(tokenizer)``: the plain answer grammar: ``<think>`` free reasoning ``</think>``,
-  a blank line, then the seven steps with in-range values.
+  a blank line, then the seven steps with in-range values, or a refusal (``Refuse: <reason>`` and
+  any ``Candidate: <object line>`` lines).
 * ``grounded_lark(tokenizer, lines, point, instruction)``: the per-scene grounded grammar where Lark
   can express it: the ``Tallest:`` line is one of the tallest objects' lines; ``Source`` and
   ``Target`` copy one of the instruction's noun phrases (or none) and quote a scene line (the
   target another line, or the named point), directly or after a resolution whose candidate lines
   carry their own values; the three height lines are the ones the chosen lines give; the grasp steps
   take the source's cell, the release steps the target's, and each Z the height ``STEP_Z`` names.
+  Instead of the source's line, or of the target's after it, a refusal line (``Request:
+  unsupported``, ``Source, <phrase>: <reason>``, ``Target: off-table``, ``Target: <point>:
+  unreachable``) then ends the answer with ``Refuse: <reason>`` and candidate lines of the scene.
 
-What only our engine (``AnswerGrammar``) checks: that the copied phrase describes the line it names,
+What only our engine (``AnswerGrammar``) checks: that the copied phrase describes the line it names
+(and so that only a refusal remains where no line fits), that a refusal's reason and candidates are
+the ones the scene and the phrase allow,
 that a resolution lists every candidate with the phrase's own measure and picks the best value, the
 sums of further reasoning lines, and a Z taken from such a sum. Our engine stays the reference; this
 export is a superset of what it accepts except for that last case (tests check both directions on
@@ -32,8 +38,17 @@ from alphaspace.decoding.grounding import line_values
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN
 from alphaspace.planner import HEIGHTS, STEP_AT, STEP_Z, height_lines, rest_on
 from alphaspace.tasks.language import name_phrases
-from alphaspace.tokens import COARSE_TOKENS, LOCAL_TOKENS, SEMANTIC_TOKENS, STEP_COUNT
-from alphaspace.world import CONTAINER
+from alphaspace.tokens import (
+    CANDIDATE,
+    COARSE_TOKENS,
+    COLOR_TOKENS,
+    LOCAL_TOKENS,
+    REFUSE,
+    SEMANTIC_TOKENS,
+    SHAPE_TOKENS,
+    STEP_COUNT,
+)
+from alphaspace.world import CONTAINER, REFUSAL_REASONS
 
 _NUMBERS = {
     "Z": r"/(0|[1-9][0-9]?|100)/",
@@ -79,6 +94,8 @@ def _common(tokenizer: Any) -> list[str]:
         f"local: {_alternatives([_token(t, tokenizer) for t in LOCAL_TOKENS])}",
     ]
     rules += [f"{name}: {pattern}" for name, pattern in _NUMBERS.items()]
+    reasons = _alternatives([json.dumps(reason) for reason in REFUSAL_REASONS])
+    rules.append(f"REASON: {reasons}")
     return rules
 
 
@@ -91,8 +108,15 @@ def answer_lark(tokenizer: Any, steps: int = STEP_COUNT) -> str:
     """The plain answer grammar (``answer_pieces``) in Lark."""
     cell = 'coarse "\\", \\"" local'
     body = " ".join(_step(k, steps, cell, "Z") for k in range(1, steps + 1))
-    start = f'start: {THINK_OPEN} reasoning {THINK_CLOSE} "\\n\\n" {body}'
-    return "\n".join([start, *_common(tokenizer)]) + "\n"
+    start = f'start: {THINK_OPEN} reasoning {THINK_CLOSE} "\\n\\n" ({body} | refusal)'
+    shapes = _alternatives([_token(t, tokenizer) for t in SHAPE_TOKENS])
+    colors = _alternatives([_token(t, tokenizer) for t in COLOR_TOKENS])
+    rules = [
+        f'refusal: "{REFUSE}" REASON candidate*',
+        f'candidate: "\\n{CANDIDATE}" ({shapes}) ({colors}) coarse local " " HEIGHT',
+        "HEIGHT: /[1-9][0-9]?/",
+    ]
+    return "\n".join([start, *rules, *_common(tokenizer)]) + "\n"
 
 
 def _values(line: str) -> tuple[int, int, int, str]:
@@ -172,5 +196,17 @@ def grounded_lark(
             head = " ".join(json.dumps(h + "\n") for h in heights)
             rules.append(f'{name}: tallest source{s} {target} {head} reasoning {THINK_CLOSE} "\\n\\n" {body}')
             pairs.append(name)
+    # A refusal instead of the source's line, or of the target's after it.
+    refusing = [f'"Source" {copy} ": " REASON', '"Request: unsupported"']
+    refusing += ['"Target: off-table"', f'"Target" {copy} ": " REASON']
+    if point is not None:
+        refusing.append(f'"Target: " {_text(point, tokenizer)} ": unreachable"')
+    sources = _alternatives([f"source{s}" for s in range(count) if values[s][3] != CONTAINER] or ['""'])
+    candidates = _alternatives([f'"\\n{CANDIDATE}" line{k}' for k in range(count)])
+    rules.append(
+        f'refused: tallest ({sources})? ({_alternatives(refusing)}) "\\n" {THINK_CLOSE} "\\n\\n{REFUSE}" REASON'
+        f" ({candidates})*"
+    )
+    pairs.append("refused")
     start = f"start: {THINK_OPEN} ({' | '.join(pairs)})"
     return "\n".join([start, *rules, *_common(tokenizer)]) + "\n"
