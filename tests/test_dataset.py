@@ -1,5 +1,6 @@
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -12,6 +13,8 @@ import pytest
 from alphaspace import dataset
 from alphaspace.dataset import GenerateConfig, generate, load, make_sample, read_info, task_counts
 from alphaspace.errors import DatasetError
+from alphaspace.tasks.refusals import CONTAINER_WORDS
+from alphaspace.world import REFUSAL_REASONS
 
 
 def _rows(path: Path) -> list[dict]:
@@ -54,7 +57,11 @@ def test_columns_card_and_splits(tmp_path):
     assert [m["role"] for m in row["Conversation"]] == ["user", "assistant"]
     assert "<desk>" in row["Conversation"][0]["content"]
     assert len(row["solution"]) == 7 and all(len(step) == 7 for step in row["solution"])
-    assert {r["task_kind"] for r in rows} == {"place", "stack", "move"}
+    assert {r["task_kind"] for r in rows} == {"place", "stack", "move", "refusal"}
+    refusal = next(r for r in rows if r["refusal"])  # a request to refuse: no steps, its reason named
+    assert (refusal["solution"] == [] and refusal["Conversation"][1]["content"].endswith(refusal["refusal"])) or (
+        "Candidate: " in refusal["Conversation"][1]["content"]
+    )
     info = read_info(tmp_path / "ds")
     assert info["config"]["encoding"] == "desk" and info["stats"]["samples"] == 300
     assert sum(info["stats"]["splits"].values()) == 300 and info["stats"]["splits"]["validation"] > 10
@@ -189,8 +196,13 @@ def test_no_held_out_family_reaches_any_split(tmp_path):
     )
     generate(config, tmp_path / "data", workers=2, progress=False)
     rows = [r for f in sorted((tmp_path / "data" / "data").glob("*.parquet")) for r in pq.read_table(f).to_pylist()]
-    assert len(rows) == 1500 and {r["task_kind"] for r in rows} == {"place", "stack", "move"}
+    assert len(rows) == 1500 and {r["task_kind"] for r in rows} == {"place", "stack", "move", "refusal"}
     assert not any(is_held_out(r["family"]) for r in rows)
+    # Requests to refuse: a small share, every reason, and no held-out word for a container either.
+    refusals = [r for r in rows if r["refusal"]]
+    assert 0.02 < len(refusals) / len(rows) < 0.09 and {r["refusal"] for r in refusals} == set(REFUSAL_REASONS)
+    held_words = set(CONTAINER_WORDS[1])
+    assert not any(held_words & set(re.findall(r"[a-z]+", r["instruction"].lower())) for r in refusals)
     parts = {part for r in rows for part in r["family"].split("/")[1:]}
     assert not parts & HELD_OUT and len(parts) > 20
     # Made-up verbs stand in for a frame's verbs, never for a held-out wording's.
