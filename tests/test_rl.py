@@ -9,11 +9,13 @@ import shutil
 
 import pytest
 
+from alphaspace import tokens
 from alphaspace.cli import SMOKE_OVERRIDES, main
 from alphaspace.errors import CheckpointError, ConfigError
 from alphaspace.train import rewards
 from alphaspace.train.config import RLConfig, load_config
 from alphaspace.train.rl import finish_rl, load_prompts, prepare_rl
+from alphaspace.world import Refusal
 from train_helpers import tiny_checkpoint, tiny_dataset
 
 CONFIG = "configs/cpu-tiny-grpo.yaml"
@@ -169,7 +171,10 @@ def test_rollouts_and_rewards_read_the_chat_templates_prefill(inputs, tmp_path):
     assert not any(text.lstrip().startswith("<think>") for text in texts)  # the prompt wrote it
     functions = rewards.RewardFunctions(rewards.RewardPool(workers=0), ["valid"], rollout.prefill)
     scored = functions.scores(texts, prompts["scene"], prompts["task"])
-    assert [s.terms["valid"] for s in scored] == [1.0, 1.0], [s.error for s in scored]
+    for text, score in zip(texts, scored, strict=True):  # a plan, or a refusal, which earns nothing here
+        refused = isinstance(tokens.parse_reply(rollout.prefill + text), Refusal)
+        assert score.terms["valid"] == (0.0 if refused else 1.0), score.error
+        assert not refused or "is a refusal" in score.error
 
 
 def test_a_best_of_n_answer_is_kept_when_it_succeeds():
@@ -205,16 +210,19 @@ def test_rejection_sampling_writes_the_passing_answers_as_a_dataset(inputs, tmp_
     args += ["max_completion_length=1000", "reward_workers=0", "physics_fraction=0"]
     assert main(args) == 0
     kept = load(out)["train"]
-    source = load(dataset)["train"].select(range(6))
+    source = [row for row in load(dataset)["train"] if not row["refusal"]][:6]  # rejection samples plans only
     places = [row for row in source if row["task_kind"] == "place"]
-    assert len(kept) == len(places) > 0  # one row per place prompt, none for the others
-    for row, original in zip(kept, places, strict=True):
-        assert row["Conversation"][0] == original["Conversation"][0] and row["scene"] == original["scene"]
+    # One row per place prompt that got a plan (the random model may refuse one), none for the others.
+    assert 0 < len(kept) <= len(places)
+    prompts = [original["Conversation"][0] for original in places]
+    for row in kept:
+        original = places[prompts.index(row["Conversation"][0])]
+        assert row["scene"] == original["scene"]
         plan = tokens.parse_answer(row["Conversation"][1]["content"])
         assert row["solution"] == plan.to_lists() and row["Thinking"] == plan.reasoning
     info = json.loads((out / "dataset_info.json").read_text())
     assert info["rejection"]["summary"]["prompts"] == 6 and info["rejection"]["summary"]["sampled"] == 12
     train, _, encoding = load_conversations(TrainConfig(dataset=str(out)))
-    assert len(train) == len(places) and encoding == "compact"  # alphaspace train reads it
+    assert len(train) == len(kept) and encoding == "compact"  # alphaspace train reads it
     assert main(args) == 2  # the folder exists: refused, and left as it was
-    assert len(load(out)["train"]) == len(places)
+    assert len(load(out)["train"]) == len(kept)

@@ -79,7 +79,9 @@ def test_a_registered_kind_reaches_the_dataset_and_the_report(lift, tmp_path):
     config = GenerateConfig(samples=24, mix={"lift": 1, "move": 1}, seed=2)
     generate(config, tmp_path / "ds", workers=1, progress=False)
     rows = load(tmp_path / "ds")["train"]
-    assert set(rows["task_kind"]) == {"lift", "move"}
+    assert set(rows["task_kind"]) == {"lift", "move", "refusal"}
+    borrowed = {f.split("/")[0] for f, k in zip(rows["family"], rows["task_kind"], strict=True) if k == "refusal"}
+    assert borrowed <= {"lift", "move", "unsupported", "sequence"}  # a refusal words the dataset's own kinds
     families = {f for f, k in zip(rows["family"], rows["task_kind"], strict=True) if k == "lift"}
     assert families and all(f.split("/")[1] == "lift-to" for f in families)  # "raise" is held out
     table = markdown_table([EvalResult("toy", "oracle", "kinematic", [])])

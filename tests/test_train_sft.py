@@ -165,10 +165,14 @@ def test_checkpoint_without_the_semantic_tokens_is_refused(dataset, tmp_path):
         train(_config(dataset, tmp_path / "run", f"model={checkpoint}", "add_semantic_tokens=false"))
 
 
-def test_plan_command_prints_the_reasoning_and_the_plan(trained, tmp_path, capsys):
+def test_plan_command_prints_the_reasoning_and_the_plan(trained, tmp_path, capsys, monkeypatch):
     from alphaspace.cli import main
+    from alphaspace.decoding import grounding
     from train_helpers import episodes
 
+    # Three steps of training leave the model as likely to refuse as to plan: the plan's printing is
+    # tested with the grounded grammar's refusals taken away, a refusal's at the end with them back.
+    monkeypatch.setattr(grounding, "refusal_options", lambda *args: [])
     scene, task = episodes(1, seed=21)[0]
     (tmp_path / "scene.json").write_text(scene.to_json())
     code = main(
@@ -189,10 +193,12 @@ def test_plan_command_prints_the_reasoning_and_the_plan(trained, tmp_path, capsy
     source = next(line for line in out.splitlines() if line.startswith("Source") and ": <" in line)
     assert source.split(": ", 1)[1] in {tokens.compact_line(obj) for obj in scene.objects}
     arguments = ["plan", "--checkpoint", str(trained.run_dir), "--scene", str(tmp_path / "scene.json")]
-    assert main([*arguments, "--instruction", task.instruction, "--ungrounded"]) == 0
-    assert "  7. [" in capsys.readouterr().out
+    code = main([*arguments, "--instruction", task.instruction, "--ungrounded"])  # its refusals are its own
+    out = capsys.readouterr().out
+    assert (code, "  7. [" in out) == (0, True) or (code, "Refused (" in out) == (REFUSED_EXIT, True)
     # Any wording is answered; one that names nothing in the scene cannot be planned: the grammar
     # leaves the model only refusals, which plan prints with its reason and exits 3.
+    monkeypatch.undo()
     absent = next(c for c in COLORS if all(o.color != c for o in scene.objects))
     assert main([*arguments, "--instruction", f"Could you juggle the {absent} moon, x=3, y=4?"]) == REFUSED_EXIT
     out = capsys.readouterr().out

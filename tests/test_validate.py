@@ -41,7 +41,7 @@ def test_validate_finds_corruption(tmp_path):
 
 
 def test_published_rules_break_physics(tmp_path):
-    config = GenerateConfig(samples=400, profile="paper", heights="published", seed=2)
+    config = GenerateConfig(samples=400, profile="paper", heights="published", seed=2, refusal_fraction=0)
     rows = [make_sample(config, i, kind) for i, kind in enumerate(kind_schedule(config))]
     write_published(rows, tmp_path / "published.jsonl")
     report = validate_path(tmp_path / "published.jsonl")
@@ -139,7 +139,7 @@ def test_the_published_layout_is_read_as_the_published_generator_writes_it(tmp_p
     task = published_task(published_scene(row["Object"]), row)
     assert (task.kind, task.source, task.target) == ("place", 0, 1)
 
-    config = GenerateConfig(samples=60, profile="paper", heights="published", seed=5)
+    config = GenerateConfig(samples=60, profile="paper", heights="published", seed=5, refusal_fraction=0)
     rows = [published_row(make_sample(config, i, kind)) for i, kind in enumerate(kind_schedule(config))]
     # A move as the published generator makes one: onto another object's position, x, y and height.
     move = next(make_sample(config, i, "move") for i in range(100))

@@ -232,7 +232,8 @@ def _refusal_sample(config: GenerateConfig, seed: int, rng: random.Random) -> di
     oracle's refusal of it."""
     profile = get_profile(config.profile)
     reason = rng.choice(REFUSAL_REASONS)
-    scene, request = sample_impossible(rng, profile, reason)
+    kinds = tuple(kind for kind in task_kinds() if config.mix.get(kind, 0) > 0)  # the dataset's own kinds
+    scene, request = sample_impossible(rng, profile, reason, kinds=kinds)
     refusal = planner.refuse(scene, request)
     prompt = tokens.encode_prompt(scene, request.instruction, config.encoding)
     answer = tokens.encode_answer(refusal)

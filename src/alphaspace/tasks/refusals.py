@@ -33,14 +33,8 @@ from alphaspace.world import COLORS, CONTAINER, GRASPABLE_SHAPES, REFUSAL_REASON
 TAKEN_DISTANCE = 4.0
 # Words for a container: (in training data, held out).
 CONTAINER_WORDS = (("container", "box", "bowl"), ("bin", "basket"))
-# The kinds whose sentences each reason borrows.
-_KINDS = {
-    "absent": ("place", "stack", "move"),
-    "ambiguous": ("place", "stack", "move"),
-    "not-graspable": ("stack", "move", "place"),
-    "off-table": ("move",),
-    "unreachable": ("move",),
-}
+# The reasons that need a kind whose target is a point (a move's), to name the point.
+_POINT_REASONS = frozenset({"off-table", "unreachable"})
 
 
 def point_taken(scene: Scene, point: tuple[int, int], source: int | None) -> int | None:
@@ -114,16 +108,17 @@ def _build(rng: random.Random, scene: Scene, task: Task, reason: str, held_out: 
     kind = task.kind
     point = task.target_cell
     graspable = [k for k, o in enumerate(scene.objects) if not o.is_container]
-    role = "source" if kind == "move" or rng.random() < 0.5 else "target"
+    role = "source" if task.target is None or rng.random() < 0.5 else "target"
+    into_container = get_kind(kind).target == "container"
     source_words = _name(rng, scene, task.source, held_out)
     target_words = _name(rng, scene, task.target, held_out) if task.target is not None else None
     if reason == "absent":
-        bad = _absent_name(rng, scene, kind == "place" and role == "target", held_out)
+        bad = _absent_name(rng, scene, into_container and role == "target", held_out)
     elif reason == "ambiguous":
         if role == "source":
             shared = _shared_name(rng, scene, graspable)
         else:
-            fits = (lambda o: o.is_container) if kind == "place" else (lambda o: not o.is_container)
+            fits = (lambda o: o.is_container) if into_container else (lambda o: not o.is_container)
             shared = _shared_name(rng, scene, [k for k, o in enumerate(scene.objects) if fits(o) and k != task.source])
         if shared is None:
             return None
@@ -134,7 +129,7 @@ def _build(rng: random.Random, scene: Scene, task: Task, reason: str, held_out: 
             return None
         role, container = "source", rng.choice(containers)
         bad = _name(rng, scene, container, held_out)
-        if kind == "place":
+        if into_container:
             others = [k for k in containers if k != container]
             if not others:
                 return None
@@ -208,13 +203,23 @@ def _plain_body(rng: random.Random, scene: Scene, task: Task, held_out: bool) ->
 
 
 def sample_impossible(
-    rng: random.Random, profile: SceneProfile, reason: str, held_out: bool = False, attempts: int = 100
+    rng: random.Random,
+    profile: SceneProfile,
+    reason: str,
+    held_out: bool = False,
+    attempts: int = 100,
+    kinds: tuple[str, ...] | None = None,
 ) -> tuple[Scene, Impossible]:
-    """An ordinary scene and a request about it that cannot be done for ``reason``."""
+    """An ordinary scene and a request about it that cannot be done for ``reason``, worded in the
+    sentences of one of ``kinds`` (default: every registered kind; a point off the table or taken
+    needs a kind whose target is a point)."""
     if reason not in REFUSAL_REASONS:
         raise ValueError(f"unknown refusal reason {reason!r}; allowed: {', '.join(REFUSAL_REASONS)}")
+    pool = [k for k in (kinds or task_kinds()) if reason not in _POINT_REASONS or get_kind(k).target == "point"]
+    if not pool:
+        raise ConstraintError(f"no kind of {', '.join(kinds or task_kinds())} names a point for an {reason} request")
     for _ in range(attempts):
-        kind = rng.choice(_KINDS.get(reason, ("place", "stack", "move")))
+        kind = rng.choice(pool)
         try:
             scene, task = sample_episode(rng, kind, profile)
         except ConstraintError:

@@ -73,9 +73,10 @@ def held_out_samples(dataset: Path | str, split: str = "test", limit: int = 1000
     from alphaspace.dataset import load
 
     rows = load(Path(dataset))[split]
-    rows = rows.select(range(min(limit, len(rows))))
     samples = []
     for row in rows:
+        if len(samples) >= limit:
+            break
         if row.get("refusal"):
             continue  # the plan accuracy: refusals are measured on the refuse-300 suite
         scene = Scene.from_json(row["scene"])

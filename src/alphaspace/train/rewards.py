@@ -56,7 +56,7 @@ def score_answer(scene_json: str, task_json: str, answer: str, physics: bool = F
 
     scene = Scene.from_json(scene_json)
     task = Task.from_dict(json.loads(task_json))
-    try:
+    try:  # every prompt here can be done: a refusal of it earns nothing
         plan = tokens.parse_answer(answer)
     except ParseError as error:
         return Scored(dict(ZERO), "kinematic", error=str(error))
