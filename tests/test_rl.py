@@ -203,6 +203,11 @@ def test_rejection_sampling_writes_the_passing_answers_as_a_dataset(inputs, tmp_
             super().__init__(*args, **kwargs, scorer=pass_place)
 
     monkeypatch.setattr(rewards, "RewardPool", PlacePool)
+    # The random model refuses as often as it plans; what is kept is tested on plans (the grounded
+    # grammar's refusals taken away; a refusal earns nothing, test_rollouts_and_rewards_...).
+    from alphaspace.decoding import grounding
+
+    monkeypatch.setattr(grounding, "refusal_options", lambda *args: [])
     checkpoint, dataset = inputs
     out = tmp_path / "best-of"
     args = ["rejection", "--config", CONFIG, "--checkpoint", str(checkpoint), "--dataset", str(dataset)]
@@ -212,8 +217,7 @@ def test_rejection_sampling_writes_the_passing_answers_as_a_dataset(inputs, tmp_
     kept = load(out)["train"]
     source = [row for row in load(dataset)["train"] if not row["refusal"]][:6]  # rejection samples plans only
     places = [row for row in source if row["task_kind"] == "place"]
-    # One row per place prompt that got a plan (the random model may refuse one), none for the others.
-    assert 0 < len(kept) <= len(places)
+    assert len(kept) == len(places) > 0  # one row per place prompt, none for the others
     prompts = [original["Conversation"][0] for original in places]
     for row in kept:
         original = places[prompts.index(row["Conversation"][0])]
