@@ -24,6 +24,7 @@ YOUR_OWN = "your own file"
 _FENCE = re.compile(r"^```(\w*)\s*$")
 _ENV = re.compile(r"^[A-Z_][A-Z0-9_]*=")
 _COMMENT = re.compile(r"\s#\s*(.*)$")
+_EXITS = re.compile(r"\b(exits|exit) (\d+)\b")
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,15 @@ class Command:
             if self.words[at + 1 : at + 2] == ["alphaspace.cli"]:
                 return self.words[at + 2 :]
         return None
+
+    @property
+    def exits(self) -> set[int]:
+        """The exit statuses the line's comment allows: "# exits 3: ..." only 3, "# exit 3 if ..."
+        0 or 3; else 0."""
+        found = _EXITS.search(self.comment)
+        if found is None:
+            return {0}
+        return {int(found[2])} if found[1] == "exits" else {0, int(found[2])}
 
     def aside(self) -> str | None:
         """Why a CPU machine without keys or servers of others does not run this line, or None."""

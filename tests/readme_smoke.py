@@ -12,7 +12,8 @@ with SIGTERM at the end and must exit cleanly.
 
     .venv/bin/python tests/readme_smoke.py [--keep DIR]
 
-Exit code 0 when every line ran and exited 0; otherwise each failure is listed with its README
+Exit code 0 when every line ran and exited 0 (or with the status its comment says: "# exits 3:
+..."); otherwise each failure is listed with its README
 line and the end of its output.
 """
 
@@ -131,7 +132,7 @@ def run(folder: Path) -> list[str]:
                     code = 124
         seconds = time.monotonic() - started
         print(f"  exit {code} in {seconds:.1f} s", flush=True)
-        if code:
+        if code not in (step.exits if isinstance(step, Command) else {0}):
             tail = "\n".join(log.read_text().splitlines()[-25:])
             failures.append(f"{label}\n  exit {code}; the end of its output:\n{tail}")
     if server is not None:
