@@ -7,14 +7,8 @@ import pytest
 
 from alphaspace import planner, tokens
 from alphaspace.decoding.lark import answer_lark, grounded_lark
-from alphaspace.train.tokenizer import build_offline_tokenizer
 from test_policies import _edits
-from train_helpers import corpus, episodes
-
-
-@pytest.fixture(scope="module")
-def tokenizer():
-    return build_offline_tokenizer(corpus(), vocab_size=300)
+from train_helpers import episodes
 
 
 @pytest.fixture(scope="module")
@@ -82,12 +76,10 @@ def test_the_grounded_export_takes_the_oracle_answers_to_natural_wordings(tokeni
         assert _accepts(lltokenizer, tokenizer, lark, answer), episode.task.instruction
 
 
-def test_both_exports_take_the_oracle_refusals():
+def test_both_exports_take_the_oracle_refusals(tokenizer, lltokenizer):
     """Every reason, held-out wordings (refuse-300); a candidate that is no line of the scene is not."""
     from alphaspace.evaluation.suites import load_suite
 
-    tokenizer = build_offline_tokenizer(corpus(), vocab_size=300)
-    lltokenizer = llguidance.hf.from_tokenizer(tokenizer)
     plain = answer_lark(tokenizer)
     for episode in load_suite("refuse-300").episodes[::25]:
         refusal = planner.refuse(episode.scene, episode.task)

@@ -14,19 +14,8 @@ from alphaspace.policies import ModelPolicy, OraclePolicy, Policy
 from alphaspace.policies.model import chat_prefill
 from alphaspace.tasks.language import describe, name_phrases
 from alphaspace.train.model import CheckpointError
-from alphaspace.train.tokenizer import build_offline_tokenizer
 from alphaspace.world import COLORS, REFUSAL_REASONS, Plan, Refusal
-from train_helpers import corpus, episodes, tiny_checkpoint
-
-
-@pytest.fixture(scope="module")
-def tokenizer():
-    return build_offline_tokenizer(corpus(), vocab_size=300)
-
-
-@pytest.fixture(scope="module")
-def grammar(tokenizer):
-    return AnswerGrammar(tokenizer, reasoning_budget=4000)
+from train_helpers import episodes, tiny_checkpoint
 
 
 @pytest.fixture(scope="module")

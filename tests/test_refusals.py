@@ -6,15 +6,12 @@ import random
 import pytest
 
 from alphaspace import planner, tokens
-from alphaspace.decoding import AnswerGrammar
 from alphaspace.evaluation.suites import load_suite
 from alphaspace.policies import OraclePolicy
 from alphaspace.tasks import Impossible, parse_instruction
 from alphaspace.tasks.language import is_held_out
 from alphaspace.tasks.refusals import refusal_message, sample_impossible
-from alphaspace.train.tokenizer import build_offline_tokenizer
 from alphaspace.world import REFUSAL_REASONS, Plan, Refusal, Scene, SceneObject, get_profile
-from train_helpers import corpus
 
 SCENE = Scene(
     (
@@ -50,16 +47,6 @@ TABLE = [
         {"kind": "move", "role": "target", "source": RED, "source_phrase": "the red cube", "point": (60, 61)},
     ),
 ]
-
-
-@pytest.fixture(scope="module")
-def tokenizer():
-    return build_offline_tokenizer(corpus(), vocab_size=300)
-
-
-@pytest.fixture(scope="module")
-def grammar(tokenizer):
-    return AnswerGrammar(tokenizer, reasoning_budget=4000)
 
 
 def _grounded(grammar, scene, instruction):

@@ -204,27 +204,42 @@ def make_sample(config: GenerateConfig, index: int, kind: str) -> dict[str, Any]
     plan = planner.plan(scene, task)
     if config.heights == "published":
         plan = planner.Plan(planner.published_plan(scene, task, rng).actions, plan.reasoning)
-    prompt = tokens.encode_prompt(scene, task.instruction, config.encoding)
-    answer = tokens.encode_answer(plan)
-    return {
-        "Source_Obj": scene.objects[task.source].key,
-        "Target_Obj": target_label(scene, task),
-        "Thinking": plan.reasoning,
+    return _row(
+        config,
+        seed,
+        scene,
+        task,
+        plan,
+        Source_Obj=scene.objects[task.source].key,
+        Target_Obj=target_label(scene, task),
+        solution=plan.to_lists(),
+        task_kind=kind,
+        unique=unique,
+        relative=task.source_ref is not None or task.target_ref is not None,
+        refusal="",
+    )
+
+
+def _row(config: GenerateConfig, seed: int, scene: Scene, request: Any, answer: Any, **columns: Any) -> dict[str, Any]:
+    """A dataset row: ``request`` (a ``Task`` or ``Impossible``) in ``scene`` answered by ``answer``
+    (a ``Plan`` or ``Refusal``), with the ``columns`` that differ between the two."""
+    prompt = tokens.encode_prompt(scene, request.instruction, config.encoding)
+    row = {
+        "Thinking": answer.reasoning,
         "Object": json.dumps([{o.key: [o.x, o.y, o.height]} for o in scene.objects]),
-        "instruction": task.instruction,
-        "solution": plan.to_lists(),
-        "Conversation": [{"role": "user", "content": prompt}, {"role": "assistant", "content": answer}],
-        "task_kind": kind,
+        "instruction": request.instruction,
+        "Conversation": [
+            {"role": "user", "content": prompt},
+            {"role": "assistant", "content": tokens.encode_answer(answer)},
+        ],
         "scene": scene.to_json(),
-        "task": json.dumps(task.to_dict(), separators=(",", ":")),
+        "task": json.dumps(request.to_dict(), separators=(",", ":")),
         "seed": seed,
         "encoding": config.encoding,
         "profile": config.profile,
-        "unique": unique,
-        "family": task.family,
-        "relative": task.source_ref is not None or task.target_ref is not None,
-        "refusal": "",
+        "family": request.family,
     }
+    return {name: columns[name] if name in columns else row[name] for name in SCHEMA.names}
 
 
 def _refusal_sample(config: GenerateConfig, seed: int, rng: random.Random) -> dict[str, Any]:
@@ -235,27 +250,20 @@ def _refusal_sample(config: GenerateConfig, seed: int, rng: random.Random) -> di
     kinds = tuple(kind for kind in task_kinds() if config.mix.get(kind, 0) > 0)  # the dataset's own kinds
     scene, request = sample_impossible(rng, profile, reason, kinds=kinds)
     refusal = planner.refuse(scene, request)
-    prompt = tokens.encode_prompt(scene, request.instruction, config.encoding)
-    answer = tokens.encode_answer(refusal)
-    return {
-        "Source_Obj": scene.objects[request.source].key if request.source is not None else "",
-        "Target_Obj": "",
-        "Thinking": refusal.reasoning,
-        "Object": json.dumps([{o.key: [o.x, o.y, o.height]} for o in scene.objects]),
-        "instruction": request.instruction,
-        "solution": [],
-        "Conversation": [{"role": "user", "content": prompt}, {"role": "assistant", "content": answer}],
-        "task_kind": REFUSAL_KIND,
-        "scene": scene.to_json(),
-        "task": json.dumps(request.to_dict(), separators=(",", ":")),
-        "seed": seed,
-        "encoding": config.encoding,
-        "profile": config.profile,
-        "unique": False,
-        "family": request.family,
-        "relative": False,
-        "refusal": reason,
-    }
+    return _row(
+        config,
+        seed,
+        scene,
+        request,
+        refusal,
+        Source_Obj=scene.objects[request.source].key if request.source is not None else "",
+        Target_Obj="",
+        solution=[],
+        task_kind=REFUSAL_KIND,
+        unique=False,
+        relative=False,
+        refusal=reason,
+    )
 
 
 _ROUGH_TOKEN = re.compile(r"<\|[^|]*\|>|</?\w+>|\w+|[^\w\s]")
