@@ -174,7 +174,10 @@ def main() -> None:
     )
     parser.add_argument("--mix", type=parse_mix, help="the dataset's task mix, e.g. place=1,stack=2,move=1")
     parser.add_argument(
-        "--natural-fraction", type=float, default=0.0, help="the dataset's share worded as people write them"
+        "--natural-fraction",
+        type=float,
+        default=GenerateConfig.natural_fraction,
+        help="the dataset's share worded as people write them",
     )
     parser.add_argument(
         "--refusal-fraction",

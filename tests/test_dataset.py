@@ -225,10 +225,12 @@ def test_no_held_out_family_reaches_any_split(tmp_path):
     assert not any(f" {w} " in f" {r['instruction'].lower()} " for r in rows for w in held_words)
 
 
-def test_by_default_no_sample_is_worded_naturally():
-    """--natural-fraction is off by default, and then the rows are those of before it existed."""
+def test_a_fifth_of_the_samples_is_worded_naturally_by_default_and_none_with_the_share_off():
+    """--natural-fraction is 0.2 by default; at 0 no sample is worded naturally."""
     from alphaspace.tasks.language import is_natural
 
-    config = GenerateConfig(samples=300, encoding="compact")
-    rows = [make_sample(config, index, ("place", "stack", "move")[index % 3]) for index in range(300)]
-    assert not any(is_natural(row["family"]) for row in rows)
+    for share, low, high in ((GenerateConfig.natural_fraction, 0.12, 0.28), (0.0, 0.0, 0.0)):
+        config = GenerateConfig(samples=300, encoding="compact", natural_fraction=share)
+        rows = [make_sample(config, index, ("place", "stack", "move")[index % 3]) for index in range(300)]
+        natural = sum(is_natural(row["family"]) for row in rows) / len(rows)
+        assert low <= natural <= high

@@ -109,14 +109,15 @@ def test_mentioned_objects():
 def test_describe_reads_what_a_phrase_says_in_any_wording():
     from alphaspace.tasks.language import Description, describe
 
-    assert describe("the red cube") == Description("red", "cube")
-    assert describe("The purple one") == Description("purple")
-    assert describe("the left object") == Description(graspable=True, relation="left")
+    assert describe("the red cube") == Description("red", "cube", read_whole=True)
+    assert describe("The purple one") == Description("purple", read_whole=True)
+    assert describe("the left object") == Description(graspable=True, relation="left", read_whole=True)
     assert describe("the rear container").relation == "rear"
-    assert describe("the back box") == Description(shape="container", relation="rear")  # a user's words
+    assert describe("the back box") == Description(shape="container", relation="rear", read_whole=True)  # a user's
+    assert describe("the red cueb") == Description("red")  # a word it does not know: not read whole
     nearest = describe("the star closest to the blue triangular prism")
     assert nearest.shape == "star" and nearest.relation == "nearest"
-    assert nearest.anchor == Description("blue", "triangular prism")
+    assert nearest.anchor == Description("blue", "triangular prism", read_whole=True)
     assert not describe("the gizmo over there").says_something and describe("the thing").graspable
     assert describe("the left object").fits("cube", "red") and not describe("the left object").fits("container", "red")
     assert describe("the red one").fits("container", "red") and not describe("the red one").fits("cube", "blue")
@@ -194,7 +195,7 @@ def test_canonical_names_are_our_generators_words(phrase, ours):
 
 def test_natural_phrasings_name_the_same_objects_and_the_planner_copies_them():
     from alphaspace.tasks import natural_phrase, sample_spatial_episode
-    from alphaspace.tasks.language import NAME_STYLES, is_natural
+    from alphaspace.tasks.language import NAME_STYLES, copied_name, is_natural
 
     rng = random.Random(4)
     profile = get_profile("default")
@@ -211,9 +212,11 @@ def test_natural_phrasings_name_the_same_objects_and_the_planner_copies_them():
         seen |= {part.split("-")[0] for part in phrasing.family.split("/")[2:]}
         # The reader reads it back as the same task ...
         assert _what(parse_instruction(scene, worded.instruction)) == _what(task), phrasing.text
-        # ... and the oracle's reasoning copies the instruction's own phrase for every named role.
+        # ... and the oracle's reasoning copies the instruction's own phrase for every named role
+        # (as ``copied_name`` writes it: lower case, opening with "the").
         heads = [line for line in planner.plan(scene, worded).reasoning.splitlines() if line.startswith("Source, ")]
-        assert heads and heads[0].split(", ", 1)[1].split(":")[0].split(", by")[0] in name_phrases(phrasing.text)
+        copies = {copied_name(p) for p in name_phrases(phrasing.text)}
+        assert heads and heads[0].split(", ", 1)[1].split(":")[0].split(", by")[0] in copies
     assert {"bare", "post", "syn"} <= seen
 
 

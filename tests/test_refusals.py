@@ -26,7 +26,7 @@ RED, GREEN, BLUE = 0, 1, 2
 # The requests that became motions before refusals, each with the refusal it must get.
 TABLE = [
     ("Do nothing", "unsupported", {}),
-    ("Wave at the red cube", "unsupported", {}),
+    ("Wave at the red cube", "unsupported", {"source": RED, "source_phrase": "the red cube"}),
     (
         "Move the red cube to [160, 10]",
         "off-table",
@@ -39,8 +39,16 @@ TABLE = [
         "not-graspable",
         {"kind": "stack", "role": "source", "phrase": "the container"},
     ),
-    ("Put the green cube next to the blue container", "unsupported", {}),
-    ("Stack the red cube on the green cube, then put the star in the container", "unsupported", {}),
+    (
+        "Put the green cube next to the blue container",
+        "unsupported",
+        {"source": GREEN, "source_phrase": "the green cube"},
+    ),
+    (
+        "Stack the red cube on the green cube, then put the star in the container",
+        "unsupported",
+        {"source": RED, "source_phrase": "the red cube"},
+    ),
     (
         "Move the red cube to [60, 61]",
         "unreachable",
@@ -93,6 +101,14 @@ def test_each_request_that_cannot_be_done_is_refused_for_its_reason(grammar, tok
         # nothing is purple, and a bowl cannot be grasped: the source has no line to quote
         ("put the purple cube in the bowl", ["Source, the purple cube: ", "Source, the bowl: ", "Source: "]),
         ("Put the container on the red cube", ["Source, the container: "]),  # a container is not grasped
+        # "the cube" among two cubes names neither (every word read, no relation)
+        ("put the cube in the container", ["Source, the cube: ", "Source, the container: "]),
+        ("Do nothing", ["Source: ", "Source, nothing: "]),  # no object named at all
+        # the point is taken: no plan sets the red cube on the blue container
+        (
+            "Move the red cube to [60, 61]",
+            [f"Source, the red cube: {_line(RED)}\nTarget: [60, 61] <|15-15|><|local-0-1|> 0\n"],
+        ),
         # no point on the table and no other phrase: the target has no line to quote
         (
             "Move the red cube to [160, 10]",
@@ -103,6 +119,9 @@ def test_each_request_that_cannot_be_done_is_refused_for_its_reason(grammar, tok
 def test_where_no_line_fits_a_phrase_only_a_refusal_remains(grammar, tokenizer, instruction, heads):
     grounded = _grounded(grammar, SCENE, instruction)
     for head in heads:
+        if head.endswith("\n"):  # a whole line
+            assert _takes(grounded, tokenizer, TALLEST + head) is None, head
+            continue
         for k in range(len(SCENE.objects)):
             assert _takes(grounded, tokenizer, TALLEST + head + _line(k) + "\n") is None, head + _line(k)
 

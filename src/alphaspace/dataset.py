@@ -66,6 +66,9 @@ SCHEMA = pa.schema(
     ]
 )
 REFUSAL_KIND = "refusal"  # the task_kind of a row whose answer is a refusal
+# How often each refusal reason is drawn: an unsupported request is the one the grammar cannot tell
+# (whether a kind does what the words ask), so it has twice the share of the others.
+REFUSAL_MIX = {reason: 2 if reason == "unsupported" else 1 for reason in REFUSAL_REASONS}
 
 
 @dataclass(frozen=True)
@@ -86,11 +89,11 @@ class GenerateConfig:
     nonce_fraction: float = 0.25
     # Share of samples worded as people write (``tasks.natural_phrase``): names without an article,
     # the direction after the noun or another direction word, a goal stated, an object named and
-    # then called "it". Off by default: at 0.2 the demo's model gained on natural-900 but lost a
-    # point on paraphrase-900 (docs/benchmarks.md).
-    natural_fraction: float = 0.0
-    # Share of samples whose request cannot be done (``tasks.refusals``), answered with a refusal:
-    # each reason of ``world.REFUSAL_REASONS`` equally often, in the kinds' training frames.
+    # then called "it". With refusals to learn, a model that never saw such sentences planned took
+    # them for requests no kind does (docs/benchmarks.md).
+    natural_fraction: float = 0.2
+    # Share of samples whose request cannot be done (``tasks.refusals``), answered with a refusal,
+    # by ``REFUSAL_MIX``, in the kinds' training frames.
     refusal_fraction: float = 0.05
     encoding: str = "desk"
     profile: str = "default"
@@ -246,7 +249,7 @@ def _refusal_sample(config: GenerateConfig, seed: int, rng: random.Random) -> di
     """A row whose request cannot be done (``tasks.refusals``, training frames only) and the
     oracle's refusal of it."""
     profile = get_profile(config.profile)
-    reason = rng.choice(REFUSAL_REASONS)
+    reason = rng.choices(list(REFUSAL_MIX), weights=list(REFUSAL_MIX.values()))[0]
     kinds = tuple(kind for kind in task_kinds() if config.mix.get(kind, 0) > 0)  # the dataset's own kinds
     scene, request = sample_impossible(rng, profile, reason, kinds=kinds)
     refusal = planner.refuse(scene, request)

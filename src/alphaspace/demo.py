@@ -60,7 +60,7 @@ class DemoSettings:
     )
     baseline_suite: str = "eb-spatial-24"
     episode_limit: int = 0  # 0: every episode of each suite (tests use a few)
-    natural_fraction: float = 0.0  # the dataset's share worded as people write (GenerateConfig)
+    natural_fraction: float = GenerateConfig.natural_fraction  # the share worded as people write
     refusal_fraction: float = GenerateConfig.refusal_fraction  # the share of requests to refuse
     workers: int | None = None
     seed: int = 0

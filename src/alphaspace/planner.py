@@ -33,7 +33,7 @@ import random
 from alphaspace.errors import TaskError
 from alphaspace.tasks import Impossible, Task
 from alphaspace.tasks.kinds import get_kind
-from alphaspace.tasks.language import canonical_name, describe, direct_names, name_phrases
+from alphaspace.tasks.language import canonical_name, copied_name, describe, direct_names, name_phrases
 from alphaspace.tasks.references import Reference
 from alphaspace.tokens import compact_line, compact_order, point_line
 from alphaspace.world import (
@@ -152,7 +152,7 @@ def named_as(scene: Scene, task: Task, index: int, reference: Reference | None) 
     # In our own words: "red cube", "the cube on the left" and "the back cube" are "the red cube",
     # "the left cube" and "the rear cube".
     offered = {canonical_name(phrase): phrase for phrase in name_phrases(task.instruction)}
-    return next((offered[name] for name in names if name in offered), "")
+    return next((copied_name(offered[name]) for name in names if name in offered), "")
 
 
 def role_lines(
@@ -199,7 +199,8 @@ def resolution_lines(scene: Scene, head: str, reference: Reference, exclude: int
 def refuse(scene: Scene, request: Impossible) -> Refusal:
     """The oracle's refusal of ``request``, with a reasoning that says where the request fails:
 
-    ``Tallest: <line>``, then ``Request: unsupported``, or the role whose phrase fails with the reason
+    ``Tallest: <line>``, then ``Request: unsupported`` (after the source's line where the request
+    names one), or the role whose phrase fails with the reason
     (``Source, the purple cube: absent``; ``Target, the container: ambiguous``; ``Source, the blue
     box: not-graspable``), after the source's own line where the target fails (``Target: off-table``,
     ``Target: <point line>: unreachable``). An ambiguous refusal lists the objects that fit (in the
@@ -209,11 +210,14 @@ def refuse(scene: Scene, request: Impossible) -> Refusal:
     lines = [f"Tallest: {compact_line(scene.objects[order[0]])}"]
     candidates: tuple[int, ...] = ()
     if request.role == "request":
+        if request.source is not None:  # what to act on is named: the rest of the request is what fails
+            lines.append(f"Source, {copied_name(request.source_phrase)}: {compact_line(scene.objects[request.source])}")
         lines.append("Request: unsupported")
     else:
         if request.role == "target":
             assert request.source is not None
-            lines.append(f"Source, {request.source_phrase}: {compact_line(scene.objects[request.source])}")
+            line = compact_line(scene.objects[request.source])
+            lines.append(f"Source, {copied_name(request.source_phrase)}: {line}")
         role = request.role.capitalize()
         if request.reason == "off-table":
             lines.append("Target: off-table")
@@ -221,7 +225,7 @@ def refuse(scene: Scene, request: Impossible) -> Refusal:
             assert request.point is not None
             lines.append(f"Target: {point_line(*request.point)}: unreachable")
         else:
-            lines.append(f"{role}, {request.phrase}: {request.reason}")
+            lines.append(f"{role}, {copied_name(request.phrase)}: {request.reason}")
         if request.reason == "ambiguous":
             said = describe(request.phrase)
             eligible = [k for k in order if k != request.source]

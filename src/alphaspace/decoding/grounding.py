@@ -17,7 +17,15 @@ from alphaspace.decoding.pieces import (
     symbols,
 )
 from alphaspace.planner import height_lines, rest_on
-from alphaspace.tasks.language import PHRASE_CHARACTERS, Description, describe, name_phrases, named_point, off_table
+from alphaspace.tasks.language import (
+    PHRASE_CHARACTERS,
+    Description,
+    copied_name,
+    describe,
+    name_phrases,
+    named_point,
+    off_table,
+)
 from alphaspace.tasks.references import MEASURES, RELATIONS
 from alphaspace.tasks.refusals import TAKEN_DISTANCE
 from alphaspace.tokens import CANDIDATE, REFUSE, STEP_COUNT
@@ -31,12 +39,14 @@ class Name:
     ``fits``: the lines it may name, for a relative phrase its candidates (None: it says no colour,
     shape or "object" this reader knows: any line); ``relation``: the (measure, direction) a relative
     phrase is resolved by (None: named directly); ``anchors``: the lines a "nearest to" phrase's
-    anchor may be (None: any)."""
+    anchor may be (None: any); ``whole``: every word of it is one the reader knows and it says no
+    relation, so it names one object only where it fits one line."""
 
     symbols: tuple[str, ...]
     fits: frozenset[int] | None = None
     relation: tuple[str, str] | None = None
     anchors: frozenset[int] | None = None
+    whole: bool = False
 
 
 @dataclass(frozen=True)
@@ -83,7 +93,8 @@ def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]]) -> Name:
 
     relation = RELATIONS[description.relation] if description.relation else None
     anchors = matching(description.anchor) if description.relation == "nearest" else None
-    return Name(symbols(f", {phrase}"), matching(description), relation, anchors)
+    whole = description.read_whole and description.relation is None
+    return Name(symbols(f", {copied_name(phrase)}"), matching(description), relation, anchors, whole)
 
 
 def line_values(line: str) -> tuple[tuple[int, int, int], tuple[str, str]]:
@@ -102,7 +113,10 @@ def grounded_pieces(
     if not lines:
         raise ValueError("a grounded grammar needs the scene's lines")
     values, kinds = zip(*(line_values(line) for line in lines), strict=True)
-    names = tuple(read_phrase(phrase, kinds) for phrase in name_phrases(instruction)) or (Name(()),)
+    # No instruction: any line (a grammar for no request); an instruction that names no object: none,
+    # so that only a refusal remains.
+    names = tuple(read_phrase(phrase, kinds) for phrase in name_phrases(instruction))
+    names = names if names or instruction.strip() else (Name(()),)
     named = named_point(instruction)
     point_at = None
     if point:
@@ -159,18 +173,21 @@ def role_names(header: Header, stage: int, source: int, used: int) -> list[tuple
     found = []
     for n, name in enumerate(header.names):
         pool = eligible if name.fits is None else eligible & name.fits
-        if pool:
+        if pool and not (name.whole and len(pool) > 1):  # "the cube" among two cubes names neither
             found.append((n, name, pool))
     if stage == 2:
         return [item for item in found if item[0] != used]  # another phrase names the target, or the point does
     return found
 
 
-def refusal_options(header: Header, stage: int, source: int, used: int) -> list[tuple[tuple[str, ...], Any]]:
+def refusal_options(
+    header: Header, stage: int, source: int, used: int, planning: bool = False
+) -> list[tuple[tuple[str, ...], Any]]:
     """The refusals the role's line may be instead (each ending the answer: ``REFUSED``), those the
     scene and the instruction allow:
 
-    * ``Request: unsupported``: always (the model judges what the request asks);
+    * ``Request: unsupported``: at the target (the model judges what the request asks of the
+      source it named), or at the source where no line may be quoted (``planning`` False);
     * ``<Role>, <phrase>: absent``: the phrase fits no line the role may take;
     * ``Source, <phrase>: not-graspable``: it fits containers only;
     * ``<Role>, <phrase>: ambiguous``: it says no relation and fits two or more of them, which the
@@ -178,16 +195,11 @@ def refusal_options(header: Header, stage: int, source: int, used: int) -> list[
     * ``Target: off-table``: the instruction names a point off the table;
     * ``Target: <point line>: unreachable``: another object stands at the named point."""
     role = _ROLES[stage]
-    count = len(header.lines)
-    options = [_refusal(header, "Request: unsupported", "unsupported")]
+    options = [_refusal(header, "Request: unsupported", "unsupported")] if stage == 2 or not planning else []
     if stage == 2 and header.off_table:
         options.append(_refusal(header, "Target: off-table", "off-table"))
-    if stage == 2 and header.point is not None and header.point_at is not None:
-        taken = any(
-            k != source and math.dist(header.values[k][:2], header.point_at) < TAKEN_DISTANCE for k in range(count)
-        )
-        if taken:
-            options.append(_refusal(header, f"Target: {''.join(header.point)}: unreachable", "unreachable"))
+    if stage == 2 and header.point is not None and point_taken(header, source):
+        options.append(_refusal(header, f"Target: {''.join(header.point)}: unreachable", "unreachable"))
     for n, name in enumerate(header.names):
         if name.fits is None or (stage == 2 and n == used):
             continue
@@ -204,6 +216,17 @@ def refusal_options(header: Header, stage: int, source: int, used: int) -> list[
         if name.relation is None and len(fits) >= 2:
             options.append(_refusal(header, f"{head}: ambiguous", "ambiguous", sorted(fits)))
     return options
+
+
+def point_taken(header: Header, source: int) -> bool:
+    """Whether another object than the source stands at the instruction's named point (a move there
+    would set the source on it: no plan goes there)."""
+    if header.point_at is None:
+        return False
+    return any(
+        k != source and math.dist(header.values[k][:2], header.point_at) < TAKEN_DISTANCE
+        for k in range(len(header.lines))
+    )
 
 
 def _refusal(header: Header, line: str, reason: str, candidates: Sequence[int] = ()) -> tuple[tuple[str, ...], Any]:
@@ -267,9 +290,9 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
             if name.relation is None:
                 resolutions = direct + resolutions
             options += [(head + name.symbols + rest, after) for rest, after in resolutions or direct]
-        if stage == 2 and header.point is not None:
+        if stage == 2 and header.point is not None and not point_taken(header, source):
             options.append((symbols(f"Target: {''.join(header.point)}\n"), HeaderContext(3, source, None, -1, tallest)))
-        return tuple(options + refusal_options(header, stage, source, used))
+        return tuple(options + refusal_options(header, stage, source, used, planning=bool(options)))
     measure, direction, anchor, candidates, done, pool, exhaustive = block
     values = {k: _measure(header, measure, anchor, k) for k in candidates}
     if done:

@@ -37,7 +37,7 @@ from typing import Any
 from alphaspace.decoding.grounding import line_values
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN
 from alphaspace.planner import HEIGHTS, STEP_AT, STEP_Z, height_lines, rest_on
-from alphaspace.tasks.language import name_phrases
+from alphaspace.tasks.language import copied_name, name_phrases
 from alphaspace.tokens import (
     CANDIDATE,
     COARSE_TOKENS,
@@ -144,7 +144,7 @@ def grounded_lark(
     phrases = name_phrases(instruction)
     # One literal a phrase, its comma included: split in two, llguidance's lexer lost a phrase that
     # the tokenizer cuts after the comma's space (", " "blue one" against "," " " "b" ...).
-    copy = f"({_alternatives([json.dumps(', ' + p) for p in phrases])})?" if phrases else ""
+    copy = f"({_alternatives([json.dumps(', ' + copied_name(p)) for p in phrases])})?" if phrases else ""
     # A resolution's candidates: each line with its own value of the measure.
     measures = []
     for measure, column in (("x", 0), ("y", 1), ("height", 2)):

@@ -72,6 +72,8 @@ UNSUPPORTED_FRAMES: dict[str, str] = {
     "beside": "place {source} beside {target}",
     "under": "put {source} under {target}",
     "behind": "set {source} behind {target}",
+    "goal-next-to": "{source} should be next to {target}",
+    "goal-beside": "{source} goes beside {target}",
     "do-nothing": "do nothing",
     "wait": "wait",
     "stop": "stop moving",
@@ -81,6 +83,8 @@ UNSUPPORTED_FRAMES: dict[str, str] = {
     "left-of": "put {source} to the left of {target}",
     "near": "move {source} near {target}",
     "below": "place {source} below {target}",
+    "goal-near": "{source} belongs near {target}",
+    "goal-behind": "{source} ought to sit behind {target}",
     "stay": "stay where you are",
     "never-mind": "never mind",
 }
@@ -100,6 +104,8 @@ HELD_OUT = frozenset(
         "left-of",
         "near",
         "below",
+        "goal-near",
+        "goal-behind",
         "stay",
         "never-mind",
         "next",
@@ -769,6 +775,17 @@ def _chain_follows(text: str, position: int) -> bool:
     return word is not None and word[0].lower() in _CHAIN_WORDS
 
 
+def copied_name(phrase: str) -> str:
+    """A noun phrase of the instruction as the reasoning copies it: in lower case, and opening with
+    "the" where it opens with no determiner ("The red cube", "green star" -> "the red cube", "the
+    green star"), its words otherwise as written. Every copy then opens as our own names do, so
+    the choice between two phrases is made at their first word that differs, not at how a sentence
+    happens to begin."""
+    lowered = phrase.lower()
+    first = _COMPOUND.match(lowered)
+    return lowered if first is not None and first[0] in _DETERMINERS else f"the {lowered}"
+
+
 def canonical_name(phrase: str) -> str:
     """A noun phrase in our generator's own words: "the", colour, relation, shape, so that "green
     star", "the cube on the left", "the back container" and "the left-hand cube" read as "the green
@@ -793,13 +810,15 @@ def canonical_name(phrase: str) -> str:
 class Description:
     """What a noun phrase says of the object it names: a colour, a shape, that it is graspable
     ("object"), a relation ("left", "tallest", "nearest") and for "nearest to" the anchor's own
-    description. Words it does not know say nothing."""
+    description. Words it does not know say nothing; ``read_whole``: it holds no such word (so
+    what it says is all it says)."""
 
     color: str | None = None
     shape: str | None = None
     graspable: bool = False
     relation: str | None = None
     anchor: Description | None = None
+    read_whole: bool = False
 
     @property
     def says_something(self) -> bool:
@@ -823,14 +842,23 @@ def describe(phrase: str) -> Description:
             rest = words[k + 1 :]
             anchor = describe(" ".join(rest[1:] if rest[:1] == ["to"] else rest)) if rest else None
             head = describe(" ".join(words[:k]))
-            return Description(head.color, head.shape, head.graspable, "nearest", anchor)
+            return Description(head.color, head.shape, head.graspable, "nearest", anchor, False)
     color = next((COLOR_WORDS[w] for w in words if w in COLOR_WORDS), None)
     shape = next((SHAPE_WORDS[w] for w in words if w in SHAPE_WORDS), None)
     compounds = _COMPOUND.findall(phrase.lower())
     relation = next((RELATION_WORDS[w] for w in compounds if w in RELATION_WORDS), None)
     if relation is None:
         relation = next((RELATION_WORDS[w] for w in words if w in RELATION_WORDS), None)
-    return Description(color, shape, any(w in GRASPABLE_WORDS for w in words), relation)
+    whole = all(w in _READ_WORDS for w in words)
+    return Description(color, shape, any(w in GRASPABLE_WORDS for w in words), relation, None, whole)
+
+
+# The words a phrase may hold that ``describe`` reads (the rest of a direction said after the noun too).
+_READ_WORDS = frozenset(
+    {*_DETERMINERS, *COLOR_WORDS, *SHAPE_WORDS, *GRASPABLE_WORDS, *RELATION_WORDS, "one", "triangular"}
+    | {"side", "end", "edge", "hand", "most", "far"}
+    | {"on", "in", "at", "to", "towards", "toward", "over", "off", "way", "out"}
+)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -162,12 +162,17 @@ def _build(rng: random.Random, scene: Scene, task: Task, reason: str, held_out: 
     return Impossible(kind, reason, text, role, phrase, source, source_phrase, point, f"{phrasing.family}/{reason}")
 
 
-def _unsupported(rng: random.Random, scene: Scene, task: Task, profile: SceneProfile, held_out: bool) -> Impossible:
-    """A request no kind does: an unsupported frame, or two requests joined."""
+def _unsupported(
+    rng: random.Random, scene: Scene, task: Task, profile: SceneProfile, held_out: bool
+) -> Impossible | None:
+    """A request no kind does: an unsupported frame, or two requests joined. Where it names an
+    object to act on (the first request's source), that is its source: the refusal comes after the
+    source's line, where the rest of the request tells whether a kind does it."""
     request = rng.choice(language._parts(language.REQUESTS, None if held_out else False))
+    source_words = None
     if rng.random() < 0.35:
         join = rng.choice(language._parts(language.SEQUENCE_JOINS, held_out))
-        first = _plain_body(rng, scene, task, held_out)
+        first, source_words = _plain_body(rng, scene, task, held_out)
         others = [k for k, o in enumerate(scene.objects) if not o.is_container and k != task.source]
         second_task = task
         if others:
@@ -175,21 +180,32 @@ def _unsupported(rng: random.Random, scene: Scene, task: Task, profile: ScenePro
             cell = free_cell(rng, scene, mover, profile)
             if cell is not None:
                 second_task = Task("move", mover, target_cell=cell)
-        second = _plain_body(rng, scene, second_task, held_out)
+        second = _plain_body(rng, scene, second_task, held_out)[0]
         body, family = language.SEQUENCE_JOINS[join].format(first=first, second=second), f"sequence/{join}"
     else:
         frame = rng.choice(language._parts(language.UNSUPPORTED_FRAMES, held_out))
         target = rng.choice([k for k in range(len(scene.objects)) if k != task.source])
         values = {"source": _name(rng, scene, task.source, held_out), "target": _name(rng, scene, target, held_out)}
-        body, family = language.UNSUPPORTED_FRAMES[frame].format(**values), f"unsupported/{frame}"
+        template = language.UNSUPPORTED_FRAMES[frame]
+        body, family = template.format(**values), f"unsupported/{frame}"
+        source_words = values["source"] if "{source}" in template else None
+        if template.startswith("{source}"):
+            request = "plain"  # a goal stated is a sentence of its own
     text = language.REQUESTS[request].format(frame=body, Frame=body[0].upper() + body[1:])
     if not text.endswith("?"):
         text += rng.choice(("", ".", "!"))
-    return Impossible("", "unsupported", text, family=f"{family}/{request}/unsupported")
+    source, source_phrase = None, ""
+    if source_words is not None:
+        found = _phrase_in(text, source_words)
+        if found is None:
+            return None  # the reader would not find the source's phrase as written: draw another
+        source, source_phrase = task.source, found
+    family = f"{family}/{request}/unsupported"
+    return Impossible("", "unsupported", text, "request", "", source, source_phrase, None, family)
 
 
-def _plain_body(rng: random.Random, scene: Scene, task: Task, held_out: bool) -> str:
-    """``task`` in one of its kind's frames (no request form), lower case."""
+def _plain_body(rng: random.Random, scene: Scene, task: Task, held_out: bool) -> tuple[str, str]:
+    """``task`` in one of its kind's frames (no request form), lower case, and its source's name."""
     frames = get_kind(task.kind).frames
     names = [n for n in frames if n not in get_kind(task.kind).natural_frames]
     names = [n for n in names if (n in language.HELD_OUT or n in get_kind(task.kind).held_out_frames) == held_out]
@@ -199,7 +215,7 @@ def _plain_body(rng: random.Random, scene: Scene, task: Task, held_out: bool) ->
         values["target"] = _name(rng, scene, task.target, held_out)
     if task.target_cell is not None:
         values["point"] = language.format_point(*task.target_cell, "brackets")
-    return frames[frame].format(**values)
+    return frames[frame].format(**values), values["source"]
 
 
 def sample_impossible(
@@ -225,8 +241,9 @@ def sample_impossible(
         except ConstraintError:
             continue
         if reason == "unsupported":
-            return scene, _unsupported(rng, scene, task, profile, held_out)
-        made = _build(rng, scene, task, reason, held_out)
+            made = _unsupported(rng, scene, task, profile, held_out)
+        else:
+            made = _build(rng, scene, task, reason, held_out)
         if made is not None:
             return scene, made
     raise ConstraintError(f"no {reason} request found in {attempts} scenes under profile {profile.name!r}")
