@@ -207,7 +207,7 @@ def test_rejection_sampling_writes_the_passing_answers_as_a_dataset(inputs, tmp_
     # grammar's refusals taken away; a refusal earns nothing, test_rollouts_and_rewards_...).
     from alphaspace.decoding import grounding
 
-    monkeypatch.setattr(grounding, "refusal_options", lambda *args: [])
+    monkeypatch.setattr(grounding, "refusal_options", lambda *args, **kwargs: [])
     checkpoint, dataset = inputs
     out = tmp_path / "best-of"
     args = ["rejection", "--config", CONFIG, "--checkpoint", str(checkpoint), "--dataset", str(dataset)]

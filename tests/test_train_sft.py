@@ -172,7 +172,7 @@ def test_plan_command_prints_the_reasoning_and_the_plan(trained, tmp_path, capsy
 
     # Three steps of training leave the model as likely to refuse as to plan: the plan's printing is
     # tested with the grounded grammar's refusals taken away, a refusal's at the end with them back.
-    monkeypatch.setattr(grounding, "refusal_options", lambda *args: [])
+    monkeypatch.setattr(grounding, "refusal_options", lambda *args, **kwargs: [])
     scene, task = episodes(1, seed=21)[0]
     (tmp_path / "scene.json").write_text(scene.to_json())
     code = main(
