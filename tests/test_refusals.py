@@ -6,6 +6,7 @@ import random
 import pytest
 
 from alphaspace import planner, tokens
+from alphaspace.decoding import AnswerGrammar
 from alphaspace.evaluation.suites import load_suite
 from alphaspace.policies import OraclePolicy
 from alphaspace.tasks import Impossible, parse_instruction
@@ -79,16 +80,27 @@ def _line(index):
 TALLEST = f"<think>\nTallest: {tokens.compact_line(SCENE.objects[tokens.compact_order(SCENE)[0]])}\n"
 
 
+@pytest.fixture(scope="module")
+def free_grammar(tokenizer):
+    """The grammar that also lets a model refuse as unsupported a request it could plan."""
+    return AnswerGrammar(tokenizer, reasoning_budget=4000, free_unsupported=True)
+
+
 @pytest.mark.parametrize(("instruction", "reason", "parts"), TABLE, ids=[row[0] for row in TABLE])
-def test_each_request_that_cannot_be_done_is_refused_for_its_reason(grammar, tokenizer, instruction, reason, parts):
+def test_each_request_that_cannot_be_done_is_refused_for_its_reason(
+    grammar, free_grammar, tokenizer, instruction, reason, parts
+):
     request = Impossible(parts.get("kind", ""), reason, instruction, **{k: v for k, v in parts.items() if k != "kind"})
     refusal = planner.refuse(SCENE, request)
     assert refusal.reason == reason
     answer = tokens.encode_answer(refusal)
     assert tokens.parse_reply(answer) == refusal
-    grounded = _grounded(grammar, SCENE, instruction)
-    state = _takes(grounded, tokenizer, answer)
-    assert state is not None and grounded.is_final(state)  # the grammar lets a model say it
+    state = _takes(_grounded(free_grammar, SCENE, instruction), tokenizer, answer)
+    assert state is not None and _grounded(free_grammar, SCENE, instruction).is_final(state)  # a model may say it
+    # By default "unsupported" is left where nothing else can be quoted: not after "the green cube"
+    # when "the blue container" could be the target.
+    plannable = reason == "unsupported" and instruction not in ("Do nothing", "Wave at the red cube")
+    assert (_takes(_grounded(grammar, SCENE, instruction), tokenizer, answer) is None) == plannable
     message = refusal_message(refusal, instruction)
     assert message and (reason != "ambiguous" or ("red cube at [10, 10]" in message and "green cube" in message))
     if "then" in instruction:

@@ -313,6 +313,11 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
         "--ungrounded", action="store_true", help="the grammar only: do not tie the reasoning and steps to the scene"
     )
     parser.add_argument("--raw", action="store_true", help="also print the model's raw answer text")
+    parser.add_argument(
+        "--free-unsupported",
+        action="store_true",
+        help="model: let it refuse a request it could plan as unsupported (else only where nothing can be quoted)",
+    )
 
     def run(args: argparse.Namespace) -> int:
         from alphaspace.errors import SceneError
@@ -325,7 +330,12 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
         if not args.scene.is_file():
             raise SceneError(f"scene file {args.scene} does not exist")
         scene = Scene.from_json(args.scene.read_text())
-        policy = ModelPolicy(args.checkpoint, constrained=not args.unconstrained, grounded=not args.ungrounded)
+        policy = ModelPolicy(
+            args.checkpoint,
+            constrained=not args.unconstrained,
+            grounded=not args.ungrounded,
+            free_unsupported=args.free_unsupported,
+        )
         answer = policy.answer_batch([(scene, args.instruction)])[0]  # any wording: the model reads it
         if args.raw:
             print(answer, end="\n\n")
@@ -352,6 +362,11 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--checkpoint", type=Path, help="model checkpoint folder (--policy model)")
     parser.add_argument("--unconstrained", action="store_true", help="model: decode without the answer grammar")
     parser.add_argument("--ungrounded", action="store_true", help="model: the grammar only, not tied to each scene")
+    parser.add_argument(
+        "--free-unsupported",
+        action="store_true",
+        help="model: let it refuse a request it could plan as unsupported (else only where nothing can be quoted)",
+    )
     parser.add_argument("--model", help="model name at the API (--policy api)")
     parser.add_argument("--api-base", help="OpenAI-compatible base URL, e.g. http://localhost:8000/v1")
     parser.add_argument("--api-key-env", default="OPENAI_API_KEY", help="environment variable holding the key")
@@ -400,6 +415,7 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
             grounded=not args.ungrounded,
             prompt_style=args.prompt_style,
             concurrency=args.api_concurrency,
+            free_unsupported=args.free_unsupported,
         )
         results = [evaluate(suite, policy, args.judge, workers=args.workers or None) for suite in suites]
         path = write_results(results, args.out or new_run_folder(Path("runs/eval"), args.policy))
@@ -435,6 +451,11 @@ def add_serve(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--threads", type=int, help="torch threads for decoding (default: torch's)")
     parser.add_argument("--ungrounded", action="store_true", help="the grammar only: do not tie answers to the scene")
     parser.add_argument(
+        "--free-unsupported",
+        action="store_true",
+        help="model: let it refuse a request it could plan as unsupported (else only where nothing can be quoted)",
+    )
+    parser.add_argument(
         "--vllm-base", help="decode with a vLLM server at this base URL (e.g. http://127.0.0.1:8001/v1) instead of here"
     )
     parser.add_argument("--vllm-model", help="the model id at the vLLM server (default: the checkpoint's folder name)")
@@ -460,7 +481,11 @@ def add_serve(sub: argparse._SubParsersAction) -> None:
             engine = VLLMEngine(args.checkpoint, args.vllm_base, args.vllm_model, max_new_tokens=args.max_new_tokens)
         else:
             policy = ModelPolicy(
-                args.checkpoint, max_new_tokens=args.max_new_tokens, threads=args.threads, grounded=not args.ungrounded
+                args.checkpoint,
+                max_new_tokens=args.max_new_tokens,
+                threads=args.threads,
+                grounded=not args.ungrounded,
+                free_unsupported=args.free_unsupported,
             )
         settings = ServeSettings(
             model_name=args.model_name or Path(args.checkpoint).resolve().name,

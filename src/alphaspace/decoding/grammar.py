@@ -72,7 +72,15 @@ class AnswerGrammar:
     steps always fit in the generation budget.
     """
 
-    def __init__(self, tokenizer: Any, prefill: str = "", reasoning_budget: int = 384, steps: int = STEP_COUNT) -> None:
+    def __init__(
+        self,
+        tokenizer: Any,
+        prefill: str = "",
+        reasoning_budget: int = 384,
+        steps: int = STEP_COUNT,
+        free_unsupported: bool = False,
+    ) -> None:
+        self.free_unsupported = free_unsupported  # grounded copies: ``grounding.refusal_options``
         self.pieces = answer_pieces(steps)
         self.steps = steps
         self.prefill = prefill
@@ -151,7 +159,7 @@ class AnswerGrammar:
         """
         copy = object.__new__(AnswerGrammar)
         copy.__dict__.update(self.__dict__)
-        copy.pieces = grounded_pieces(lines, point, self.steps, instruction)
+        copy.pieces = grounded_pieces(lines, point, self.steps, instruction, self.free_unsupported)
         copy._local = ({}, {}, {})
         copy._symbol_steps, copy._resolved = {}, {}  # keyed by states with this answer's memory
         copy._header_tries, copy._header_steps = {}, {}

@@ -76,6 +76,7 @@ class Header:
     kinds: tuple[tuple[str, str], ...] = ()
     point_at: tuple[int, int] | None = None  # the named point's (x, y)
     off_table: bool = False  # the instruction names a point off the table
+    free_unsupported: bool = False  # the model may refuse as unsupported where it could quote a target
 
 
 _LINE_VALUES = re.compile(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s*(\d+)$")
@@ -107,7 +108,11 @@ def line_values(line: str) -> tuple[tuple[int, int, int], tuple[str, str]]:
 
 
 def grounded_pieces(
-    lines: Sequence[str], point: str | None = None, steps: int = STEP_COUNT, instruction: str = ""
+    lines: Sequence[str],
+    point: str | None = None,
+    steps: int = STEP_COUNT,
+    instruction: str = "",
+    free_unsupported: bool = False,
 ) -> list[Any]:
     """The pieces of an answer grounded in one scene (see ``AnswerGrammar.grounded``)."""
     if not lines:
@@ -130,6 +135,7 @@ def grounded_pieces(
         tuple(kinds),
         point_at,
         named is not None and off_table(named),
+        free_unsupported,
     )
     free = answer_pieces(steps, grounded=True)
     return [*free[:1], header, Reasoning(calculates=True), *free[2:]]  # the header ends with its "\n"
@@ -186,8 +192,10 @@ def refusal_options(
     """The refusals the role's line may be instead (each ending the answer: ``REFUSED``), those the
     scene and the instruction allow:
 
-    * ``Request: unsupported``: at the target (the model judges what the request asks of the
-      source it named), or at the source where no line may be quoted (``planning`` False);
+    * ``Request: unsupported``: where the role has no line to quote (``planning`` False), and with
+      ``Header.free_unsupported`` at the target too, where the model judges what the request asks of
+      the source it named (off by default: the demo's models refused possible requests so far more
+      often than they caught unsupported ones; docs/benchmarks.md);
     * ``<Role>, <phrase>: absent``: the phrase fits no line the role may take;
     * ``Source, <phrase>: not-graspable``: it fits containers only;
     * ``<Role>, <phrase>: ambiguous``: it says no relation and fits two or more of them, which the
@@ -195,7 +203,8 @@ def refusal_options(
     * ``Target: off-table``: the instruction names a point off the table;
     * ``Target: <point line>: unreachable``: another object stands at the named point."""
     role = _ROLES[stage]
-    options = [_refusal(header, "Request: unsupported", "unsupported")] if stage == 2 or not planning else []
+    free = stage == 2 and header.free_unsupported
+    options = [_refusal(header, "Request: unsupported", "unsupported")] if free or not planning else []
     if stage == 2 and header.off_table:
         options.append(_refusal(header, "Target: off-table", "off-table"))
     if stage == 2 and header.point is not None and point_taken(header, source):

@@ -252,6 +252,7 @@ def make_policy(
     grounded: bool = True,
     prompt_style: str = "chat",
     concurrency: int = 1,
+    free_unsupported: bool = False,
 ) -> Any:
     """A policy by name, with a clear error for what it lacks."""
     from alphaspace.errors import CheckpointError, PolicyError
@@ -269,7 +270,7 @@ def make_policy(
             raise CheckpointError(f"--policy model needs --checkpoint DIR that exists, got {checkpoint}")
         from alphaspace.policies import ModelPolicy
 
-        return ModelPolicy(checkpoint, constrained=constrained, grounded=grounded)
+        return ModelPolicy(checkpoint, constrained=constrained, grounded=grounded, free_unsupported=free_unsupported)
     if kind == "api":
         if not model:
             raise PolicyError("setup", "--policy api needs --model NAME (and --api-base URL for a non-OpenAI server)")

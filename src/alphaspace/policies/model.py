@@ -40,6 +40,7 @@ class ModelPolicy:
         threads: int | None = None,
         device: str = "cpu",
         grounded: bool = True,
+        free_unsupported: bool = False,
     ) -> None:
         import torch
         from transformers import AutoModelForCausalLM
@@ -89,7 +90,10 @@ class ModelPolicy:
         if constrained and max_new_tokens <= steps_tokens:
             raise ValueError(f"max_new_tokens must exceed the {steps_tokens} tokens the steps may need")
         self.grammar = AnswerGrammar(
-            self.tokenizer, self.prefill, reasoning_budget=max(1, max_new_tokens - steps_tokens)
+            self.tokenizer,
+            self.prefill,
+            reasoning_budget=max(1, max_new_tokens - steps_tokens),
+            free_unsupported=free_unsupported,
         )
         fast_ok = self.model.config.model_type in Qwen2Decoder.SUPPORTED and self.model.dtype == torch.float32
         fast_ok = fast_ok and device == "cpu"
