@@ -57,6 +57,7 @@ class DemoSettings:
         ("standard-900", "kinematic"),
         ("spatial-600", "kinematic"),
         ("eb-subset-24", "physics"),
+        ("refuse-300", "kinematic"),  # requests it should refuse (no motion is judged)
     )
     baseline_suite: str = "eb-spatial-24"
     episode_limit: int = 0  # 0: every episode of each suite (tests use a few)
@@ -172,6 +173,8 @@ def _episode_gifs(results: list[Any], out: Path) -> list[Path]:
     written = []
     for want, name in ((True, "success.gif"), (False, "failure.gif")):
         for result in results:
+            if result.summary()["impossible_episodes"]:
+                continue  # a plan for a request that cannot be done has no task to show it doing
             record = next((e for e in result.episodes if e["success"] == want and e["plan"]), None)
             if record is None:
                 continue
