@@ -13,6 +13,7 @@ from alphaspace.tasks import Impossible, parse_instruction
 from alphaspace.tasks.language import is_held_out
 from alphaspace.tasks.refusals import refusal_message, sample_impossible
 from alphaspace.world import REFUSAL_REASONS, Plan, Refusal, Scene, SceneObject, get_profile
+from test_policies import _walk
 
 SCENE = Scene(
     (
@@ -63,14 +64,7 @@ def _grounded(grammar, scene, instruction):
     return grammar.grounded(lines, tokens.named_point_line(instruction), instruction)
 
 
-def _takes(grammar, tokenizer, text):
-    """The state after ``text`` (None where the grammar refuses one of its tokens)."""
-    state = grammar.start
-    for token_id in tokenizer(text, add_special_tokens=False)["input_ids"]:
-        if token_id not in grammar.allowed(state):
-            return None
-        state = grammar.advance(state, token_id)
-    return state
+_takes = _walk  # the state after ``text``, None where the grammar refuses one of its tokens
 
 
 def _line(index):
