@@ -120,3 +120,20 @@ def test_scene_writes_a_scene_file_that_plan_and_render_read(tmp_path, capsys):
     shapes = [o.shape for o in spatial.objects]
     assert len(shapes) == 4 and all(shapes.count(shape) == 2 for shape in shapes)
     assert json.loads(scene_file.read_text())["objects"]
+
+
+def test_generate_takes_the_generators_own_shares_unless_told(tmp_path):
+    from alphaspace.cli import build_parser
+    from alphaspace.dataset import GenerateConfig, read_info
+
+    generate = build_parser()._subparsers._group_actions[0].choices["generate"]
+    text = generate.format_help()
+    for name in ("natural_fraction", "refusal_fraction"):  # the help says the generator's defaults
+        assert f"default {getattr(GenerateConfig, name)})" in " ".join(text.split())
+    assert main(["generate", "--out", str(tmp_path / "a"), "--samples", "4", "--workers", "1"]) == 0
+    config = read_info(tmp_path / "a")["config"]
+    assert (config["natural_fraction"], config["refusal_fraction"]) == (0.2, 0.05)
+    argv = ["generate", "--out", str(tmp_path / "b"), "--samples", "4", "--workers", "1", "--refusal-fraction", "0"]
+    assert main([*argv, "--natural-fraction", "0"]) == 0
+    config = read_info(tmp_path / "b")["config"]
+    assert (config["natural_fraction"], config["refusal_fraction"]) == (0.0, 0.0)

@@ -58,8 +58,13 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--natural-fraction",
         type=float,
-        default=0.0,
-        help="share of samples worded as people write them ('place green star into the container on the left')",
+        help="share of samples worded as people write them ('place green star into the container on the left'; "
+        "default 0.2)",
+    )
+    parser.add_argument(
+        "--refusal-fraction",
+        type=float,
+        help="share of requests that cannot be done, answered with a refusal (default 0.05)",
     )
     parser.add_argument("--encoding", choices=("desk", "compact"), default="desk")
     parser.add_argument("--profile", choices=("paper", "default", "hard"), default="default")
@@ -86,12 +91,16 @@ def add_generate(sub: argparse._SubParsersAction) -> None:
             relative_fraction=args.relative_fraction,
             sequence_fraction=args.sequence_fraction,
             nonce_fraction=args.nonce_fraction,
-            natural_fraction=args.natural_fraction,
             encoding=args.encoding,
             profile=args.profile,
             seed=args.seed,
             shard_size=args.shard_size,
             heights=args.heights,
+            **{
+                name: getattr(args, name)
+                for name in ("natural_fraction", "refusal_fraction")
+                if getattr(args, name) is not None  # else the generator's own default
+            },
         )
         summary = generate(config, args.out, workers=args.workers or None, overwrite=args.overwrite)
         print(summary.describe())
