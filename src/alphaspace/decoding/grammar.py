@@ -152,9 +152,13 @@ class AnswerGrammar:
           wrote before it;
         * each step's cell is the source's (grasp) or the target's (release), as ``planner.STEP_AT``
           places it, and its Z the height line ``planner.STEP_Z`` gives it (safe, grasp, grasp,
-          safe, safe, release, release).
+          safe, safe, release, release);
+        * instead of the source's line, or of the target's after it, a refusal line the scene bears
+          out ends the answer (``grounding.refusal_options``; ``free_unsupported``: also
+          ``Request: unsupported`` where a target could be quoted).
 
-        The model still chooses which phrase names each role.
+        The model still chooses which phrase names each role, and whether to plan or refuse where
+        both are open.
         The copy shares the tokenizer tables, and the masks past the quotes, with every other copy.
         """
         copy = object.__new__(AnswerGrammar)

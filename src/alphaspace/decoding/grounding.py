@@ -62,10 +62,11 @@ class Header:
 
     What the copied phrase says must hold of the line it names: "the red cube" quotes a red cube's
     line; "the left star" resolves by ``y, min`` among every star; "the cube nearest to the red
-    star" measures the distance to a red star's line. A phrase that names nothing in the scene
-    leaves the choice free. The source is graspable (not a container), the target never the source,
-    nor named by the source's phrase while another phrase or ``point`` (the instruction's named
-    point) is left: a move's target is then the point. ``values``: (x, y, height) of each line,
+    star" measures the distance to a red star's line; a phrase read whole that fits several lines
+    ("the cube" among two) quotes none. A phrase that fits no line the role may take leaves it only
+    refusals (``refusal_options``), as does an instruction that names no object. The source is
+    graspable (not a container), the target never the source, nor named by the source's phrase, nor
+    a point another object stands on (``point_taken``). ``values``: (x, y, height) of each line,
     ``kinds`` its (shape, colour).
     """
 
