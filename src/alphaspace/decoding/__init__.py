@@ -3,7 +3,8 @@ Hugging Face ``generate``, and a fast greedy decoder for Qwen2 models on the CPU
 
 The grammar is the one ``tokens.encode_answer`` writes: ``<think>`` free reasoning ``</think>``, a
 blank line, then seven lines ``Step k: ["<|r-c|>", "<|local-i-j|>", Z, Roll, Pitch, Yaw, Gripper]``
-with Z in 0-100, rotations in 0-120 and the gripper 0 or 1. It works on *symbols*: a semantic token
+with Z in 0-100, rotations in 0-120 and the gripper 0 or 1, or a refusal (``Refuse: <reason>`` and
+its ``Candidate:`` lines, a ``Fork`` after the blank line). It works on *symbols*: a semantic token
 (an added token of the tokenizer) is one symbol, any other token is its characters, so it fits any
 tokenizer that holds the semantic vocabulary. Masks are computed lazily per grammar state and cached.
 
@@ -14,8 +15,10 @@ must each quote one of the scene's lines exactly as the compact prompt writes it
 phrases and what it says must hold of the line (``Header``), a relative phrase's choice must follow
 from the quoted values, the height lines follow from the lines chosen, and the steps use the cells
 and heights the reasoning named: the source's cell for the grasp, the target's for the release, and
-the height line each step's place in the plan gives it. The model still picks which phrase names the
-source and which the target.
+the height line each step's place in the plan gives it. In place of the source's line or the
+target's, it allows only the refusals the scene bears out, and only refusals where no line fits
+(``grounding.refusal_options``). The model still picks which phrase names the source and which the
+target, and whether to plan or refuse where both are open.
 
 The package's modules: ``pieces`` (symbols and the grammar's pieces), ``grounding`` (the per-scene
 header), ``expressions`` (the reasoning's arithmetic), ``grammar`` (``AnswerGrammar``), ``processor``
