@@ -115,6 +115,8 @@ def test_each_request_that_cannot_be_done_is_refused_for_its_reason(
             "Move the red cube to [60, 61]",
             [f"Source, the red cube: {_line(RED)}\nTarget: [60, 61] <|15-15|><|local-0-1|> 0\n"],
         ),
+        # a point off the table is off-table, not a request no kind does
+        ("Move the red cube to [160, 10]", [f"Source, the red cube: {_line(RED)}\nRequest: unsupported\n"]),
         # no point on the table and no other phrase: the target has no line to quote
         (
             "Move the red cube to [160, 10]",

@@ -201,11 +201,16 @@ def refusal_options(
     * ``Source, <phrase>: not-graspable``: it fits containers only;
     * ``<Role>, <phrase>: ambiguous``: it says no relation and fits two or more of them, which the
       refusal lists as its candidates;
-    * ``Target: off-table``: the instruction names a point off the table;
+    * ``Target: off-table``: the instruction names a point off the table (and then not
+      ``Request: unsupported`` at the target);
     * ``Target: <point line>: unreachable``: another object stands at the named point."""
     role = _ROLES[stage]
     free = stage == 2 and header.free_unsupported
-    options = [_refusal(header, "Request: unsupported", "unsupported")] if free or not planning else []
+    # A move to a point off the table is a request a kind does, to a point it cannot reach: it is
+    # off-table, not unsupported.
+    specific = stage == 2 and header.off_table
+    unsupported = (free or not planning) and not specific
+    options = [_refusal(header, "Request: unsupported", "unsupported")] if unsupported else []
     if stage == 2 and header.off_table:
         options.append(_refusal(header, "Target: off-table", "off-table"))
     if stage == 2 and header.point is not None and point_taken(header, source):
