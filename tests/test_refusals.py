@@ -97,8 +97,8 @@ def test_each_request_that_cannot_be_done_is_refused_for_its_reason(
     assert (_takes(_grounded(grammar, SCENE, instruction), tokenizer, answer) is None) == plannable
     message = refusal_message(refusal, instruction)
     assert message and (reason != "ambiguous" or ("red cube at [10, 10]" in message and "green cube" in message))
-    if "then" in instruction:
-        assert "more than one task" in message
+    # A second request is said as one; "next to" is a relation, not a second request.
+    assert ("more than one task" in message) == ("then" in instruction)
 
 
 @pytest.mark.parametrize(

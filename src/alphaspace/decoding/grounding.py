@@ -4,7 +4,6 @@ the quoted values, and the height lines follow from the lines chosen."""
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -27,7 +26,7 @@ from alphaspace.tasks.language import (
     off_table,
 )
 from alphaspace.tasks.references import MEASURES, RELATIONS
-from alphaspace.tasks.refusals import TAKEN_DISTANCE
+from alphaspace.tasks.refusals import standing_at
 from alphaspace.tokens import CANDIDATE, REFUSE, STEP_COUNT
 from alphaspace.world import CONTAINER, MAX_Z, PROFILES
 
@@ -124,10 +123,11 @@ def grounded_pieces(
     names = tuple(read_phrase(phrase, kinds) for phrase in name_phrases(instruction))
     names = names if names or instruction.strip() else (Name(()),)
     named = named_point(instruction)
+    found = _LINE_VALUES.search(point) if point else None  # the point line's cells, as an object's
     point_at = None
-    if point:
-        found = _POINT_VALUES.match(point)
-        point_at = (int(found[1]), int(found[2])) if found else None
+    if found is not None:
+        r, c, i, j, _ = (int(v) for v in found.groups())
+        point_at = (4 * r + i, 4 * c + j)
     header = Header(
         tuple(symbols(line) for line in lines),
         symbols(point) if point else None,
@@ -142,7 +142,6 @@ def grounded_pieces(
     return [*free[:1], header, Reasoning(calculates=True), *free[2:]]  # the header ends with its "\n"
 
 
-_POINT_VALUES = re.compile(r"\[(\d+), (\d+)\]")
 REFUSED = ("refuse",)  # a header line's context after it when it ends the answer with a refusal
 
 
@@ -236,12 +235,7 @@ def refusal_options(
 def point_taken(header: Header, source: int) -> bool:
     """Whether another object than the source stands at the instruction's named point (a move there
     would set the source on it: no plan goes there)."""
-    if header.point_at is None:
-        return False
-    return any(
-        k != source and math.dist(header.values[k][:2], header.point_at) < TAKEN_DISTANCE
-        for k in range(len(header.lines))
-    )
+    return header.point_at is not None and standing_at(header.values, header.point_at, source) is not None
 
 
 def _refusal(header: Header, line: str, reason: str, candidates: Sequence[int] = ()) -> tuple[tuple[str, ...], Any]:

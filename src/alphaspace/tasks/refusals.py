@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import random
 import re
+from collections.abc import Sequence
 
 from alphaspace.errors import ConstraintError
 from alphaspace.tasks import Impossible, Task, free_cell, language, sample_episode
@@ -37,12 +38,18 @@ CONTAINER_WORDS = (("container", "box", "bowl"), ("bin", "basket"))
 _POINT_REASONS = frozenset({"off-table", "unreachable"})
 
 
-def point_taken(scene: Scene, point: tuple[int, int], source: int | None) -> int | None:
-    """The object (not ``source``) that stands at ``point``, or None."""
-    for k, obj in enumerate(scene.objects):
-        if k != source and math.dist((obj.x, obj.y), point) < TAKEN_DISTANCE:
+def standing_at(positions: Sequence[Sequence[int]], point: Sequence[int], source: int | None) -> int | None:
+    """Which of ``positions`` (x, y, ... each), ``source`` aside, stands at ``point``, or None: the
+    rule the generator and the grounded grammar share."""
+    for k, position in enumerate(positions):
+        if k != source and math.dist(position[:2], point[:2]) < TAKEN_DISTANCE:
             return k
     return None
+
+
+def point_taken(scene: Scene, point: tuple[int, int], source: int | None) -> int | None:
+    """The object (not ``source``) that stands at ``point``, or None."""
+    return standing_at([(o.x, o.y) for o in scene.objects], point, source)
 
 
 def _container_word(rng: random.Random, held_out: bool) -> str:
@@ -87,18 +94,17 @@ def _name(rng: random.Random, scene: Scene, index: int, held_out: bool) -> str:
     return words
 
 
-def _shared_name(rng: random.Random, scene: Scene, pool: list[int]) -> tuple[str, list[int]] | None:
-    """A name that two or more of ``pool`` share (their shape alone, or their colour alone), with
-    those it fits; None when no two share one."""
+def _shared_name(rng: random.Random, scene: Scene, pool: list[int]) -> str | None:
+    """A name that two or more of ``pool`` share (their shape alone, or their colour alone where no
+    object outside the pool has it); None when no two share one."""
     options = []
     for shape in {scene.objects[k].shape for k in pool}:
-        fit = [k for k in pool if scene.objects[k].shape == shape]
-        if len(fit) >= 2:
-            options.append((f"the {shape}", fit))
+        if sum(scene.objects[k].shape == shape for k in pool) >= 2:
+            options.append(f"the {shape}")
     for color in {scene.objects[k].color for k in pool}:
-        fit = [k for k in pool if scene.objects[k].color == color]
-        if len(fit) >= 2 and all(scene.objects[k].color != color for k in range(len(scene.objects)) if k not in pool):
-            options.append((f"the {color} one", fit))
+        outside = any(o.color == color for k, o in enumerate(scene.objects) if k not in pool)
+        if sum(scene.objects[k].color == color for k in pool) >= 2 and not outside:
+            options.append(f"the {color} one")
     return rng.choice(sorted(options)) if options else None
 
 
@@ -122,7 +128,7 @@ def _build(rng: random.Random, scene: Scene, task: Task, reason: str, held_out: 
             shared = _shared_name(rng, scene, [k for k, o in enumerate(scene.objects) if fits(o) and k != task.source])
         if shared is None:
             return None
-        bad = shared[0]
+        bad = shared
     elif reason == "not-graspable":
         containers = [k for k, o in enumerate(scene.objects) if o.is_container]
         if not containers:
@@ -206,10 +212,10 @@ def _unsupported(
 
 def _plain_body(rng: random.Random, scene: Scene, task: Task, held_out: bool) -> tuple[str, str]:
     """``task`` in one of its kind's frames (no request form), lower case, and its source's name."""
-    frames = get_kind(task.kind).frames
-    names = [n for n in frames if n not in get_kind(task.kind).natural_frames]
-    names = [n for n in names if (n in language.HELD_OUT or n in get_kind(task.kind).held_out_frames) == held_out]
-    frame = rng.choice(names)
+    kind = get_kind(task.kind)
+    frames = kind.frames
+    pool = language._parts(frames, held_out, language.HELD_OUT | kind.held_out_frames)
+    frame = rng.choice([n for n in pool if n not in kind.natural_frames])
     values = {"source": _name(rng, scene, task.source, held_out), "target": ""}
     if task.target is not None:
         values["target"] = _name(rng, scene, task.target, held_out)
@@ -250,7 +256,8 @@ def sample_impossible(
 
 
 _REFUSAL_LINE = re.compile(r"^(?:Source|Target), (.+): (absent|ambiguous|not-graspable)$", re.MULTILINE)
-_SEQUENCE_WORDS = re.compile(r"\b(then|after that|afterwards|next|and also)\b", re.IGNORECASE)
+# Words that join a second request ("next" not as in "next to").
+_SEQUENCE_WORDS = re.compile(r"\b(then|after that|afterwards|next(?! to\b)|and also)\b", re.IGNORECASE)
 
 
 def refusal_message(refusal: Refusal, instruction: str) -> str:
