@@ -172,8 +172,9 @@ def test_the_generator_words_each_reason_from_training_or_held_out_families_only
 def test_refuse_300_is_held_out_and_refused_by_the_oracle_alone():
     episodes = load_suite("refuse-300").episodes
     assert len(episodes) == 300 and all(is_held_out(e.task.family) for e in episodes)
-    assert all(isinstance(planner.refuse(e.scene, e.task), Refusal) for e in episodes)
-    oracle = OraclePolicy()
+    oracle = OraclePolicy()  # the policy, not the planner: it must tell the two kinds of request apart
+    replies = oracle.plan_batch(episodes)
+    assert all(isinstance(r, Refusal) and r.reason == e.task.reason for r, e in zip(replies, episodes, strict=True))
     for name in ("standard-900", "spatial-600", "natural-900"):  # and it refuses nothing that can be done
         assert all(isinstance(reply, Plan) for reply in oracle.plan_batch(load_suite(name).episodes))
 
