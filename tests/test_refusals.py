@@ -91,10 +91,9 @@ def test_each_request_that_cannot_be_done_is_refused_for_its_reason(
     assert tokens.parse_reply(answer) == refusal
     state = _takes(_grounded(free_grammar, SCENE, instruction), tokenizer, answer)
     assert state is not None and _grounded(free_grammar, SCENE, instruction).is_final(state)  # a model may say it
-    # By default "unsupported" is left where nothing else can be quoted: not after "the green cube"
-    # when "the blue container" could be the target.
-    plannable = reason == "unsupported" and instruction not in ("Do nothing", "Wave at the red cube")
-    assert (_takes(_grounded(grammar, SCENE, instruction), tokenizer, answer) is None) == plannable
+    # By default too: "next to the blue container" names no target, and two places named are two
+    # requests, so nothing is left to quote there but the refusal.
+    assert _takes(_grounded(grammar, SCENE, instruction), tokenizer, answer) is not None
     message = refusal_message(refusal, instruction)
     assert message and (reason != "ambiguous" or ("red cube at [10, 10]" in message and "green cube" in message))
     # A second request is said as one; "next to" is a relation, not a second request.
@@ -114,6 +113,21 @@ def test_each_request_that_cannot_be_done_is_refused_for_its_reason(
         (
             "Move the red cube to [60, 61]",
             [f"Source, the red cube: {_line(RED)}\nTarget: [60, 61] <|15-15|><|local-0-1|> 0\n"],
+        ),
+        # the phrase after "on" is where the source goes, not the source
+        ("Put the container on the red cube", [f"Source, the red cube: {_line(RED)}\n"]),
+        # "next to" relates without placing; two places named are two requests: no target to quote
+        (
+            "Put the green cube next to the blue container",
+            [f"Source, the green cube: {_line(GREEN)}\nTarget{j}" for j in (": ", ", the blue container: ")],
+        ),
+        (
+            "Stack the red cube on the green cube, then put the star in the container",
+            [
+                f"Source, {source}: {_line(k)}\nTarget{j}"
+                for source, k in (("the red cube", RED), ("the star", 3))
+                for j in (": ", ", the green cube: ", ", the container: ", ", the star: ", ", the red cube: ")
+            ],
         ),
         # a point off the table is off-table, not a request no kind does
         ("Move the red cube to [160, 10]", [f"Source, the red cube: {_line(RED)}\nRequest: unsupported\n"]),

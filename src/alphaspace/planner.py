@@ -33,7 +33,15 @@ import random
 from alphaspace.errors import TaskError
 from alphaspace.tasks import Impossible, Task
 from alphaspace.tasks.kinds import get_kind
-from alphaspace.tasks.language import canonical_name, copied_name, describe, direct_names, name_phrases
+from alphaspace.tasks.language import (
+    PLACING,
+    RELATING,
+    canonical_name,
+    copied_name,
+    describe,
+    direct_names,
+    phrase_marks,
+)
 from alphaspace.tasks.references import Reference
 from alphaspace.tokens import compact_line, compact_order, point_line
 from alphaspace.world import (
@@ -144,15 +152,25 @@ def height_lines(source_height: int, tallest_height: int, resting: str, rest: in
     return lines, (grasp_z, safe_z, release_z)
 
 
-def named_as(scene: Scene, task: Task, index: int, reference: Reference | None) -> str:
+def named_as(scene: Scene, task: Task, index: int, reference: Reference | None, role: str = "Source") -> str:
     """The noun phrase of the instruction (``name_phrases``) that names object ``index`` ("the left
-    cube", "the red one"), as the reasoning copies it; "" when the instruction holds none of its names."""
+    cube", "the red one") in ``role``, as the reasoning copies it; "" when the instruction holds none
+    of its names. Of two phrases that say the same, the first the role may copy: not one after a
+    placing preposition for the source ("on top of object nearest to container"), nor one after a
+    relating one for the target (``language.phrase_marks``)."""
     names = [reference.words(scene)] if reference is not None else []
     names += direct_names(scene, index)
-    # In our own words: "red cube", "the cube on the left" and "the back cube" are "the red cube",
-    # "the left cube" and "the rear cube".
-    offered = {canonical_name(phrase): phrase for phrase in name_phrases(task.instruction)}
-    return next((copied_name(offered[name]) for name in names if name in offered), "")
+    barred = PLACING if role == "Source" else RELATING
+    offered: dict[str, list[tuple[str, str | None]]] = {}
+    for phrase, mark in phrase_marks(task.instruction).items():
+        # In our own words: "red cube", "the cube on the left" and "the back cube" are "the red
+        # cube", "the left cube" and "the rear cube".
+        offered.setdefault(canonical_name(phrase), []).append((phrase, mark))
+    for name in names:
+        fitting = [phrase for phrase, mark in offered.get(name, []) if mark != barred]
+        if fitting:
+            return copied_name(fitting[0] if role == "Source" else fitting[-1])
+    return ""
 
 
 def role_lines(
@@ -161,7 +179,7 @@ def role_lines(
     """The reasoning's lines for the source or the target: the instruction's name for it copied,
     then its scene line (``Source, the red cube: <line>``) or, for a relative reference, the
     resolution (``resolution_lines``) and then ``Source: <line>``."""
-    named = named_as(scene, task, index, reference)
+    named = named_as(scene, task, index, reference, role)
     head = f"{role}, {named}" if named else role
     line = compact_line(scene.objects[index])
     if reference is None:

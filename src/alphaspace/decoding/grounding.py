@@ -18,12 +18,15 @@ from alphaspace.decoding.pieces import (
 from alphaspace.planner import height_lines, rest_on
 from alphaspace.tasks.language import (
     PHRASE_CHARACTERS,
+    PLACING,
+    RELATING,
     Description,
     copied_name,
     describe,
-    name_phrases,
     named_point,
     off_table,
+    phrase_marks,
+    placements,
 )
 from alphaspace.tasks.references import MEASURES, RELATIONS
 from alphaspace.tasks.refusals import standing_at
@@ -39,13 +42,20 @@ class Name:
     shape or "object" this reader knows: any line); ``relation``: the (measure, direction) a relative
     phrase is resolved by (None: named directly); ``anchors``: the lines a "nearest to" phrase's
     anchor may be (None: any); ``whole``: every word of it is one the reader knows and it says no
-    relation, so it names one object only where it fits one line."""
+    relation, so it names one object only where it fits one line; ``mark``: what the preposition
+    before it says (``language.phrase_marks``): after a placing one it names where the source goes,
+    never the source, after a relating one never the target."""
 
     symbols: tuple[str, ...]
     fits: frozenset[int] | None = None
     relation: tuple[str, str] | None = None
     anchors: frozenset[int] | None = None
     whole: bool = False
+    mark: str | None = None
+
+    def may_name(self, stage: int) -> bool:
+        """Whether the phrase may be the source's (stage 1) or the target's (stage 2)."""
+        return self.mark != (PLACING if stage == 1 else RELATING)
 
 
 @dataclass(frozen=True)
@@ -77,14 +87,16 @@ class Header:
     point_at: tuple[int, int] | None = None  # the named point's (x, y)
     off_table: bool = False  # the instruction names a point off the table
     free_unsupported: bool = False  # the model may refuse as unsupported where it could quote a target
+    placements: int = 0  # how many places the instruction names (``language.placements``)
 
 
 _LINE_VALUES = re.compile(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s*(\d+)$")
 _LINE_KIND = re.compile(r"^<\|([a-z ]+)\|><\|([a-z]+)\|>")
 
 
-def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]]) -> Name:
-    """``phrase`` (of the instruction) as a ``Name`` over lines of ``kinds`` ((shape, colour) each)."""
+def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]], mark: str | None = None) -> Name:
+    """``phrase`` (of the instruction) as a ``Name`` over lines of ``kinds`` ((shape, colour) each),
+    ``mark`` what the preposition before it says."""
     description = describe(phrase)
 
     def matching(said: Description | None) -> frozenset[int] | None:
@@ -95,7 +107,7 @@ def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]]) -> Name:
     relation = RELATIONS[description.relation] if description.relation else None
     anchors = matching(description.anchor) if description.relation == "nearest" else None
     whole = description.read_whole and description.relation is None
-    return Name(symbols(f", {copied_name(phrase)}"), matching(description), relation, anchors, whole)
+    return Name(symbols(f", {copied_name(phrase)}"), matching(description), relation, anchors, whole, mark)
 
 
 def line_values(line: str) -> tuple[tuple[int, int, int], tuple[str, str]]:
@@ -120,7 +132,7 @@ def grounded_pieces(
     values, kinds = zip(*(line_values(line) for line in lines), strict=True)
     # No instruction: any line (a grammar for no request); an instruction that names no object: none,
     # so that only a refusal remains.
-    names = tuple(read_phrase(phrase, kinds) for phrase in name_phrases(instruction))
+    names = tuple(read_phrase(phrase, kinds, mark) for phrase, mark in phrase_marks(instruction).items())
     names = names if names or instruction.strip() else (Name(()),)
     named = named_point(instruction)
     found = _LINE_VALUES.search(point) if point else None  # the point line's cells, as an object's
@@ -137,6 +149,7 @@ def grounded_pieces(
         point_at,
         named is not None and off_table(named),
         free_unsupported,
+        placements(instruction),
     )
     free = answer_pieces(steps, grounded=True)
     return [*free[:1], header, Reasoning(calculates=True), *free[2:]]  # the header ends with its "\n"
@@ -168,9 +181,14 @@ _ROLES = {1: "Source", 2: "Target"}
 def role_names(header: Header, stage: int, source: int, used: int) -> list[tuple[int, Name, frozenset[int]]]:
     """(index, name, lines it may name) of each phrase the role may copy: the lines the role may take
     (the source a graspable one, the target any but the source) that the phrase fits. A phrase
-    that fits none of them is left out, and the source's phrase from the target's where another
-    phrase or the instruction's point remains (a move's target is then the point alone). When none
-    is left, the role has no line to quote: only a refusal remains (``refusal_options``)."""
+    that fits none of them is left out, as is one whose preposition says it is not the role's
+    (``Name.may_name``: "into the box" is no source, "next to the box" no target), and the source's
+    phrase from the target's where another phrase or the instruction's point remains (a move's
+    target is then the point alone). An instruction that names two places or more has no target:
+    that is two requests in one. When none is left, the role has no line to quote: only a refusal
+    remains (``refusal_options``)."""
+    if stage == 2 and header.placements > 1:
+        return []
     count = len(header.lines)
     eligible = frozenset(k for k in range(count) if k != source)
     if stage == 1:
@@ -178,6 +196,8 @@ def role_names(header: Header, stage: int, source: int, used: int) -> list[tuple
         eligible = graspable or eligible
     found = []
     for n, name in enumerate(header.names):
+        if not name.may_name(stage):
+            continue
         pool = eligible if name.fits is None else eligible & name.fits
         if pool and not (name.whole and len(pool) > 1):  # "the cube" among two cubes names neither
             found.append((n, name, pool))
@@ -196,7 +216,8 @@ def refusal_options(
       ``Header.free_unsupported`` at the target too, where the model judges what the request asks of
       the source it named (off by default: the demo's models refused possible requests so far more
       often than they caught unsupported ones; docs/benchmarks.md);
-    * ``<Role>, <phrase>: absent``: the phrase fits no line the role may take;
+    * ``<Role>, <phrase>: absent``: the phrase fits no line the role may take (of the phrases the
+      role may copy, ``Name.may_name``; none at the target of an instruction that names two places);
     * ``Source, <phrase>: not-graspable``: it fits containers only;
     * ``<Role>, <phrase>: ambiguous``: it says no relation and fits two or more of them, which the
       refusal lists as its candidates;
@@ -207,7 +228,8 @@ def refusal_options(
     free = stage == 2 and header.free_unsupported
     # A move to a point off the table is a request a kind does, to a point it cannot reach: it is
     # off-table, not unsupported.
-    specific = stage == 2 and header.off_table
+    sequence = stage == 2 and header.placements > 1  # two requests in one
+    specific = stage == 2 and header.off_table and not sequence
     unsupported = (free or not planning) and not specific
     options = [_refusal(header, "Request: unsupported", "unsupported")] if unsupported else []
     if stage == 2 and header.off_table:
@@ -215,7 +237,7 @@ def refusal_options(
     if stage == 2 and header.point is not None and point_taken(header, source):
         options.append(_refusal(header, f"Target: {''.join(header.point)}: unreachable", "unreachable"))
     for n, name in enumerate(header.names):
-        if name.fits is None or (stage == 2 and n == used):
+        if name.fits is None or (stage == 2 and n == used) or not name.may_name(stage) or sequence:
             continue
         head = f"{role}{''.join(name.symbols)}"
         fits = name.fits - {source}
@@ -299,7 +321,7 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
             if name.relation is None:
                 resolutions = direct + resolutions
             options += [(head + name.symbols + rest, after) for rest, after in resolutions or direct]
-        if stage == 2 and header.point is not None and not point_taken(header, source):
+        if stage == 2 and header.point is not None and header.placements <= 1 and not point_taken(header, source):
             options.append((symbols(f"Target: {''.join(header.point)}\n"), HeaderContext(3, source, None, -1, tallest)))
         return tuple(options + refusal_options(header, stage, source, used, planning=bool(options)))
     measure, direction, anchor, candidates, done, pool, exhaustive = block

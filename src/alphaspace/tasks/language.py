@@ -703,6 +703,12 @@ _POST_DIRECTION = re.compile(
 
 
 def name_phrases(instruction: str) -> list[str]:
+    """The noun phrases of ``instruction`` that may name an object, as written, each once
+    (``phrase_spans``)."""
+    return list(dict.fromkeys(phrase for phrase, _ in phrase_spans(instruction)))
+
+
+def phrase_spans(instruction: str) -> list[tuple[str, int]]:
     """The noun phrases of ``instruction`` that may name an object, as written.
 
     A phrase opens with a determiner ("the", "a", "this", ...) or, where there is none, with a word
@@ -713,8 +719,9 @@ def name_phrases(instruction: str) -> list[str]:
     the head belongs to the phrase ("the container in the rear", "the cube over on the left-hand
     side"). At most ``PHRASE_WORDS`` words and ``PHRASE_CHARACTERS`` characters. Found in any
     wording, not from our templates; only whole phrases, so a copy cannot stop half-way. A phrase
-    without "the" that describes nothing is left out."""
-    phrases, covered = [], 0
+    without "the" that describes nothing, or only a direction, is left out. Each with where it starts, in order."""
+    phrases: list[tuple[str, int]] = []
+    covered = 0
     for start in _COMPOUND.finditer(instruction):
         if start.start() < covered:
             continue  # inside an earlier phrase (a "nearest to" phrase's anchor, a direction after it)
@@ -730,9 +737,76 @@ def name_phrases(instruction: str) -> list[str]:
             end = post.end()
         phrase = instruction[start.start() : end]
         covered = end
-        if first == "the" or describe(phrase).says_something:
-            phrases.append(phrase)
-    return list(dict.fromkeys(phrases))
+        # Without "the", a phrase names an object only where it says a colour, a shape or "object"
+        # ("green star"), not a direction alone ("front" of "in front of").
+        if first == "the" or (describe(phrase).says_something and not _bare_direction(phrase)):
+            phrases.append((phrase, start.start()))
+    return phrases
+
+
+# What the preposition before a noun phrase says of its role. A placing one names where the object
+# goes ("into the box", "on top of the star"): that phrase is not the thing to move. A relating one
+# relates the object to another without placing it there ("next to the box", "behind the star",
+# "at the cube"): no kind places by it, so that phrase is not where the object goes. English
+# prepositions, not our frames' (a test checks that every kind's frame agrees); the longest that
+# ends right before the phrase counts ("in front of" relates, "in" places).
+PLACING_PREPOSITIONS = frozenset(
+    {"in", "into", "inside", "inside of", "within", "on", "onto", "on to", "upon", "atop", "on top of"}
+)
+RELATING_PREPOSITIONS = frozenset(
+    {
+        *("next to", "close to", "adjacent to", "near to", "in front of", "left of", "right of", "away from"),
+        *("near", "nearby", "beside", "besides", "by", "under", "underneath", "below", "beneath", "behind"),
+        *("above", "around", "between", "against", "alongside", "along", "across", "from", "with", "at"),
+        *("of", "off", "past", "beyond", "outside", "outside of", "toward", "towards", "among", "opposite"),
+    }
+)
+_PREPOSITION_WORDS = max(len(p.split()) for p in PLACING_PREPOSITIONS | RELATING_PREPOSITIONS)
+PLACING, RELATING = "placing", "relating"
+
+
+def preposition_mark(instruction: str, start: int) -> str | None:
+    """``PLACING``, ``RELATING`` or None: what the preposition that ends right before ``start`` (where
+    a noun phrase opens) says of the phrase's role (None: no preposition we know, or another word)."""
+    before = _WORD.findall(instruction[:start].lower())[-_PREPOSITION_WORDS:]
+    for size in range(len(before), 0, -1):
+        words = " ".join(before[-size:])
+        if words in PLACING_PREPOSITIONS:
+            return PLACING
+        if words in RELATING_PREPOSITIONS:
+            return RELATING
+    return None
+
+
+def phrase_marks(instruction: str) -> dict[str, str | None]:
+    """Each noun phrase of ``instruction`` (``name_phrases``) with what the prepositions before it say
+    of its role (``preposition_mark``): ``PLACING`` or ``RELATING`` where every time it is written
+    it follows one of that kind, else None."""
+    marks: dict[str, set[str | None]] = {}
+    for phrase, start in phrase_spans(instruction):
+        marks.setdefault(phrase, set()).add(preposition_mark(instruction, start))
+    return {phrase: next(iter(found)) if len(found) == 1 else None for phrase, found in marks.items()}
+
+
+def _bare_direction(phrase: str) -> bool:
+    """A direction with no noun ("the front" of "the cube in the front" where it did not join its
+    noun): it names no object, so no place."""
+    said = describe(phrase)
+    head = _WORD.findall(phrase.lower())[-1:]
+    return said.relation is not None and not (said.color or said.shape or said.graspable or head == ["one"])
+
+
+def placements(instruction: str) -> int:
+    """How many places ``instruction`` says to put something: its noun phrases after a placing
+    preposition that describe an object, and its points. One task places once; two or more are two
+    requests in one ("stack A on B, then put C in D")."""
+    placed = sum(
+        1
+        for phrase, start in phrase_spans(instruction)
+        if preposition_mark(instruction, start) == PLACING and not _bare_direction(phrase)
+    )
+    points = {m.start() for pattern in _POINT_PATTERNS for m in pattern.finditer(instruction)}
+    return placed + len(points)
 
 
 def _ends_phrase(text: str, position: int) -> bool:
@@ -911,6 +985,10 @@ __all__ = [
     "COORDINATES",
     "FRAMES",
     "HELD_OUT",
+    "PLACING",
+    "PLACING_PREPOSITIONS",
+    "RELATING",
+    "RELATING_PREPOSITIONS",
     "REQUESTS",
     "Description",
     "Phrasing",
@@ -925,7 +1003,11 @@ __all__ = [
     "name_phrases",
     "nonce_word",
     "parse_instruction",
+    "phrase_marks",
+    "phrase_spans",
     "pick_reference",
+    "placements",
+    "preposition_mark",
     "read_name",
     "with_nonce_verbs",
 ]
