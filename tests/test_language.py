@@ -1,23 +1,30 @@
 """The instruction generator: families, the held-out split, coordinate formats and the reader."""
 
 import random
+import re
 
 import pytest
 
-from alphaspace import planner
-from alphaspace.tasks import parse_instruction, sample_episode
+from alphaspace import planner, tokens
+from alphaspace.evaluation.suites import SUITES, build_suite
+from alphaspace.tasks import Impossible, parse_instruction, sample_episode
 from alphaspace.tasks.language import (
     COORDINATES,
     FRAME_STRUCTURE_WORDS,
     FRAMES,
     HELD_OUT,
+    PLACING,
+    RELATING,
     REQUESTS,
     Phrasing,
+    copied_name,
     find_point,
     is_held_out,
     mentioned_objects,
     name_phrases,
     nonce_word,
+    phrase_marks,
+    placements,
     with_nonce_verbs,
 )
 from alphaspace.tokens import encode_prompt, named_point_line
@@ -170,6 +177,58 @@ def test_nonce_verbs_replace_the_frames_verbs_and_nothing_else():
 def test_noun_phrases_need_no_article_and_keep_a_direction_after_the_noun(text, phrases):
     expected = phrases or ["the moon over on the left-hand side", "the container at the back"]
     assert name_phrases(text) == expected
+
+
+@pytest.mark.parametrize(
+    ("text", "marks", "places"),
+    [
+        ("Set the olive block atop the cylinder", {"the olive block": None, "the cylinder": PLACING}, 1),
+        ("Leave the red cube beside the bowl.", {"the red cube": None, "the bowl": RELATING}, 0),
+        ("The star ought to end up within the basket", {"The star": None, "the basket": PLACING}, 1),
+        # "in front of" relates ("front" alone is no phrase); "in" alone places
+        ("push the moon in front of the box", {"the moon": None, "the box": RELATING}, 0),
+        ("hold the prism away from the star", {"the prism": None, "the star": RELATING}, 0),
+        ("Onto blue cylinder, lower green moon", {"blue cylinder": PLACING, "green moon": None}, 1),
+        # a direction after the noun stays in its phrase and places nothing
+        ("Drop the star on the left into the bin", {"the star on the left": None, "the bin": PLACING}, 1),
+        ("Leave the moon at x 4 y 9", {"the moon": None}, 1),
+        # two places: two requests in one
+        ("drop the cube in the bowl and set the star on the cylinder", None, 2),
+        ("Shift the moon to (3, 4); then the star to [5, 6]", None, 2),
+        ("Take the cube to [3, 4] and put it in the bin", None, 2),
+        # written twice, after different words: nothing said of its role
+        ("Look at the cube, then put the cube in the box", {"the cube": None, "the box": PLACING}, 1),
+    ],
+)
+def test_the_preposition_before_a_phrase_says_whether_it_places(text, marks, places):
+    assert marks is None or phrase_marks(text) == marks
+    assert placements(text) == places
+
+
+def test_every_frame_places_its_source_once_and_never_after_a_preposition_that_bars_its_role():
+    for kind, frames in FRAMES.items():
+        for name, frame in frames.items():
+            text = frame.format(source="the red cube", target="the blue container", point="[40, 40]")
+            marks = phrase_marks(text)
+            assert marks["the red cube"] != PLACING, (kind, name)
+            assert marks.get("the blue container") != RELATING, (kind, name)
+            assert placements(text) <= 1, (kind, name)  # "stack A and B in sequence": none said
+
+
+@pytest.mark.parametrize("name", list(SUITES))
+def test_no_oracle_role_copies_a_phrase_its_preposition_bars(name):
+    """Every possible request of every suite: the source's copy never follows a placing preposition,
+    the target's never a relating one, and the instruction names one place (what the grounded
+    grammar requires of a plan; the test's text-level check mirrors ``grounding.role_names``)."""
+    for episode in build_suite(name):
+        if isinstance(episode.task, Impossible):
+            continue
+        marks = {copied_name(p): m for p, m in phrase_marks(episode.task.instruction).items()}
+        answer = tokens.encode_answer(planner.plan(episode.scene, episode.task))
+        for role, barred in (("Source", PLACING), ("Target", RELATING)):
+            copied = re.search(rf"^{role}, (.+?)(?::|, by )", answer, re.MULTILINE)
+            assert copied is None or marks.get(copied[1]) != barred, (role, episode.task.instruction)
+        assert placements(episode.task.instruction) <= 1, episode.task.instruction
 
 
 @pytest.mark.parametrize(

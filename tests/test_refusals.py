@@ -116,6 +116,11 @@ def test_each_request_that_cannot_be_done_is_refused_for_its_reason(
         ),
         # the phrase after "on" is where the source goes, not the source
         ("Put the container on the red cube", [f"Source, the red cube: {_line(RED)}\n"]),
+        # nor one after "inside": that box is no source to refuse as not graspable
+        (
+            "Grab yellow star and set it down inside blue box.",
+            ["Source, the blue box: ", "Source, the blue box: not-graspable\n"],
+        ),
         # "next to" relates without placing; two places named are two requests: no target to quote
         (
             "Put the green cube next to the blue container",
@@ -146,6 +151,12 @@ def test_where_no_line_fits_a_phrase_only_a_refusal_remains(grammar, tokenizer, 
             continue
         for k in range(len(SCENE.objects)):
             assert _takes(grounded, tokenizer, TALLEST + head + _line(k) + "\n") is None, head + _line(k)
+
+
+def test_a_place_said_without_articles_plans_from_the_phrase_that_may_be_the_source(grammar, tokenizer):
+    instruction = "Grab yellow star and set it down inside blue box."
+    head = TALLEST + f"Source, the yellow star: {_line(3)}\nTarget, the blue box: {_line(BLUE)}\n"
+    assert _takes(_grounded(grammar, SCENE, instruction), tokenizer, head) is not None
 
 
 def test_typos_and_synonyms_still_plan_and_a_phrase_never_quotes_what_it_contradicts(grammar, tokenizer):

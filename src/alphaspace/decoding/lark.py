@@ -6,13 +6,16 @@ takes Lark), so that a served model decodes under the same format.
   any ``Candidate: <object line>`` lines).
 * ``grounded_lark(tokenizer, lines, point, instruction)``: the per-scene grounded grammar where Lark
   can express it: the ``Tallest:`` line is one of the tallest objects' lines; ``Source`` and
-  ``Target`` copy one of the instruction's noun phrases (or none) and quote a scene line (the
+  ``Target`` copy one of the instruction's noun phrases their role may copy (or none: not one after
+  a placing preposition for the source, nor after a relating one for the target,
+  ``language.phrase_marks``) and quote a scene line (the
   target another line, or the named point), directly or after a resolution whose candidate lines
   carry their own values; the three height lines are the ones the chosen lines give; the grasp steps
   take the source's cell, the release steps the target's, and each Z the height ``STEP_Z`` names.
   Instead of the source's line, or of the target's after it, a refusal line (``Request:
   unsupported``, ``Source, <phrase>: <reason>``, ``Target: off-table``, ``Target: <point>:
-  unreachable``) then ends the answer with ``Refuse: <reason>`` and candidate lines of the scene.
+  unreachable``) then ends the answer with ``Refuse: <reason>`` and candidate lines of the scene;
+  an instruction that names two places (``language.placements``) allows only such a refusal.
 
 What only our engine (``AnswerGrammar``) checks: that the copied phrase describes the line it names
 (and so that only a refusal remains where no line fits), that a refusal's reason and candidates are
@@ -37,7 +40,7 @@ from typing import Any
 from alphaspace.decoding.grounding import line_values
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN
 from alphaspace.planner import HEIGHTS, STEP_AT, STEP_Z, height_lines, rest_on
-from alphaspace.tasks.language import copied_name, name_phrases
+from alphaspace.tasks.language import PLACING, RELATING, copied_name, phrase_marks, placements
 from alphaspace.tokens import (
     CANDIDATE,
     COARSE_TOKENS,
@@ -141,10 +144,16 @@ def grounded_lark(
     values = [_values(line) for line in lines]
     count = len(lines)
     rules = [f"line{k}: {_text(line, tokenizer)}" for k, line in enumerate(lines)]
-    phrases = name_phrases(instruction)
-    # One literal a phrase, its comma included: split in two, llguidance's lexer lost a phrase that
-    # the tokenizer cuts after the comma's space (", " "blue one" against "," " " "b" ...).
-    copy = f"({_alternatives([json.dumps(', ' + copied_name(p)) for p in phrases])})?" if phrases else ""
+    marks = phrase_marks(instruction)
+
+    def copies(barred: str) -> str:
+        """The phrases a role may copy (not one after a ``barred`` preposition), or none. One literal
+        a phrase, its comma included: split in two, llguidance's lexer lost a phrase that the
+        tokenizer cuts after the comma's space (", " "blue one" against "," " " "b" ...)."""
+        phrases = [json.dumps(", " + copied_name(p)) for p, mark in marks.items() if mark != barred]
+        return f"({_alternatives(phrases)})?" if phrases else ""
+
+    copy = {"Source": copies(PLACING), "Target": copies(RELATING)}
     # A resolution's candidates: each line with its own value of the measure.
     measures = []
     for measure, column in (("x", 0), ("y", 1), ("height", 2)):
@@ -167,11 +176,12 @@ def grounded_lark(
     for role in ("Source", "Target"):
         for k in range(count):
             rules.append(
-                f'{role.lower()}{k}: "{role}" {copy} ": " line{k} "\\n"'
-                f' | "{role}" {copy} resolution "{role}: " line{k} "\\n"'
+                f'{role.lower()}{k}: "{role}" {copy[role]} ": " line{k} "\\n"'
+                f' | "{role}" {copy[role]} resolution "{role}: " line{k} "\\n"'
             )
     pairs = []
-    for s in range(count):
+    # An instruction that names two places is two requests in one: no plan, only the refusal.
+    for s in range(count if placements(instruction) <= 1 else 0):
         if values[s][3] == CONTAINER:
             continue
         targets: list[int | None] = [t for t in range(count) if t != s]
@@ -197,8 +207,8 @@ def grounded_lark(
             rules.append(f'{name}: tallest source{s} {target} {head} reasoning {THINK_CLOSE} "\\n\\n" {body}')
             pairs.append(name)
     # A refusal instead of the source's line, or of the target's after it.
-    refusing = [f'"Source" {copy} ": " REASON', '"Request: unsupported"']
-    refusing += ['"Target: off-table"', f'"Target" {copy} ": " REASON']
+    refusing = [f'"Source" {copy["Source"]} ": " REASON', '"Request: unsupported"']
+    refusing += ['"Target: off-table"', f'"Target" {copy["Target"]} ": " REASON']
     if point is not None:
         refusing.append(f'"Target: " {_text(point, tokenizer)} ": unreachable"')
     sources = _alternatives([f"source{s}" for s in range(count) if values[s][3] != CONTAINER] or ['""'])
