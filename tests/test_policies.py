@@ -138,6 +138,9 @@ def _edits(scene, task):
         "a step cell no line cited": answer.replace(step1, step1.replace(step1.split('"')[1], "<|24-24|>", 1))
         if "<|24-24|>" not in answer
         else answer.replace(step1, step1.replace(step1.split('"')[1], "<|0-0|>", 1)),
+        # The pick and place never turns the gripper, and opens and closes it at its own steps.
+        "a rotation the skill does not turn to": answer.replace(step1, step1.replace(", 0, 60, 90, ", ", 1, 60, 90, ")),
+        "the gripper closed before the grasp": answer.replace(step1, step1[: -len("1]")] + "0]"),
     }
     # The grasp at the target's cell, the release at the source's: cells the reasoning cited.
     cell = {k: lines[at[f"Step {k}"]].split('"')[1:4] for k in (1, 7)}
@@ -182,6 +185,7 @@ def test_grounded_grammar_rejects_answers_that_contradict_the_scene_or_themselve
             assert _walk(grammar, tokenizer, bad) is not None, rule  # the plain grammar takes it
     assert {"a line the copied phrase does not describe", "a tallest that is not the tallest"} <= rules
     assert {"step 1 at the target's cell", "step 7 at the source's cell"} <= rules
+    assert {"a rotation the skill does not turn to", "the gripper closed before the grasp"} <= rules
 
 
 def test_a_phrase_that_names_nothing_in_the_scene_leaves_the_choice_free(grammar, tokenizer):

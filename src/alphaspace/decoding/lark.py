@@ -11,7 +11,8 @@ takes Lark), so that a served model decodes under the same format.
   ``language.phrase_marks``) and quote a scene line (the
   target another line, or the named point), directly or after a resolution whose candidate lines
   carry their own values; the three height lines are the ones the chosen lines give; the grasp steps
-  take the source's cell, the release steps the target's, and each Z the height ``STEP_Z`` names.
+  take the source's cell, the release steps the target's, each Z the height ``STEP_Z`` names, and
+  each step the skill's orientation and gripper (``pieces.step_hand``).
   Instead of the source's line, or of the target's after it, a refusal line (``Request:
   unsupported``, ``Source, <phrase>: <reason>``, ``Target: off-table``, ``Target: <point>:
   unreachable``) then ends the answer with ``Refuse: <reason>`` and candidate lines of the scene;
@@ -38,7 +39,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from alphaspace.decoding.grounding import line_values
-from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN
+from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN, step_hand
 from alphaspace.planner import HEIGHTS, STEP_AT, STEP_Z, height_lines, rest_on
 from alphaspace.tasks.language import PLACING, RELATING, copied_name, phrase_marks, placements
 from alphaspace.tokens import (
@@ -102,9 +103,11 @@ def _common(tokenizer: Any) -> list[str]:
     return rules
 
 
-def _step(k: int, steps: int, cell: str, z: str) -> str:
+def _step(k: int, steps: int, cell: str, z: str, hand: str | None = None) -> str:
+    """Step ``k``'s rule; ``hand``: its roll, pitch, yaw and gripper as written (else any)."""
     end = "]\\n" if k < steps else "]"
-    return f'"Step {k}: [\\"" {cell} "\\", " {z} ", " ROTATION ", " ROTATION ", " ROTATION ", " GRIPPER "{end}"'
+    rest = f'", {hand}{end}"' if hand else f'", " ROTATION ", " ROTATION ", " ROTATION ", " GRIPPER "{end}"'
+    return f'"Step {k}: [\\"" {cell} "\\", " {z} {rest}'
 
 
 def answer_lark(tokenizer: Any, steps: int = STEP_COUNT) -> str:
@@ -196,7 +199,7 @@ def grounded_lark(
             cells = {"source": _cell(lines[s], tokenizer), "target": target_cell}
             if steps == len(STEP_AT):
                 body = " ".join(
-                    _step(k, steps, cells[STEP_AT[k - 1]], f'"{zs[HEIGHTS.index(STEP_Z[k - 1])]}"')
+                    _step(k, steps, cells[STEP_AT[k - 1]], f'"{zs[HEIGHTS.index(STEP_Z[k - 1])]}"', step_hand(k))
                     for k in range(1, steps + 1)
                 )
             else:

@@ -8,7 +8,7 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from alphaspace.planner import STEP_AT, STEP_Z
+from alphaspace.planner import EXPECTED_GRIPPER, STEP_AT, STEP_Z
 from alphaspace.tokens import (
     CANDIDATE,
     COARSE_TOKENS,
@@ -19,7 +19,7 @@ from alphaspace.tokens import (
     SHAPE_TOKENS,
     STEP_COUNT,
 )
-from alphaspace.world import MAX_HEIGHT, MAX_ROTATION, MAX_Z, REFUSAL_REASONS
+from alphaspace.world import DEFAULT_ORIENTATION, MAX_HEIGHT, MAX_ROTATION, MAX_Z, REFUSAL_REASONS
 
 THINK_OPEN, THINK_CLOSE = "<think>", "</think>"
 SEMANTIC = set(SEMANTIC_TOKENS)
@@ -97,10 +97,16 @@ class End:
 CELL_SEPARATOR = symbols('", "')
 
 
+def step_hand(k: int) -> str:
+    """Step ``k``'s roll, pitch, yaw and gripper in the seven-step pick and place: the default
+    top-down orientation, the gripper as ``planner.EXPECTED_GRIPPER`` opens and closes it."""
+    return ", ".join(str(v) for v in (*DEFAULT_ORIENTATION, EXPECTED_GRIPPER[k - 1]))
+
+
 def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
     """The answer's pieces; ``grounded``: each step's cell is the one the reasoning chose for it (the
-    source's for the grasp, the target's for the release: ``planner.STEP_AT``) and its Z the height
-    line ``planner.STEP_Z`` names."""
+    source's for the grasp, the target's for the release: ``planner.STEP_AT``), its Z the height
+    line ``planner.STEP_Z`` names, and its orientation and gripper the skill's own (``step_hand``)."""
     coarse, local = Choice(frozenset(COARSE_TOKENS)), Choice(frozenset(LOCAL_TOKENS))
     pieces: list[Any] = [Literal((THINK_OPEN,)), Reasoning(), Literal(symbols("\n\n"))]  # Reasoning ends at </think>
     for k in range(1, steps + 1):
@@ -110,9 +116,13 @@ def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
         pieces += [Cited("cells", at=at)] if grounded else [coarse, Literal(CELL_SEPARATOR), local]
         pieces.append(Literal(symbols('", ')))
         z = Cited("values", Number(MAX_Z), at=z_at) if grounded else Number(MAX_Z)
+        end = "]\n" if k < steps else "]"
+        if grounded and at is not None:  # the pick and place holds the gripper top-down, opens and closes it so
+            pieces += [z, Literal(symbols(f", {step_hand(k)}{end}"))]
+            continue
         for number in (z, Number(MAX_ROTATION), Number(MAX_ROTATION), Number(MAX_ROTATION)):
             pieces += [number, Literal(symbols(", "))]
-        pieces += [Number(1), Literal(symbols("]\n" if k < steps else "]"))]
+        pieces += [Number(1), Literal(symbols(end))]
     pieces.append(End())
     if grounded:
         return pieces  # the grounded header writes a refusal whole (``grounding.refusal_options``)
