@@ -16,6 +16,8 @@ from alphaspace.tasks.language import (
     PLACING,
     RELATING,
     REQUESTS,
+    SOURCE,
+    TARGET,
     Phrasing,
     copied_name,
     find_point,
@@ -24,6 +26,7 @@ from alphaspace.tasks.language import (
     name_phrases,
     nonce_word,
     phrase_marks,
+    phrase_roles,
     placements,
     with_nonce_verbs,
 )
@@ -205,29 +208,41 @@ def test_the_preposition_before_a_phrase_says_whether_it_places(text, marks, pla
     assert placements(text) == places
 
 
+def test_a_phrase_after_a_relating_preposition_is_the_source_only_where_nothing_else_may_be():
+    assert phrase_roles("Shift the moon close to the cylinder") == {
+        "the moon": {SOURCE, TARGET},
+        "the cylinder": set(),
+    }
+    assert phrase_roles("Point at the cube") == {"the cube": {SOURCE}}
+    assert phrase_roles("Glance at the star, then set it atop the cube") == {
+        "the star": {SOURCE},
+        "the cube": {TARGET},
+    }
+
+
 def test_every_frame_places_its_source_once_and_never_after_a_preposition_that_bars_its_role():
     for kind, frames in FRAMES.items():
         for name, frame in frames.items():
             text = frame.format(source="the red cube", target="the blue container", point="[40, 40]")
-            marks = phrase_marks(text)
-            assert marks["the red cube"] != PLACING, (kind, name)
-            assert marks.get("the blue container") != RELATING, (kind, name)
+            roles = phrase_roles(text)
+            assert SOURCE in roles["the red cube"], (kind, name)
+            assert "the blue container" not in roles or TARGET in roles["the blue container"], (kind, name)
             assert placements(text) <= 1, (kind, name)  # "stack A and B in sequence": none said
 
 
 @pytest.mark.parametrize("name", list(SUITES))
 def test_no_oracle_role_copies_a_phrase_its_preposition_bars(name):
-    """Every possible request of every suite: the source's copy never follows a placing preposition,
-    the target's never a relating one, and the instruction names one place (what the grounded
+    """Every possible request of every suite: each role copies a phrase its preposition leaves it
+    (``phrase_roles``), and the instruction names one place at most (what the grounded
     grammar requires of a plan; the test's text-level check mirrors ``grounding.role_names``)."""
     for episode in build_suite(name):
         if isinstance(episode.task, Impossible):
             continue
-        marks = {copied_name(p): m for p, m in phrase_marks(episode.task.instruction).items()}
+        roles = {copied_name(p): fills for p, fills in phrase_roles(episode.task.instruction).items()}
         answer = tokens.encode_answer(planner.plan(episode.scene, episode.task))
-        for role, barred in (("Source", PLACING), ("Target", RELATING)):
-            copied = re.search(rf"^{role}, (.+?)(?::|, by )", answer, re.MULTILINE)
-            assert copied is None or marks.get(copied[1]) != barred, (role, episode.task.instruction)
+        for role in (SOURCE, TARGET):
+            copied = re.search(rf"^{role.capitalize()}, (.+?)(?::|, by )", answer, re.MULTILINE)
+            assert copied is None or role in roles[copied[1]], (role, episode.task.instruction)
         assert placements(episode.task.instruction) <= 1, episode.task.instruction
 
 

@@ -118,7 +118,7 @@ def test_the_reasoning_copies_a_phrase_the_grounded_grammar_offers():
         offered = name_phrases(task.instruction)
         assert named_as(scene, task, task.source, task.source_ref) in offered, task.instruction
         if task.target is not None:
-            assert named_as(scene, task, task.target, task.target_ref) in offered, task.instruction
+            assert named_as(scene, task, task.target, task.target_ref, "Target") in offered, task.instruction
 
 
 def test_our_own_wordings_are_read_and_planned_as_before_the_natural_ones():

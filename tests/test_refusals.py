@@ -122,6 +122,8 @@ def test_each_request_that_cannot_be_done_is_refused_for_its_reason(
             ["Source, the blue box: ", "Source, the blue box: not-graspable\n"],
         ),
         # "next to" relates without placing; two places named are two requests: no target to quote
+        # "near" relates: the cylinder is neither the target nor, with the moon free, the source
+        ("Shift the yellow star close to the gray cylinder", ["Source, the gray cylinder: "]),
         (
             "Put the green cube next to the blue container",
             [f"Source, the green cube: {_line(GREEN)}\nTarget{j}" for j in (": ", ", the blue container: ")],

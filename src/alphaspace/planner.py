@@ -34,13 +34,13 @@ from alphaspace.errors import TaskError
 from alphaspace.tasks import Impossible, Task
 from alphaspace.tasks.kinds import get_kind
 from alphaspace.tasks.language import (
-    PLACING,
-    RELATING,
+    SOURCE,
+    TARGET,
     canonical_name,
     copied_name,
     describe,
     direct_names,
-    phrase_marks,
+    phrase_roles,
 )
 from alphaspace.tasks.references import Reference
 from alphaspace.tokens import compact_line, compact_order, point_line
@@ -155,19 +155,19 @@ def height_lines(source_height: int, tallest_height: int, resting: str, rest: in
 def named_as(scene: Scene, task: Task, index: int, reference: Reference | None, role: str = "Source") -> str:
     """The noun phrase of the instruction (``name_phrases``) that names object ``index`` ("the left
     cube", "the red one") in ``role``, as the reasoning copies it; "" when the instruction holds none
-    of its names. Of two phrases that say the same, the first the role may copy: not one after a
-    placing preposition for the source ("on top of object nearest to container"), nor one after a
-    relating one for the target (``language.phrase_marks``)."""
+    of its names. Of two phrases that say the same, the first the role may copy
+    (``language.phrase_roles``): not one after a placing preposition for the source ("on top of
+    object nearest to container"), nor one after a relating one for the target."""
     names = [reference.words(scene)] if reference is not None else []
     names += direct_names(scene, index)
-    barred = PLACING if role == "Source" else RELATING
-    offered: dict[str, list[tuple[str, str | None]]] = {}
-    for phrase, mark in phrase_marks(task.instruction).items():
+    wanted = SOURCE if role == "Source" else TARGET
+    offered: dict[str, list[tuple[str, frozenset[str]]]] = {}
+    for phrase, roles in phrase_roles(task.instruction).items():
         # In our own words: "red cube", "the cube on the left" and "the back cube" are "the red
         # cube", "the left cube" and "the rear cube".
-        offered.setdefault(canonical_name(phrase), []).append((phrase, mark))
+        offered.setdefault(canonical_name(phrase), []).append((phrase, roles))
     for name in names:
-        fitting = [phrase for phrase, mark in offered.get(name, []) if mark != barred]
+        fitting = [phrase for phrase, roles in offered.get(name, []) if wanted in roles]
         if fitting:
             return copied_name(fitting[0] if role == "Source" else fitting[-1])
     return ""

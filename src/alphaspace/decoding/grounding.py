@@ -17,15 +17,16 @@ from alphaspace.decoding.pieces import (
 )
 from alphaspace.planner import height_lines, rest_on
 from alphaspace.tasks.language import (
+    BOTH_ROLES,
     PHRASE_CHARACTERS,
-    PLACING,
-    RELATING,
+    SOURCE,
+    TARGET,
     Description,
     copied_name,
     describe,
     named_point,
     off_table,
-    phrase_marks,
+    phrase_roles,
     placements,
 )
 from alphaspace.tasks.references import MEASURES, RELATIONS
@@ -42,20 +43,20 @@ class Name:
     shape or "object" this reader knows: any line); ``relation``: the (measure, direction) a relative
     phrase is resolved by (None: named directly); ``anchors``: the lines a "nearest to" phrase's
     anchor may be (None: any); ``whole``: every word of it is one the reader knows and it says no
-    relation, so it names one object only where it fits one line; ``mark``: what the preposition
-    before it says (``language.phrase_marks``): after a placing one it names where the source goes,
-    never the source, after a relating one never the target."""
+    relation, so it names one object only where it fits one line; ``roles``: the roles the
+    preposition before it leaves it (``language.phrase_roles``: after a placing one it names where
+    the source goes, never the source; after a relating one never the target)."""
 
     symbols: tuple[str, ...]
     fits: frozenset[int] | None = None
     relation: tuple[str, str] | None = None
     anchors: frozenset[int] | None = None
     whole: bool = False
-    mark: str | None = None
+    roles: frozenset[str] = BOTH_ROLES
 
     def may_name(self, stage: int) -> bool:
         """Whether the phrase may be the source's (stage 1) or the target's (stage 2)."""
-        return self.mark != (PLACING if stage == 1 else RELATING)
+        return (SOURCE if stage == 1 else TARGET) in self.roles
 
 
 @dataclass(frozen=True)
@@ -94,9 +95,9 @@ _LINE_VALUES = re.compile(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s*(\d+)$")
 _LINE_KIND = re.compile(r"^<\|([a-z ]+)\|><\|([a-z]+)\|>")
 
 
-def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]], mark: str | None = None) -> Name:
-    """``phrase`` (of the instruction) as a ``Name`` over lines of ``kinds`` ((shape, colour) each),
-    ``mark`` what the preposition before it says."""
+def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]], roles: frozenset[str] = BOTH_ROLES) -> Name:
+    """``phrase`` (of the instruction) as a ``Name`` over lines of ``kinds`` ((shape, colour) each)
+    that may fill ``roles``."""
     description = describe(phrase)
 
     def matching(said: Description | None) -> frozenset[int] | None:
@@ -107,7 +108,7 @@ def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]], mark: str | None 
     relation = RELATIONS[description.relation] if description.relation else None
     anchors = matching(description.anchor) if description.relation == "nearest" else None
     whole = description.read_whole and description.relation is None
-    return Name(symbols(f", {copied_name(phrase)}"), matching(description), relation, anchors, whole, mark)
+    return Name(symbols(f", {copied_name(phrase)}"), matching(description), relation, anchors, whole, roles)
 
 
 def line_values(line: str) -> tuple[tuple[int, int, int], tuple[str, str]]:
@@ -132,7 +133,7 @@ def grounded_pieces(
     values, kinds = zip(*(line_values(line) for line in lines), strict=True)
     # No instruction: any line (a grammar for no request); an instruction that names no object: none,
     # so that only a refusal remains.
-    names = tuple(read_phrase(phrase, kinds, mark) for phrase, mark in phrase_marks(instruction).items())
+    names = tuple(read_phrase(phrase, kinds, roles) for phrase, roles in phrase_roles(instruction).items())
     names = names if names or instruction.strip() else (Name(()),)
     named = named_point(instruction)
     found = _LINE_VALUES.search(point) if point else None  # the point line's cells, as an object's

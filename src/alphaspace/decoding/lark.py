@@ -8,7 +8,7 @@ takes Lark), so that a served model decodes under the same format.
   can express it: the ``Tallest:`` line is one of the tallest objects' lines; ``Source`` and
   ``Target`` copy one of the instruction's noun phrases their role may copy (or none: not one after
   a placing preposition for the source, nor after a relating one for the target,
-  ``language.phrase_marks``) and quote a scene line (the
+  ``language.phrase_roles``) and quote a scene line (the
   target another line, or the named point), directly or after a resolution whose candidate lines
   carry their own values; the three height lines are the ones the chosen lines give; the grasp steps
   take the source's cell, the release steps the target's, each Z the height ``STEP_Z`` names, and
@@ -41,7 +41,7 @@ from typing import Any
 from alphaspace.decoding.grounding import line_values
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN, step_hand
 from alphaspace.planner import HEIGHTS, STEP_AT, STEP_Z, height_lines, rest_on
-from alphaspace.tasks.language import PLACING, RELATING, copied_name, phrase_marks, placements
+from alphaspace.tasks.language import SOURCE, TARGET, copied_name, phrase_roles, placements
 from alphaspace.tokens import (
     CANDIDATE,
     COARSE_TOKENS,
@@ -147,16 +147,16 @@ def grounded_lark(
     values = [_values(line) for line in lines]
     count = len(lines)
     rules = [f"line{k}: {_text(line, tokenizer)}" for k, line in enumerate(lines)]
-    marks = phrase_marks(instruction)
+    roles = phrase_roles(instruction)
 
-    def copies(barred: str) -> str:
-        """The phrases a role may copy (not one after a ``barred`` preposition), or none. One literal
-        a phrase, its comma included: split in two, llguidance's lexer lost a phrase that the
-        tokenizer cuts after the comma's space (", " "blue one" against "," " " "b" ...)."""
-        phrases = [json.dumps(", " + copied_name(p)) for p, mark in marks.items() if mark != barred]
+    def copies(role: str) -> str:
+        """The phrases ``role`` may copy (``language.phrase_roles``), or none. One literal a phrase,
+        its comma included: split in two, llguidance's lexer lost a phrase that the tokenizer cuts
+        after the comma's space (", " "blue one" against "," " " "b" ...)."""
+        phrases = [json.dumps(", " + copied_name(p)) for p, fills in roles.items() if role in fills]
         return f"({_alternatives(phrases)})?" if phrases else ""
 
-    copy = {"Source": copies(PLACING), "Target": copies(RELATING)}
+    copy = {"Source": copies(SOURCE), "Target": copies(TARGET)}
     # A resolution's candidates: each line with its own value of the measure.
     measures = []
     for measure, column in (("x", 0), ("y", 1), ("height", 2)):

@@ -788,6 +788,29 @@ def phrase_marks(instruction: str) -> dict[str, str | None]:
     return {phrase: next(iter(found)) if len(found) == 1 else None for phrase, found in marks.items()}
 
 
+SOURCE, TARGET = "source", "target"
+BOTH_ROLES = frozenset({SOURCE, TARGET})
+
+
+def phrase_roles(instruction: str) -> dict[str, frozenset[str]]:
+    """Each noun phrase of ``instruction`` with the roles its preposition leaves it
+    (``phrase_marks``): after a placing one it may be the target only ("into the box"); after a
+    relating one never the target, and the source only where no phrase without a preposition could
+    be ("wave at the cube", "look at the star. Drop it in ..."; not "the cylinder" of "move the moon
+    near the cylinder"); without one, either."""
+    marks = phrase_marks(instruction)
+    free = any(mark is None for mark in marks.values())
+    roles = {}
+    for phrase, mark in marks.items():
+        if mark == PLACING:
+            roles[phrase] = frozenset({TARGET})
+        elif mark == RELATING:
+            roles[phrase] = frozenset() if free else frozenset({SOURCE})
+        else:
+            roles[phrase] = BOTH_ROLES
+    return roles
+
+
 def _bare_direction(phrase: str) -> bool:
     """A direction with no noun ("the front" of "the cube in the front" where it did not join its
     noun): it names no object, so no place."""
@@ -1004,6 +1027,7 @@ __all__ = [
     "nonce_word",
     "parse_instruction",
     "phrase_marks",
+    "phrase_roles",
     "phrase_spans",
     "pick_reference",
     "placements",
