@@ -106,8 +106,8 @@ def main() -> None:
     print("| expected | form | right |\n|---|---|---|")
     for expected, forms in (("possible", {n for k in POSSIBLE.values() for n in k}), ("unsupported", UNSUPPORTED)):
         for name in sorted(forms):
-            right, total = counts[(expected, name, True)], counts[(expected, name, True)] + counts[(expected, name, False)]
-            print(f"| {expected} | {name} | {right}/{total} |")
+            right, wrong = counts[(expected, name, True)], counts[(expected, name, False)]
+            print(f"| {expected} | {name} | {right}/{right + wrong} |")
     right = sum(v for k, v in counts.items() if k[2])
     print(f"\n{right}/{len(episodes)} in all")
 
