@@ -64,6 +64,7 @@ def main() -> None:
     parser.add_argument("--limit", type=int, default=60, help="episodes of each kind to word again")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--misses", action="store_true", help="print each episode not answered as expected")
     args = parser.parse_args()
     configure_process()
     assert not NEW_WORDS & known_words(), NEW_WORDS & known_words()
@@ -102,6 +103,8 @@ def main() -> None:
     for label, episode in zip(labels, result.episodes, strict=True):
         right = bool(episode["success"]) and (label[0] == "possible" or episode.get("refusal") == "unsupported")
         counts[(*label, right)] += 1
+        if args.misses and not right:
+            print(f"{label[1]}: {episode['instruction']} -> {episode.get('refusal') or episode['outcome']}")
     print(f"{args.suite}, worded in unseen forms, {args.checkpoint or 'oracle'} (grounded, kinematic)")
     print("| expected | form | right |\n|---|---|---|")
     for expected, forms in (("possible", {n for k in POSSIBLE.values() for n in k}), ("unsupported", UNSUPPORTED)):

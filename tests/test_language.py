@@ -199,6 +199,14 @@ def test_noun_phrases_need_no_article_and_keep_a_direction_after_the_noun(text, 
         ("drop the cube in the bowl and set the star on the cylinder", None, 2),
         ("Shift the moon to (3, 4); then the star to [5, 6]", None, 2),
         ("Take the cube to [3, 4] and put it in the bin", None, 2),
+        # joined by "and", a phrase shares the preposition before the first
+        (
+            "Wedge the cube between the star and the moon",
+            {"the cube": None, "the star": RELATING, "the moon": RELATING},
+            0,
+        ),
+        ("put the cube in the bowl or the bin", None, 2),
+        ("Stack the red star and the olive star in sequence", {"the red star": None, "the olive star": None}, 0),
         # written twice, after different words: nothing said of its role
         ("Look at the cube, then put the cube in the box", {"the cube": None, "the box": PLACING}, 1),
     ],

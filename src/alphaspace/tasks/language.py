@@ -778,13 +778,31 @@ def preposition_mark(instruction: str, start: int) -> str | None:
     return None
 
 
+_JOINED = re.compile(r"\s*,?\s*(?:and|or)\s+$", re.IGNORECASE)
+
+
+def marked_spans(instruction: str) -> list[tuple[str, int, str | None]]:
+    """Each noun phrase as written (``phrase_spans``), where it starts, and what the preposition
+    before it says (``preposition_mark``). A phrase joined by "and" / "or" to the one before shares
+    that one's preposition: "between the box and the star" relates both."""
+    spans: list[tuple[str, int, str | None]] = []
+    for phrase, start in phrase_spans(instruction):
+        mark = preposition_mark(instruction, start)
+        if spans and mark is None:
+            before, at, before_mark = spans[-1]
+            if _JOINED.fullmatch(instruction[at + len(before) : start]):
+                mark = before_mark
+        spans.append((phrase, start, mark))
+    return spans
+
+
 def phrase_marks(instruction: str) -> dict[str, str | None]:
     """Each noun phrase of ``instruction`` (``name_phrases``) with what the prepositions before it say
-    of its role (``preposition_mark``): ``PLACING`` or ``RELATING`` where every time it is written
+    of its role (``marked_spans``): ``PLACING`` or ``RELATING`` where every time it is written
     it follows one of that kind, else None."""
     marks: dict[str, set[str | None]] = {}
-    for phrase, start in phrase_spans(instruction):
-        marks.setdefault(phrase, set()).add(preposition_mark(instruction, start))
+    for phrase, _, mark in marked_spans(instruction):
+        marks.setdefault(phrase, set()).add(mark)
     return {phrase: next(iter(found)) if len(found) == 1 else None for phrase, found in marks.items()}
 
 
@@ -823,11 +841,7 @@ def placements(instruction: str) -> int:
     """How many places ``instruction`` says to put something: its noun phrases after a placing
     preposition that describe an object, and its points. One task places once; two or more are two
     requests in one ("stack A on B, then put C in D")."""
-    placed = sum(
-        1
-        for phrase, start in phrase_spans(instruction)
-        if preposition_mark(instruction, start) == PLACING and not _bare_direction(phrase)
-    )
+    placed = sum(1 for phrase, _, mark in marked_spans(instruction) if mark == PLACING and not _bare_direction(phrase))
     points = {m.start() for pattern in _POINT_PATTERNS for m in pattern.finditer(instruction)}
     return placed + len(points)
 
@@ -1022,6 +1036,7 @@ __all__ = [
     "find_point",
     "is_held_out",
     "known_words",
+    "marked_spans",
     "mentioned_objects",
     "name_phrases",
     "nonce_word",
