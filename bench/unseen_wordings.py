@@ -7,9 +7,11 @@ once in each form below: prepositions our frames never use ("inside of", "within
 questions and wishes instead of commands, relations no kind places by that ``tasks.language`` never
 writes ("alongside", "underneath", "opposite", "away from", "between"), two requests joined by words
 none of its sequences use, and one object with nothing asked of it. The objects keep the suite's
-names. A possible form must be planned and succeed (kinematic judge); an impossible one must be
-refused as ``unsupported``. Checked at start: none of these forms' words is a frame, request or
-join word of ``tasks.language``, so no training split or suite holds them.
+names; the other object an impossible form names is one that could be moved, and its point one no
+object stands on, so that each form fails only for what it says. A possible form must be planned
+and succeed (kinematic judge); an impossible one must be refused as ``unsupported``. Checked at
+start: none of these forms' words is a frame, request or join word of ``tasks.language``, so no
+training split or suite holds them.
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ def main() -> None:
     from alphaspace.policies import ModelPolicy, OraclePolicy
     from alphaspace.tasks import Episode, Impossible
     from alphaspace.tasks.language import Phrasing, format_point, known_words, name_phrases, reference_words
+    from alphaspace.tasks.refusals import point_taken
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", help="model checkpoint (default: the oracle)")
@@ -77,9 +80,16 @@ def main() -> None:
             task, scene = episode.task, episode.scene
             source = reference_words(scene, task.source, task.source_ref, rng)
             target = reference_words(scene, task.target, task.target_ref, rng) if task.target is not None else ""
-            others = [k for k in range(len(scene.objects)) if k not in (task.source, task.target)]
+            # Another object to name, one that could be moved, and for a move a point where none stands:
+            # so that each impossible form fails only for what it says.
+            others = [
+                k for k, o in enumerate(scene.objects) if k not in (task.source, task.target) and not o.is_container
+            ]
             other = reference_words(scene, rng.choice(others), None, rng) if others else ""
-            point = format_point(*task.target_cell, "brackets") if task.target_cell is not None else "[50, 50]"
+            cell = task.target_cell
+            while cell is None or point_taken(scene, cell, None) is not None:
+                cell = (rng.randrange(5, 95), rng.randrange(5, 95))
+            point = format_point(*cell, "brackets")
             values = {"source": source, "target": target, "other": other, "point": point}
             for name, template in POSSIBLE[kind].items():
                 text = template.format(**values)
