@@ -19,8 +19,11 @@ import os
 import random
 import re
 import shutil
+import signal
+import threading
 from collections import Counter
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -384,6 +387,37 @@ def rows_to_table(rows: list[dict[str, Any]]) -> pa.Table:
     return pa.Table.from_arrays(arrays, schema=SCHEMA)
 
 
+# Ctrl-C while a dataset is written: the signal is noted and the run stops at the next sample or
+# shard, where no Parquet writer is half-way through a call, so that what was written is closed and
+# removed cleanly (a KeyboardInterrupt raised inside pyarrow could leave a writer that never closes).
+_INTERRUPTED = threading.Event()
+
+
+def _note_interrupt(signum: int, frame: Any) -> None:
+    _INTERRUPTED.set()
+
+
+def _stop_if_interrupted() -> None:
+    if _INTERRUPTED.is_set():
+        raise KeyboardInterrupt
+
+
+@contextmanager
+def _interrupts_at_safe_points() -> Iterator[None]:
+    """Within: SIGINT stops the run at the next ``_stop_if_interrupted`` (main thread only; elsewhere
+    signals are the caller's)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _INTERRUPTED.clear()
+    previous = signal.signal(signal.SIGINT, _note_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        _INTERRUPTED.clear()
+
+
 def _write_shard(job: tuple[GenerateConfig, Path, int, int, list[str]]) -> Stats:
     config, folder, shard, start, kinds = job
     stats = Stats()
@@ -401,6 +435,7 @@ def _write_shard(job: tuple[GenerateConfig, Path, int, int, list[str]]) -> Stats
 
     try:
         for offset, kind in enumerate(kinds):
+            _stop_if_interrupted()
             try:
                 row = make_sample(config, start + offset, kind)
             except AlphaSpaceError as error:  # one sample that cannot be built is reported, not fatal
@@ -469,16 +504,21 @@ def generate(
     stats = Stats()
     try:
         bar = tqdm(total=config.samples, unit="sample", desc="generate", disable=not progress)
-        if workers == 1 or len(jobs) == 1:
-            results: Iterator[Stats] = map(_write_shard, jobs)
-            for job, shard_stats in zip(jobs, results, strict=True):
-                stats.merge(shard_stats)
-                bar.update(len(job[4]))
-        else:
-            with get_context("fork" if hasattr(os, "fork") else "spawn").Pool(workers) as pool:
-                for shard_stats in pool.imap_unordered(_write_shard, jobs):
+        with _interrupts_at_safe_points():
+            if workers == 1 or len(jobs) == 1:
+                results: Iterator[Stats] = map(_write_shard, jobs)
+                for job, shard_stats in zip(jobs, results, strict=True):
                     stats.merge(shard_stats)
-                    bar.update(shard_stats.samples)
+                    bar.update(len(job[4]))
+            else:
+                context = get_context("fork" if hasattr(os, "fork") else "spawn")
+                # The workers leave Ctrl-C to this process, which stops them at the next shard.
+                with context.Pool(workers, initializer=signal.signal, initargs=(signal.SIGINT, signal.SIG_IGN)) as pool:
+                    for shard_stats in pool.imap_unordered(_write_shard, jobs):
+                        _stop_if_interrupted()
+                        stats.merge(shard_stats)
+                        bar.update(shard_stats.samples)
+            _stop_if_interrupted()
         bar.close()
         seconds = time.perf_counter() - started
         (temporary / "README.md").write_text(dataset_card(config, stats))
