@@ -44,8 +44,8 @@ def dataset_digests(samples: int) -> dict[str, str]:
 
 
 def suite_digests() -> dict[str, object]:
+    from alphaspace.judging.kinematic import kinematic_execute
     from alphaspace.planner import plan
-    from alphaspace.sim.kinematic import kinematic_execute
 
     suites = _suites_module()
     found: dict[str, object] = {}

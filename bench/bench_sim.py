@@ -26,9 +26,10 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from alphaspace.judging import kinematic_execute
+from alphaspace.judging.outcome import Outcome
 from alphaspace.planner import plan, published_plan
-from alphaspace.sim import execute, kinematic_execute
-from alphaspace.sim.outcome import Outcome
+from alphaspace.sim import execute
 from alphaspace.sim.parallel import iter_evaluate
 from alphaspace.tasks import TASK_KINDS, sample_episode
 from alphaspace.world import COLORS, SHAPES, get_profile

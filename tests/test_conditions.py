@@ -1,10 +1,18 @@
-"""The named success checks, on hand-made final poses (no physics)."""
+"""The success conditions and the kinds that compose them, on hand-made final poses (no physics)."""
 
 import math
+import subprocess
+import sys
 
-from alphaspace.sim.checks import CHECKS, ObjectPose, judge, object_at_cell, object_in_container, object_on_target
 from alphaspace.tasks import Task
+from alphaspace.tasks import conditions as c
+from alphaspace.tasks.conditions import ObjectPose
+from alphaspace.tasks.kinds import get_kind, judge
 from alphaspace.world import Scene, SceneObject
+
+object_in_container = get_kind("place").success
+object_on_target = get_kind("stack").success
+object_at_cell = get_kind("move").success
 
 UPRIGHT = (1.0, 0.0, 0.0, 0.0)
 FALLEN = (math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0)
@@ -30,12 +38,44 @@ def poses(**changes):
     return [base[i] for i in range(4)]
 
 
-def test_each_kind_has_its_own_named_check():
-    from alphaspace.tasks.kinds import get_kind
+def test_each_kind_composes_its_success_from_conditions_in_order():
+    place, stack, move = Task("place", 0, 1), Task("stack", 0, 2), Task("move", 0, target_cell=(40, 40))
+    assert [type(x) for x in get_kind("place").conditions(SCENE, place)] == [
+        c.Stands,
+        c.Released,
+        c.InsideWalls,
+        c.RestsIn,
+    ]
+    assert [type(x) for x in get_kind("stack").conditions(SCENE, stack)] == [
+        c.StandsOnTable,
+        c.Released,
+        c.RestsOnAlone,
+        c.FlatOnTop,
+    ]
+    assert [type(x) for x in get_kind("move").conditions(SCENE, move)] == [c.AloneOnTable, c.Upright, c.AtPoint]
+    # The first condition that fails gives the reason: held and tipped over, the tipping is said.
+    held = ObjectPose("red cube", (61, 58, 1), UPRIGHT, (1, "robot"))
+    toppled_box = ObjectPose("blue container", (60, 60, 0), FALLEN, ("table",))
+    assert c.all_hold(SCENE, poses(o0=held, o1=toppled_box), get_kind("place").conditions(SCENE, place), "ok") == (
+        False,
+        "the blue container tipped over (90 degrees)",
+    )
 
-    expected = {"place": object_in_container, "stack": object_on_target, "move": object_at_cell}
-    for name, check in expected.items():
-        assert CHECKS[get_kind(name).check_name] is check
+
+def test_a_verdict_needs_no_simulator():
+    """The conditions, the kinds' verdicts and the kinematic checker import neither MuJoCo nor the
+    simulator: an oracle plan is judged kinematically with neither loaded."""
+    code = """
+import random, sys
+from alphaspace import planner
+from alphaspace.judging import kinematic_execute
+from alphaspace.tasks import sample_episode
+from alphaspace.world import get_profile
+scene, task = sample_episode(random.Random(3), "place", get_profile("default"))
+assert kinematic_execute(scene, task, planner.plan(scene, task)).success
+assert "mujoco" not in sys.modules and "alphaspace.sim" not in sys.modules
+"""
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_place_inside_the_walls():

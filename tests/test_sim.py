@@ -152,7 +152,7 @@ def test_a_toppled_stack_fails():
 
 
 def test_an_object_that_leaves_the_closed_fingers_is_dropped():
-    from alphaspace.sim.outcome import DROPPED
+    from alphaspace.judging.outcome import DROPPED
     from alphaspace.sim.scene import object_body_name
 
     simulation = Simulation(SCENE)

@@ -4,8 +4,9 @@ import random
 
 import pytest
 
+from alphaspace.judging import kinematic_execute
 from alphaspace.planner import plan
-from alphaspace.sim import execute, kinematic_execute
+from alphaspace.sim import execute
 from alphaspace.tasks import Task, sample_episode
 from alphaspace.world import OPEN, Action, Plan, get_profile
 

@@ -12,10 +12,10 @@ from alphaspace import planner
 from alphaspace.dataset import GenerateConfig, generate, load
 from alphaspace.errors import TaskError
 from alphaspace.evaluation.runner import EvalResult, markdown_table
+from alphaspace.judging.kinematic import kinematic_execute
 from alphaspace.policies import RandomPolicy
-from alphaspace.sim.checks import TABLE
-from alphaspace.sim.kinematic import kinematic_execute
 from alphaspace.tasks import Task, sample_episode, sample_spatial_episode
+from alphaspace.tasks.conditions import TABLE
 from alphaspace.tasks.kinds import TaskKind, get_kind, register, task_kinds, unregister
 from alphaspace.world import Action, Plan, get_profile
 

@@ -31,6 +31,7 @@ MIN_HEIGHT, MAX_HEIGHT = 1, 30
 MAX_Z = 100
 MAX_ROTATION = 120  # rotation bins, 3 degrees each: degrees = bin * 3 - 180
 DEFAULT_ORIENTATION = (0, 60, 90)  # roll, pitch, yaw bins: a top-down grasp in EB-Manipulation's convention
+START_POSE = (10, 50, 60)  # x, y, Z: the tool starts above the table's near edge, pointing down
 OPEN, CLOSED = 1, 0
 
 # The paper's 19 colours, with the RGB the renderers use.

@@ -1,4 +1,5 @@
-"""A kinematic checker with the same interface as ``execute``: geometry rules only, no physics.
+"""A kinematic checker with the same interface as ``sim.execute``: geometry rules only, no physics
+and no simulator (it imports neither MuJoCo nor ``alphaspace.sim``).
 
 It is a quick filter (a plan in about 10 ms, against about 0.3 s in physics). The hand is modelled
 as the simulator's Panda is built, in grid units: two fingers 2.1 units wide along y that span
@@ -20,9 +21,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from alphaspace.sim.checks import ROBOT, TABLE, ObjectPose, judge
-from alphaspace.sim.execute import START_POSE
-from alphaspace.sim.outcome import (
+from alphaspace.judging.outcome import (
     COLLIDED,
     MAX_STEPS,
     SKIPPED,
@@ -34,6 +33,8 @@ from alphaspace.sim.outcome import (
     step_values,
 )
 from alphaspace.tasks import Task
+from alphaspace.tasks.conditions import ROBOT, TABLE, ObjectPose
+from alphaspace.tasks.kinds import judge
 from alphaspace.world import (
     CLOSED,
     CONTAINER_FLOOR,
@@ -44,6 +45,7 @@ from alphaspace.world import (
     HAND_HALF_LENGTH,
     HAND_HALF_WIDTH,
     SHAPE_GEOMETRY,
+    START_POSE,
     Plan,
     Scene,
 )

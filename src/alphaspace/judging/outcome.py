@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from alphaspace.errors import ActionError
-from alphaspace.sim.checks import ObjectPose
+from alphaspace.tasks.conditions import ObjectPose
 from alphaspace.world import GRID_SIZE, MAX_ROTATION, MAX_Z, Action, Plan
 
 MAX_STEPS = 15  # EB-Manipulation's episode limit; later steps are skipped with feedback

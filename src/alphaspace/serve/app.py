@@ -355,7 +355,7 @@ def _eb_reply(observation: eb.Observation, text: str) -> str:
 
 def _plan_reply(scene: Scene, instruction: str, task_data: Any, completion: Completion) -> dict[str, Any]:
     """``/v1/plan``'s answer: the plan, and the kinematic checker's verdict on every step."""
-    from alphaspace.sim.kinematic import kinematic_execute
+    from alphaspace.judging.kinematic import kinematic_execute
     from alphaspace.tasks import Task, parse_instruction
     from alphaspace.tasks.language import plan_warnings
 

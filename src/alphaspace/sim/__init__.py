@@ -2,22 +2,24 @@
 they worked.
 
 * ``execute(scene, task, plan) -> Outcome``: physics (``alphaspace.sim.execute``).
-* ``kinematic_execute(scene, task, plan) -> Outcome``: geometry rules only, for quick filtering.
+* ``alphaspace.judging.kinematic_execute(scene, task, plan) -> Outcome``, the same interface with
+  geometry rules only, for quick filtering, lives outside this package: it needs no simulator.
 * ``evaluate(episodes, workers)``: many episodes over processes, identical for any worker count.
 * ``render_scene`` / ``render_episode``: headless pictures and animations (``alphaspace.sim.render``).
 * ``gymnasium.make("alphaspace/Manipulation-v0")`` once this package is imported.
 
-See ``docs/sim.md`` for the frames, the action mapping, the shapes and the success checks.
+See ``docs/sim.md`` for the frames, the action mapping and the shapes; the success conditions both
+judges read are the task kinds' (``alphaspace.tasks.conditions``).
 """
 
 from __future__ import annotations
 
-from alphaspace.sim.checks import CHECKS, ObjectPose, judge
+from alphaspace.judging.outcome import Outcome, StepFeedback
 from alphaspace.sim.execute import Simulation, execute
-from alphaspace.sim.kinematic import kinematic_execute
-from alphaspace.sim.outcome import Outcome, StepFeedback
 from alphaspace.sim.parallel import evaluate
 from alphaspace.sim.robot import SimulationError
+from alphaspace.tasks.conditions import ObjectPose
+from alphaspace.tasks.kinds import judge
 
 ENV_ID = "alphaspace/Manipulation-v0"
 
@@ -32,7 +34,6 @@ def _register() -> None:
 _register()
 
 __all__ = [
-    "CHECKS",
     "ENV_ID",
     "ObjectPose",
     "Outcome",
@@ -42,5 +43,4 @@ __all__ = [
     "evaluate",
     "execute",
     "judge",
-    "kinematic_execute",
 ]

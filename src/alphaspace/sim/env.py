@@ -20,11 +20,11 @@ import numpy as np
 from gymnasium import spaces
 
 from alphaspace.errors import SceneError
-from alphaspace.sim.checks import ROBOT, judge
+from alphaspace.judging.outcome import MAX_STEPS
 from alphaspace.sim.execute import Simulation
-from alphaspace.sim.outcome import MAX_STEPS
 from alphaspace.tasks import Task, sample_episode
-from alphaspace.tasks.kinds import task_kinds
+from alphaspace.tasks.conditions import ROBOT
+from alphaspace.tasks.kinds import judge, task_kinds
 from alphaspace.world import COLORS, GRID_SIZE, MAX_ROTATION, MAX_Z, PROFILES, SHAPES, Scene, get_profile
 
 # Rows of the observation's object table: enough for any profile's scenes (``hard``: 10).

@@ -25,9 +25,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from alphaspace.sim.checks import FLOOR, ROBOT, TABLE, ObjectPose, judge
-from alphaspace.sim.mapping import action_pose, to_grid
-from alphaspace.sim.outcome import (
+from alphaspace.judging.outcome import (
     COLLIDED,
     DROPPED,
     MAX_STEPS,
@@ -40,6 +38,7 @@ from alphaspace.sim.outcome import (
     read_step,
     step_values,
 )
+from alphaspace.sim.mapping import action_pose, to_grid
 from alphaspace.sim.robot import (
     ARM_JOINTS,
     FINGER_BODIES,
@@ -52,7 +51,9 @@ from alphaspace.sim.robot import (
 )
 from alphaspace.sim.scene import build_model, object_body_name
 from alphaspace.tasks import Task
-from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN, Plan, Scene
+from alphaspace.tasks.conditions import FLOOR, ROBOT, TABLE, ObjectPose
+from alphaspace.tasks.kinds import judge
+from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN, START_POSE, Plan, Scene
 
 FREE_SPEED = 0.4  # m/s along a straight line, nothing in the fingers
 CARRY_SPEED = 0.3  # m/s along a straight line while holding an object
@@ -74,7 +75,6 @@ OPEN_LEAD = 0.005  # m: an opening finger pushes on what blocks it with about 4 
 FINGER_TRAVEL = 0.04  # m each finger moves from closed to open
 WITHDRAW_HEIGHT = 0.10  # m the judge lifts the tool after the plan
 SETTLE_TIME = 0.8  # s of simulated time before the success check
-START_POSE = (10, 50, 60)  # the tool starts above the table's near edge, pointing down
 HOME_JOINTS = np.array([0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853])  # panda.xml's "home" keyframe
 
 

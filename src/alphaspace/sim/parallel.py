@@ -9,8 +9,8 @@ import os
 from collections.abc import Iterable, Iterator
 from typing import Any
 
+from alphaspace.judging.outcome import Outcome
 from alphaspace.runtime import configure_process
-from alphaspace.sim.outcome import Outcome
 from alphaspace.tasks import Task
 from alphaspace.world import Plan, Scene
 
@@ -25,7 +25,7 @@ def _run(item: tuple[Job, str]) -> tuple[Outcome, int]:
     """The episode's outcome, and the id of the process that judged it."""
     (scene, task, plan), judge = item
     if judge == "kinematic":
-        from alphaspace.sim.kinematic import kinematic_execute
+        from alphaspace.judging.kinematic import kinematic_execute
 
         return kinematic_execute(scene, task, plan), os.getpid()
     from alphaspace.sim.execute import execute

@@ -16,8 +16,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from alphaspace.judging.outcome import Outcome
 from alphaspace.sim.execute import Simulation, execute
-from alphaspace.sim.outcome import Outcome
 from alphaspace.sim.robot import SimulationError
 from alphaspace.tasks import Task
 from alphaspace.world import Plan, Scene

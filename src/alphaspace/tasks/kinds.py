@@ -16,8 +16,10 @@ A task kind is one subclass of ``TaskKind`` in one module (``alphaspace.tasks.pl
 * ``violations``: the physical rules a plan breaks, as ``validate`` reports them;
 * ``frames``, ``held_out_frames``, ``opening_target_frames``, ``eb_frame``: its phrasings;
   ``spatial_source_group``: how an EB-like spatial scene names its source;
-* ``success``: the physics and kinematic judges' verdict on the final poses, with the trajectory the
-  plan went through (``check_name`` names the check).
+* ``conditions`` and ``achieved``: what must hold of the final poses (``tasks.conditions``, in the
+  style of RLBench's conditions) and what a success says; ``success``, the physics and kinematic
+  judges' verdict from them (a kind may instead judge the trajectory the plan went through), and
+  ``check_name`` names it.
 
 What lists or tells kinds apart asks the registry: ``Task``, episode sampling, the planner, the
 physics and kinematic judges, ``validate``, the dataset's mix and kind schedule, ``render --kind``,
@@ -32,13 +34,14 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from alphaspace.errors import TaskError
+from alphaspace.tasks.conditions import Condition, ObjectPose, Verdict, all_hold
 from alphaspace.world import CONTAINER, GRID_SIZE
 
 if TYPE_CHECKING:
     from alphaspace.tasks import Task
     from alphaspace.world import Scene
 
-# planner and sim.checks import tasks, so the methods that use them import them when called.
+# planner imports tasks, so the methods that use it import it when called.
 
 TARGETS = ("container", "object", "point")
 
@@ -137,18 +140,30 @@ class TaskKind:
             return [("steps", f"{len(plan.actions)} steps, expected {_counts(self.steps)}")]
         return plan_violations(scene, task, plan)
 
-    def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
-        """(success, why) from the final ``poses`` (``sim.checks.ObjectPose``) and the steps'
-        feedback the plan went through: by default the check ``sim.checks.CHECKS`` holds under
-        ``check_name``, which reads the poses alone."""
-        from alphaspace.sim.checks import CHECKS
+    def conditions(self, scene: Scene, task: Task) -> Sequence[Condition]:
+        """What must hold of the final poses for ``task`` to have succeeded (``tasks.conditions``),
+        in the order they are checked."""
+        raise TaskError(f"the {self.name} kind defines neither conditions nor its own success")
 
-        if self.check_name not in CHECKS:
-            raise TaskError(f"the {self.name} kind names no check of sim.checks.CHECKS and defines no success")
-        return CHECKS[self.check_name](scene, task, list(poses))
+    def achieved(self, scene: Scene, task: Task) -> str:
+        """What a success says ("the red cube rests inside the blue container")."""
+        return f"the {scene.objects[task.source].name} is where the {self.name} puts it"
+
+    def success(self, scene: Scene, task: Task, poses: Sequence[ObjectPose], trajectory: Sequence[Any] = ()) -> Verdict:
+        """(success, why) from the final ``poses`` and the steps' feedback the plan went through: by
+        default every one of ``conditions`` holds (why: the first that does not, else ``achieved``)."""
+        return all_hold(scene, poses, self.conditions(scene, task), self.achieved(scene, task))
 
 
 REGISTRY: dict[str, TaskKind] = {}
+
+
+def judge(scene: Scene, task: Task, poses: list[ObjectPose], trajectory: Sequence[Any] = ()) -> tuple[bool, str, str]:
+    """(success, the check's name, why) for ``task`` given the final ``poses`` and the executed
+    steps' feedback (``trajectory``), by the task kind's ``success``."""
+    kind = get_kind(task.kind)
+    success, reason = kind.success(scene, task, poses, trajectory)
+    return success, kind.check_name, reason
 
 
 def register(kind: TaskKind) -> TaskKind:

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
-from typing import ClassVar
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, ClassVar
 
+from alphaspace.tasks import conditions as c
 from alphaspace.tasks.kinds import TaskKind, register
+from alphaspace.world import Scene
+
+if TYPE_CHECKING:
+    from alphaspace.tasks import Task
 
 
 class Move(TaskKind):
@@ -44,6 +50,17 @@ class Move(TaskKind):
     )
     opening_target_frames = ()
     summary = "put a graspable object down at a free point [x, y] of the table"
+
+    def conditions(self, scene: Scene, task: Task) -> Sequence[c.Condition]:
+        """The object stands on the table alone, upright, its bottom centre within
+        ``conditions.MOVE_TOLERANCE`` of the point."""
+        assert task.target_cell is not None
+        return (c.AloneOnTable(task.source), c.Upright(task.source), c.AtPoint(task.source, task.target_cell))
+
+    def achieved(self, scene: Scene, task: Task) -> str:
+        assert task.target_cell is not None
+        x, y = task.target_cell
+        return f"the {scene.objects[task.source].name} stands at [{x}, {y}]"
 
 
 MOVE = register(Move())

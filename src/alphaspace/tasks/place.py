@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import random
-from typing import ClassVar
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, ClassVar
 
+from alphaspace.tasks import conditions as c
 from alphaspace.tasks.kinds import TaskKind, register
+from alphaspace.world import Scene
+
+if TYPE_CHECKING:
+    from alphaspace.tasks import Task
 
 
 class Place(TaskKind):
@@ -49,6 +55,17 @@ class Place(TaskKind):
     opening_target_frames = ("into-put",)
     summary = "put a graspable object into a container"
     eb_frame = "pick-place"
+
+    def conditions(self, scene: Scene, task: Task) -> Sequence[c.Condition]:
+        """The container stands, the object is out of the gripper, inside the container's walls below
+        the rim, touching the container and not the table."""
+        assert task.target is not None
+        source, box = task.source, task.target
+        return (c.Stands(box), c.Released(source), c.InsideWalls(source, box), c.RestsIn(source, box))
+
+    def achieved(self, scene: Scene, task: Task) -> str:
+        assert task.target is not None
+        return f"the {scene.objects[task.source].name} rests inside the {scene.objects[task.target].name}"
 
     def spatial_source_group(self, rng: random.Random, shape: str) -> str:
         return "object" if rng.random() < 0.7 else shape  # EB's place episodes say "the left object"

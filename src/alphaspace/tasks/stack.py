@@ -4,9 +4,15 @@ top of A."""
 
 from __future__ import annotations
 
-from typing import ClassVar
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, ClassVar
 
+from alphaspace.tasks import conditions as c
 from alphaspace.tasks.kinds import TaskKind, register
+from alphaspace.world import Scene
+
+if TYPE_CHECKING:
+    from alphaspace.tasks import Task
 
 
 class Stack(TaskKind):
@@ -51,6 +57,17 @@ class Stack(TaskKind):
     opening_target_frames = ("onto-stack",)
     summary = "put a graspable object on top of another graspable object"
     eb_frame = "in-sequence"
+
+    def conditions(self, scene: Scene, task: Task) -> Sequence[c.Condition]:
+        """The base still stands on the table, the object is out of the gripper, touches the base
+        and nothing else, and lies flat on its top with its centre over it."""
+        assert task.target is not None
+        source, base = task.source, task.target
+        return (c.StandsOnTable(base), c.Released(source), c.RestsOnAlone(source, base), c.FlatOnTop(source, base))
+
+    def achieved(self, scene: Scene, task: Task) -> str:
+        assert task.target is not None
+        return f"the {scene.objects[task.source].name} rests on the {scene.objects[task.target].name}"
 
 
 STACK = register(Stack())

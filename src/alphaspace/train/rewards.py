@@ -49,7 +49,7 @@ def score_answer(scene_json: str, task_json: str, answer: str, physics: bool = F
 
     from alphaspace import tokens
     from alphaspace.errors import ParseError
-    from alphaspace.sim.kinematic import kinematic_execute
+    from alphaspace.judging.kinematic import kinematic_execute
     from alphaspace.tasks import Task
     from alphaspace.tasks.kinds import get_kind
     from alphaspace.world import CLOSED, Scene
