@@ -41,7 +41,7 @@ def poses(**changes):
 def test_each_kind_composes_its_success_from_conditions_in_order():
     place, stack, move = Task("place", 0, 1), Task("stack", 0, 2), Task("move", 0, target_cell=(40, 40))
     assert [type(x) for x in get_kind("place").conditions(SCENE, place)] == [
-        c.Stands,
+        c.Upright,
         c.Released,
         c.InsideWalls,
         c.RestsIn,

@@ -72,19 +72,6 @@ class Condition(Protocol):
 
 
 @dataclass(frozen=True)
-class Stands:
-    """Object ``index`` leans less than ``UPRIGHT_DEGREES`` ("tipped over")."""
-
-    index: int
-
-    def check(self, scene: Scene, poses: Sequence[ObjectPose]) -> Verdict:
-        tilt = poses[self.index].tilt
-        if tilt > UPRIGHT_DEGREES:
-            return False, f"the {scene.objects[self.index].name} tipped over ({tilt:.0f} degrees)"
-        return HOLDS
-
-
-@dataclass(frozen=True)
 class StandsOnTable:
     """Object ``index`` stands upright and touches the table."""
 
@@ -201,14 +188,16 @@ class AloneOnTable:
 
 @dataclass(frozen=True)
 class Upright:
-    """Object ``index`` leans less than ``UPRIGHT_DEGREES`` ("fell over")."""
+    """Object ``index`` leans less than ``UPRIGHT_DEGREES``; else it ``fell`` ("fell over", "tipped
+    over")."""
 
     index: int
+    fell: str = "fell over"
 
     def check(self, scene: Scene, poses: Sequence[ObjectPose]) -> Verdict:
-        source = poses[self.index]
-        if source.tilt > UPRIGHT_DEGREES:
-            return False, f"the {source.name} fell over ({source.tilt:.0f} degrees)"
+        tilt = poses[self.index].tilt
+        if tilt > UPRIGHT_DEGREES:
+            return False, f"the {scene.objects[self.index].name} {self.fell} ({tilt:.0f} degrees)"
         return HOLDS
 
 
@@ -253,7 +242,6 @@ __all__ = [
     "Released",
     "RestsIn",
     "RestsOnAlone",
-    "Stands",
     "StandsOnTable",
     "Upright",
     "Verdict",

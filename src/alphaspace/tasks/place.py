@@ -61,7 +61,7 @@ class Place(TaskKind):
         the rim, touching the container and not the table."""
         assert task.target is not None
         source, box = task.source, task.target
-        return (c.Stands(box), c.Released(source), c.InsideWalls(source, box), c.RestsIn(source, box))
+        return (c.Upright(box, "tipped over"), c.Released(source), c.InsideWalls(source, box), c.RestsIn(source, box))
 
     def achieved(self, scene: Scene, task: Task) -> str:
         assert task.target is not None
