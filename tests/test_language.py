@@ -207,6 +207,9 @@ def test_noun_phrases_need_no_article_and_keep_a_direction_after_the_noun(text, 
         ),
         ("put the cube in the bowl or the bin", None, 2),
         ("Stack the red star and the olive star in sequence", {"the red star": None, "the olive star": None}, 0),
+        # the table is no object: on it, the point says where
+        ("Place the red cube on the table at [30, 40]", {"the red cube": None}, 1),
+        ("Put the cube down on the tabletop", {"the cube": None}, 0),
         # written twice, after different words: nothing said of its role
         ("Look at the cube, then put the cube in the box", {"the cube": None, "the box": PLACING}, 1),
     ],

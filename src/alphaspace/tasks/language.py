@@ -719,7 +719,8 @@ def phrase_spans(instruction: str) -> list[tuple[str, int]]:
     the head belongs to the phrase ("the container in the rear", "the cube over on the left-hand
     side"). At most ``PHRASE_WORDS`` words and ``PHRASE_CHARACTERS`` characters. Found in any
     wording, not from our templates; only whole phrases, so a copy cannot stop half-way. A phrase
-    without "the" that describes nothing, or only a direction, is left out. Each with where it starts, in order."""
+    without "the" that describes nothing, or only a direction, is left out, as is one that names
+    the table ("the table", "the tabletop": ``SURFACE_WORDS``). Each with where it starts, in order."""
     phrases: list[tuple[str, int]] = []
     covered = 0
     for start in _COMPOUND.finditer(instruction):
@@ -738,7 +739,10 @@ def phrase_spans(instruction: str) -> list[tuple[str, int]]:
         phrase = instruction[start.start() : end]
         covered = end
         # Without "the", a phrase names an object only where it says a colour, a shape or "object"
-        # ("green star"), not a direction alone ("front" of "in front of").
+        # ("green star"), not a direction alone ("front" of "in front of"); the table is no object
+        # ("on the table at [30, 40]": the point is where).
+        if _names_surface(phrase):
+            continue
         if first == "the" or (describe(phrase).says_something and not _bare_direction(phrase)):
             phrases.append((phrase, start.start()))
     return phrases
@@ -844,6 +848,15 @@ def placements(instruction: str) -> int:
     placed = sum(1 for phrase, _, mark in marked_spans(instruction) if mark == PLACING and not _bare_direction(phrase))
     points = {m.start() for pattern in _POINT_PATTERNS for m in pattern.finditer(instruction)}
     return placed + len(points)
+
+
+SURFACE_WORDS = frozenset({"table", "tabletop", "desk", "surface", "floor", "ground", "workspace"})
+
+
+def _names_surface(phrase: str) -> bool:
+    """Whether ``phrase`` names the surface the objects stand on ("the table"), not an object."""
+    head = _WORD.findall(phrase.lower())[-1:]
+    return bool(head) and head[0] in SURFACE_WORDS and not describe(phrase).shape
 
 
 def _ends_phrase(text: str, position: int) -> bool:
