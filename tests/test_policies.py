@@ -13,6 +13,7 @@ from alphaspace.errors import ParseError
 from alphaspace.policies import ModelPolicy, OraclePolicy, Policy
 from alphaspace.policies.model import chat_prefill
 from alphaspace.tasks.language import describe, name_phrases
+from alphaspace.tasks.schema import PICK_AND_PLACE
 from alphaspace.train.model import CheckpointError
 from alphaspace.world import COLORS, REFUSAL_REASONS, Plan, Refusal
 from train_helpers import episodes, tiny_checkpoint
@@ -370,9 +371,9 @@ def test_grounded_sums_are_forced_and_steps_take_only_the_computed_values(gramma
         forced = _texts(grounded, tokenizer, _state_after(grounded, tokenizer, head))
         assert forced and all(text and value.startswith(text) for text in forced)
         assert len(_texts(grammar, tokenizer, _state_after(grammar, tokenizer, head))) > 100
-        # Each step's Z: only the height line its place in the plan names (planner.STEP_Z).
+        # Each step's Z: only the height line its place in the plan names (the plan schema's).
         computed = {line.split(" Z = ")[0].lower(): line.rsplit(" = ", 1)[1] for line in lines if " Z = " in line}
-        for k, height in enumerate(planner.STEP_Z, start=1):
+        for k, height in enumerate((spec.z for spec in PICK_AND_PLACE.steps), start=1):
             step = next(line for line in lines if line.startswith(f"Step {k}: "))
             step_head = answer[: answer.index(step)] + step[: step.index('", ', step.index("<|local")) + 3]
             firsts = _texts(grounded, tokenizer, _state_after(grounded, tokenizer, step_head))

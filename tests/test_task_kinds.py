@@ -2,14 +2,16 @@
 an object high and set it down at a point) is sampled, worded, planned, judged and tabulated by the
 same code as the built-in kinds once it is registered."""
 
+import dataclasses
 import math
 import random
 from typing import ClassVar
 
 import pytest
 
-from alphaspace import planner
+from alphaspace import planner, tokens
 from alphaspace.dataset import GenerateConfig, generate, load
+from alphaspace.decoding import AnswerGrammar
 from alphaspace.errors import TaskError
 from alphaspace.evaluation.runner import EvalResult, markdown_table
 from alphaspace.judging.kinematic import kinematic_execute
@@ -17,7 +19,9 @@ from alphaspace.policies import RandomPolicy
 from alphaspace.tasks import Task, sample_episode, sample_spatial_episode
 from alphaspace.tasks.conditions import TABLE
 from alphaspace.tasks.kinds import TaskKind, get_kind, register, task_kinds, unregister
-from alphaspace.world import Action, Plan, get_profile
+from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema, StepSpec
+from alphaspace.world import CLOSED, OPEN, Action, Plan, get_profile
+from test_policies import _walk
 
 LIFT_HEIGHT = 40
 
@@ -89,16 +93,18 @@ def test_a_registered_kind_reaches_the_dataset_and_the_report(lift, tmp_path):
 
 
 class Hover(Lift):
-    """A lift whose plan ends with one more step, over the point: eight steps, its own plan."""
+    """A lift whose plan ends with one more step, back up over the point at the safe height: eight
+    steps, its own plan and its own plan schema."""
 
     name = "hover"
     steps = range(8, 10)
     check_name = "carried_high_to_the_point"
+    schema = PlanSchema("hover", (*PICK_AND_PLACE.steps, StepSpec("target", "safe", OPEN)), PICK_AND_PLACE.heights)
 
     def plan(self, scene, task):
         made = planner.pick_and_place(scene, task)
         last = made.actions[-1]
-        over = Action(last.x, last.y, LIFT_HEIGHT, last.roll, last.pitch, last.yaw, last.gripper)
+        over = Action(last.x, last.y, made.actions[0].z, last.roll, last.pitch, last.yaw, last.gripper)
         return Plan((*made.actions, over), made.reasoning)
 
 
@@ -112,7 +118,7 @@ def hover():
 def test_a_kind_plans_its_own_steps_and_its_range_is_checked(hover):
     scene, task = sample_episode(random.Random(5), "hover", get_profile("default"))
     plan = planner.plan(scene, task)
-    assert len(plan.actions) == 8 and plan.actions[-1].z == LIFT_HEIGHT
+    assert len(plan.actions) == 8 and plan.actions[-1].z == plan.actions[0].z
     assert all(8 <= len(RandomPolicy(seed).plan(scene, task).actions) <= 9 for seed in range(6))
     seven = planner.pick_and_place(scene, task)
     assert hover.violations(scene, task, seven) == [("steps", "7 steps, expected 8 to 9")]
@@ -124,7 +130,30 @@ def test_a_kind_plans_its_own_steps_and_its_range_is_checked(hover):
         del hover.steps
     with pytest.raises(TaskError, match="steps must be a non-empty range"):
         register(type("Stepless", (Lift,), {"name": "stepless", "steps": range(0)})())
-    assert "stepless" not in task_kinds()
+    with pytest.raises(TaskError, match="schema has 8 steps, outside its range"):
+        register(type("Short", (Hover,), {"name": "short", "steps": range(7, 8)})())
+    assert "stepless" not in task_kinds() and "short" not in task_kinds()
+
+
+def test_a_kind_with_eight_steps_has_its_answer_read_and_its_grammar_laid_out_by_its_schema(hover, tokenizer):
+    scene, task = sample_episode(random.Random(5), "hover", get_profile("default"))
+    plan = planner.plan(scene, task)
+    answer = tokens.encode_answer(plan)
+    assert tokens.parse_answer(answer, steps=None).actions == plan.actions
+    assert hover.violations(scene, task, plan) == []
+    opened = Plan((*plan.actions[:7], dataclasses.replace(plan.actions[7], gripper=CLOSED)), plan.reasoning)
+    assert hover.violations(scene, task, opened)[0][0] == "gripper-sequence"
+    lines = [tokens.compact_line(scene.objects[k]) for k in tokens.compact_order(scene)]
+    point = tokens.named_point_line(task.instruction)
+    own = AnswerGrammar(tokenizer, reasoning_budget=4000, schema=hover.schema).grounded(lines, point, task.instruction)
+    assert own.steps == 8
+    state = _walk(own, tokenizer, answer)
+    assert state is not None and own.is_final(state)
+    # The pick and place's grammar has no eighth step; the kind's own holds the eighth's values.
+    seven = AnswerGrammar(tokenizer, reasoning_budget=4000).grounded(lines, point, task.instruction)
+    assert _walk(seven, tokenizer, answer) is None
+    step8 = answer.splitlines()[-1]
+    assert _walk(own, tokenizer, answer.replace(step8, step8.replace(", 60, 90, 1]", ", 60, 90, 0]"))) is None
 
 
 def test_an_unregistered_kind_is_refused():

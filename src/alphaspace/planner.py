@@ -43,6 +43,7 @@ from alphaspace.tasks.language import (
     phrase_roles,
 )
 from alphaspace.tasks.references import Reference
+from alphaspace.tasks.schema import PICK_AND_PLACE
 from alphaspace.tokens import compact_line, compact_order, point_line
 from alphaspace.world import (
     CLOSED,
@@ -287,13 +288,6 @@ def published_plan(scene: Scene, task: Task, rng: random.Random) -> Plan:
 
 
 MAX_DROP = 3  # a release more than this above the resting height counts as a drop
-EXPECTED_GRIPPER = (OPEN, OPEN, CLOSED, CLOSED, CLOSED, CLOSED, OPEN)
-# Where each step is: over the source for the grasp, then over the destination for the release.
-STEP_AT = ("source",) * 4 + ("target",) * 3
-# The reasoning's three heights in their order (``height_lines``), and which of them each step's Z
-# is: carry at the safe Z, grasp and release at theirs.
-HEIGHTS = ("grasp", "safe", "release")
-STEP_Z = ("safe", "grasp", "grasp", "safe", "safe", "release", "release")
 
 
 def plan_violations(scene: Scene, task: Task, plan: Plan) -> list[tuple[str, str]]:
@@ -306,12 +300,13 @@ def plan_violations(scene: Scene, task: Task, plan: Plan) -> list[tuple[str, str
     ``release-too-low``, ``release-too-high``.
     """
     actions = plan.actions
-    if len(actions) != len(EXPECTED_GRIPPER):
-        return [("steps", f"{len(actions)} steps, expected {len(EXPECTED_GRIPPER)}")]
+    expected = PICK_AND_PLACE.grippers
+    if len(actions) != PICK_AND_PLACE.count:
+        return [("steps", f"{len(actions)} steps, expected {PICK_AND_PLACE.count}")]
     problems: list[tuple[str, str]] = []
     grippers = tuple(a.gripper for a in actions)
-    if grippers != EXPECTED_GRIPPER:
-        problems.append(("gripper-sequence", f"gripper values {list(grippers)}, expected {list(EXPECTED_GRIPPER)}"))
+    if grippers != expected:
+        problems.append(("gripper-sequence", f"gripper values {list(grippers)}, expected {list(expected)}"))
     source = scene.objects[task.source]
     if any((a.x, a.y) != (source.x, source.y) for a in actions[:4]):
         problems.append(("wrong-object", f"steps 1-4 must be at the {source.name} [{source.x}, {source.y}]"))

@@ -32,8 +32,7 @@ from alphaspace.decoding.pieces import (
     cell_run,
     symbols,
 )
-from alphaspace.planner import HEIGHTS
-from alphaspace.tokens import STEP_COUNT
+from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
 from alphaspace.world import MAX_Z
 
 
@@ -77,12 +76,14 @@ class AnswerGrammar:
         tokenizer: Any,
         prefill: str = "",
         reasoning_budget: int = 384,
-        steps: int = STEP_COUNT,
+        steps: int | None = None,
         free_unsupported: bool = False,
+        schema: PlanSchema = PICK_AND_PLACE,
     ) -> None:
         self.free_unsupported = free_unsupported  # grounded copies: ``grounding.refusal_options``
-        self.pieces = answer_pieces(steps)
-        self.steps = steps
+        self.schema = schema  # how a grounded copy lays out the steps
+        self.steps = schema.count if steps is None else steps
+        self.pieces = answer_pieces(self.steps)
         self.prefill = prefill
         self.reasoning_budget = reasoning_budget
         self.eos_ids = eos_ids(tokenizer)
@@ -150,8 +151,9 @@ class AnswerGrammar:
           (``Header``);
         * in any further line's sum (``... = 7 + 25 + 3 = ``) the value is the sum of what the model
           wrote before it;
-        * each step's cell is the source's (grasp) or the target's (release), as ``planner.STEP_AT``
-          places it, and its Z the height line ``planner.STEP_Z`` gives it (safe, grasp, grasp,
+        * each step's cell is the source's (grasp) or the target's (release), as the grammar's plan
+          schema (``tasks.schema``, the pick and place's by default) places it, and its Z the height
+          line it names (safe, grasp, grasp,
           safe, safe, release, release);
         * instead of the source's line, or of the target's after it, a refusal line the scene bears
           out ends the answer (``grounding.refusal_options``; ``free_unsupported``: also
@@ -163,7 +165,7 @@ class AnswerGrammar:
         """
         copy = object.__new__(AnswerGrammar)
         copy.__dict__.update(self.__dict__)
-        copy.pieces = grounded_pieces(lines, point, self.steps, instruction, self.free_unsupported)
+        copy.pieces = grounded_pieces(lines, point, self.steps, instruction, self.free_unsupported, self.schema)
         copy._local = ({}, {}, {})
         copy._symbol_steps, copy._resolved = {}, {}  # keyed by states with this answer's memory
         copy._header_tries, copy._header_steps = {}, {}
@@ -232,8 +234,9 @@ class AnswerGrammar:
                 options = tuple(dict.fromkeys(cells))
             else:
                 values = memory[1]
-                if piece.at is not None and len(values) >= len(HEIGHTS):  # the height lines come first
-                    values = (values[HEIGHTS.index(piece.at)],)
+                heights = self.schema.heights
+                if piece.at is not None and len(values) >= len(heights):  # the height lines come first
+                    values = (values[heights.index(piece.at)],)
                 options = tuple(tuple(str(v)) for v in dict.fromkeys(values) if 0 <= v <= MAX_Z)
             resolved = Quote(options) if options or piece.fallback is None else piece.fallback
             self._resolved[key] = resolved

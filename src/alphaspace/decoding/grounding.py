@@ -31,6 +31,7 @@ from alphaspace.tasks.language import (
 )
 from alphaspace.tasks.references import MEASURES, RELATIONS
 from alphaspace.tasks.refusals import standing_at
+from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
 from alphaspace.tokens import CANDIDATE, REFUSE, STEP_COUNT
 from alphaspace.world import CONTAINER, MAX_Z, PROFILES
 
@@ -126,6 +127,7 @@ def grounded_pieces(
     steps: int = STEP_COUNT,
     instruction: str = "",
     free_unsupported: bool = False,
+    schema: PlanSchema = PICK_AND_PLACE,
 ) -> list[Any]:
     """The pieces of an answer grounded in one scene (see ``AnswerGrammar.grounded``)."""
     if not lines:
@@ -152,7 +154,7 @@ def grounded_pieces(
         free_unsupported,
         placements(instruction),
     )
-    free = answer_pieces(steps, grounded=True)
+    free = answer_pieces(steps, grounded=True, schema=schema)
     return [*free[:1], header, Reasoning(calculates=True), *free[2:]]  # the header ends with its "\n"
 
 

@@ -11,8 +11,8 @@ takes Lark), so that a served model decodes under the same format.
   ``language.phrase_roles``) and quote a scene line (the
   target another line, or the named point), directly or after a resolution whose candidate lines
   carry their own values; the three height lines are the ones the chosen lines give; the grasp steps
-  take the source's cell, the release steps the target's, each Z the height ``STEP_Z`` names, and
-  each step the skill's orientation and gripper (``pieces.step_hand``).
+  take the source's cell, the release steps the target's, each Z the height line the plan schema
+  names, and each step the schema's orientation and gripper (``tasks.schema``, ``pieces.step_hand``).
   Instead of the source's line, or of the target's after it, a refusal line (``Request:
   unsupported``, ``Source, <phrase>: <reason>``, ``Target: off-table``, ``Target: <point>:
   unreachable``) then ends the answer with ``Refuse: <reason>`` and candidate lines of the scene;
@@ -40,8 +40,9 @@ from typing import Any
 
 from alphaspace.decoding.grounding import line_values
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN, step_hand
-from alphaspace.planner import HEIGHTS, STEP_AT, STEP_Z, height_lines, rest_on
+from alphaspace.planner import height_lines, rest_on
 from alphaspace.tasks.language import SOURCE, TARGET, copied_name, phrase_roles, placements
+from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
 from alphaspace.tokens import (
     CANDIDATE,
     COARSE_TOKENS,
@@ -138,7 +139,12 @@ def _cell(line: str, tokenizer: Any) -> str:
 
 
 def grounded_lark(
-    tokenizer: Any, lines: Sequence[str], point: str | None = None, instruction: str = "", steps: int = STEP_COUNT
+    tokenizer: Any,
+    lines: Sequence[str],
+    point: str | None = None,
+    instruction: str = "",
+    steps: int = STEP_COUNT,
+    schema: PlanSchema = PICK_AND_PLACE,
 ) -> str:
     """The grounded grammar of one scene (``lines``: its compact lines; ``point``: the named point's
     line, ``tokens.named_point_line``) in Lark, as far as Lark can express it (module docstring)."""
@@ -197,10 +203,10 @@ def grounded_lark(
             target = f"target{t}" if t is not None else f'"Target: " {_text(point or "", tokenizer)} "\\n"'
             target_cell = _cell(lines[t] if t is not None else point or "", tokenizer)
             cells = {"source": _cell(lines[s], tokenizer), "target": target_cell}
-            if steps == len(STEP_AT):
+            if steps == schema.count:
                 body = " ".join(
-                    _step(k, steps, cells[STEP_AT[k - 1]], f'"{zs[HEIGHTS.index(STEP_Z[k - 1])]}"', step_hand(k))
-                    for k in range(1, steps + 1)
+                    _step(k, steps, cells[spec.at], f'"{zs[schema.heights.index(spec.z)]}"', step_hand(schema, k))
+                    for k, spec in enumerate(schema.steps, 1)
                 )
             else:
                 z = "(" + _alternatives([f'"{v}"' for v in zs]) + ")"

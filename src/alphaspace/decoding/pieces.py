@@ -8,7 +8,7 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from alphaspace.planner import EXPECTED_GRIPPER, STEP_AT, STEP_Z
+from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
 from alphaspace.tokens import (
     CANDIDATE,
     COARSE_TOKENS,
@@ -19,7 +19,7 @@ from alphaspace.tokens import (
     SHAPE_TOKENS,
     STEP_COUNT,
 )
-from alphaspace.world import DEFAULT_ORIENTATION, MAX_HEIGHT, MAX_ROTATION, MAX_Z, REFUSAL_REASONS
+from alphaspace.world import MAX_HEIGHT, MAX_ROTATION, MAX_Z, REFUSAL_REASONS
 
 THINK_OPEN, THINK_CLOSE = "<think>", "</think>"
 SEMANTIC = set(SEMANTIC_TOKENS)
@@ -97,28 +97,32 @@ class End:
 CELL_SEPARATOR = symbols('", "')
 
 
-def step_hand(k: int) -> str:
-    """Step ``k``'s roll, pitch, yaw and gripper in the seven-step pick and place: the default
-    top-down orientation, the gripper as ``planner.EXPECTED_GRIPPER`` opens and closes it."""
-    return ", ".join(str(v) for v in (*DEFAULT_ORIENTATION, EXPECTED_GRIPPER[k - 1]))
+def step_hand(schema: PlanSchema, k: int) -> str | None:
+    """Step ``k``'s roll, pitch, yaw and gripper as ``schema`` fixes them (``PlanSchema.hand``), as
+    the step writes them; None where the schema turns the gripper."""
+    hand = schema.hand(k)
+    return None if hand is None else ", ".join(str(v) for v in hand)
 
 
-def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False) -> list[Any]:
-    """The answer's pieces; ``grounded``: each step's cell is the one the reasoning chose for it (the
-    source's for the grasp, the target's for the release: ``planner.STEP_AT``), its Z the height
-    line ``planner.STEP_Z`` names, and its orientation and gripper the skill's own (``step_hand``)."""
+def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False, schema: PlanSchema = PICK_AND_PLACE) -> list[Any]:
+    """The answer's pieces; ``grounded``: each step as ``schema`` lays it out (where it has ``steps``
+    steps): its cell the one the reasoning chose for the role it goes to (the source's for the
+    grasp, the target's for the release), its Z the height line it names, and its orientation and
+    gripper the schema's own (``step_hand``)."""
     coarse, local = Choice(frozenset(COARSE_TOKENS)), Choice(frozenset(LOCAL_TOKENS))
     pieces: list[Any] = [Literal((THINK_OPEN,)), Reasoning(), Literal(symbols("\n\n"))]  # Reasoning ends at </think>
     for k in range(1, steps + 1):
         pieces.append(Literal(symbols(f'Step {k}: ["')))
-        # The plan's shape (which cell, which height line) is known for the paper's seven steps only.
-        at, z_at = (STEP_AT[k - 1], STEP_Z[k - 1]) if steps == len(STEP_AT) else (None, None)
+        # The plan's shape (which cell, which height line) is the schema's, for as many steps as it has.
+        spec = schema.steps[k - 1] if steps == schema.count else None
+        at, z_at = (spec.at, spec.z) if spec is not None else (None, None)
         pieces += [Cited("cells", at=at)] if grounded else [coarse, Literal(CELL_SEPARATOR), local]
         pieces.append(Literal(symbols('", ')))
         z = Cited("values", Number(MAX_Z), at=z_at) if grounded else Number(MAX_Z)
         end = "]\n" if k < steps else "]"
-        if grounded and at is not None:  # the pick and place holds the gripper top-down, opens and closes it so
-            pieces += [z, Literal(symbols(f", {step_hand(k)}{end}"))]
+        hand = step_hand(schema, k) if grounded and spec is not None else None
+        if hand is not None:  # the schema holds the gripper so, and opens and closes it at its steps
+            pieces += [z, Literal(symbols(f", {hand}{end}"))]
             continue
         for number in (z, Number(MAX_ROTATION), Number(MAX_ROTATION), Number(MAX_ROTATION)):
             pieces += [number, Literal(symbols(", "))]

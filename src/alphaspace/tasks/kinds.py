@@ -5,8 +5,10 @@ A task kind is one subclass of ``TaskKind`` in one module (``alphaspace.tasks.pl
 
 * ``target``: what the target is: a ``container``, another graspable ``object``, or a ``point``;
 * ``steps``: how many steps a plan may have (``range``): the oracle's plan must have a count in it,
-  ``validate`` reports a plan outside it, the random policy draws that many actions (seven for
-  every built-in kind, which the answer format and its grammar still assume);
+  ``validate`` reports a plan outside it, the random policy draws that many actions;
+* ``schema``: what each step is (``tasks.schema``: the role whose cell it goes to, the height line
+  for its Z, its gripper value; the built-in kinds' is the seven-step pick and place), which the
+  answer grammar, its grounding and the Lark export lay a plan out by;
 * ``plan``: the oracle's plan with its reasoning (by default the seven-step pick and place onto
   ``destination``, ``planner.pick_and_place``);
 * ``check_target``: whether a task's target makes sense in a scene (``TaskError`` when not);
@@ -35,6 +37,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from alphaspace.errors import TaskError
 from alphaspace.tasks.conditions import Condition, ObjectPose, Verdict, all_hold
+from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
 from alphaspace.world import CONTAINER, GRID_SIZE
 
 if TYPE_CHECKING:
@@ -52,6 +55,9 @@ class TaskKind:
     name: ClassVar[str] = ""
     target: ClassVar[str] = "object"
     steps: ClassVar[range] = range(7, 8)
+    # What each step of the kind's plans is (``tasks.schema``): the answer grammar, its grounding and
+    # the Lark export lay a plan out by it; its step count must be in ``steps``.
+    schema: ClassVar[PlanSchema] = PICK_AND_PLACE
     check_name: ClassVar[str] = ""
     summary: ClassVar[str] = ""
     # Where the kind stands in ``task_kinds()`` (then registration order): the built-in kinds' order
@@ -132,13 +138,19 @@ class TaskKind:
 
     def violations(self, scene: Scene, task: Task, plan: Any) -> list[tuple[str, str]]:
         """The physical rules ``plan`` breaks, as ``validate`` reports them by kind: a step count
-        outside ``steps``, else those of a seven-step pick and place (``planner.plan_violations``)
-        unless the kind plans otherwise."""
+        outside ``steps``; then, for the pick and place's schema, its rules
+        (``planner.plan_violations``), and for another schema the gripper value it gives each step."""
         from alphaspace.planner import plan_violations
 
         if len(plan.actions) not in self.steps:
             return [("steps", f"{len(plan.actions)} steps, expected {_counts(self.steps)}")]
-        return plan_violations(scene, task, plan)
+        if self.schema == PICK_AND_PLACE:
+            return plan_violations(scene, task, plan)
+        grippers = tuple(action.gripper for action in plan.actions)
+        if len(grippers) == self.schema.count and grippers != self.schema.grippers:
+            expected = list(self.schema.grippers)
+            return [("gripper-sequence", f"gripper values {list(grippers)}, expected {expected}")]
+        return []
 
     def conditions(self, scene: Scene, task: Task) -> Sequence[Condition]:
         """What must hold of the final poses for ``task`` to have succeeded (``tasks.conditions``),
@@ -172,6 +184,8 @@ def register(kind: TaskKind) -> TaskKind:
         raise TaskError(f"a task kind needs a name and a target in {TARGETS}, got {kind.name!r}, {kind.target!r}")
     if not isinstance(kind.steps, range) or not kind.steps or kind.steps.start < 1 or kind.steps.step != 1:
         raise TaskError(f"the {kind.name} kind's steps must be a non-empty range of counts from 1, got {kind.steps!r}")
+    if kind.schema.count not in kind.steps:
+        raise TaskError(f"the {kind.name} kind's schema has {kind.schema.count} steps, outside its range {kind.steps}")
     REGISTRY[kind.name] = kind
     return kind
 
