@@ -12,7 +12,7 @@ import pytest
 from alphaspace import planner, tokens
 from alphaspace.dataset import GenerateConfig, generate, load
 from alphaspace.decoding import AnswerGrammar
-from alphaspace.errors import TaskError
+from alphaspace.errors import ParseError, TaskError
 from alphaspace.evaluation.runner import EvalResult, markdown_table
 from alphaspace.judging.kinematic import kinematic_execute
 from alphaspace.policies import RandomPolicy
@@ -139,7 +139,9 @@ def test_a_kind_with_eight_steps_has_its_answer_read_and_its_grammar_laid_out_by
     scene, task = sample_episode(random.Random(5), "hover", get_profile("default"))
     plan = planner.plan(scene, task)
     answer = tokens.encode_answer(plan)
-    assert tokens.parse_answer(answer, steps=None).actions == plan.actions
+    # Read with the step counts the registered kinds allow: seven, eight and nine while hover is one.
+    assert tokens.kind_step_counts() == {7, 8, 9}
+    assert tokens.parse_answer(answer).actions == plan.actions
     assert hover.violations(scene, task, plan) == []
     opened = Plan((*plan.actions[:7], dataclasses.replace(plan.actions[7], gripper=CLOSED)), plan.reasoning)
     assert hover.violations(scene, task, opened)[0][0] == "gripper-sequence"
@@ -154,6 +156,9 @@ def test_a_kind_with_eight_steps_has_its_answer_read_and_its_grammar_laid_out_by
     assert _walk(seven, tokenizer, answer) is None
     step8 = answer.splitlines()[-1]
     assert _walk(own, tokenizer, answer.replace(step8, step8.replace(", 60, 90, 1]", ", 60, 90, 0]"))) is None
+    unregister("hover")
+    with pytest.raises(ParseError, match="the answer has 8 steps, expected 7"):
+        tokens.parse_answer(answer)
 
 
 def test_an_unregistered_kind_is_refused():

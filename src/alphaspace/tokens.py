@@ -22,6 +22,7 @@ import json
 import re
 
 from alphaspace.errors import ParseError, SceneError
+from alphaspace.tasks.kinds import get_kind, task_kinds
 from alphaspace.tasks.language import find_point
 from alphaspace.world import (
     COARSE_SIZE,
@@ -304,12 +305,23 @@ def _parse_step(body: str, line: int) -> Action:
     return Action(LOCAL_SIZE * r + i, LOCAL_SIZE * c + j, *numbers)
 
 
-def parse_answer(text: str, steps: int | None = STEP_COUNT) -> Plan:
+# ``steps`` of ``parse_reply``: the step counts some registered task kind's plans may have.
+KIND_STEPS = "kinds"
+
+
+def kind_step_counts() -> frozenset[int]:
+    """The step counts the registered task kinds' plans may have (``TaskKind.steps``)."""
+    return frozenset(n for name in task_kinds() for n in get_kind(name).steps)
+
+
+def parse_answer(text: str, steps: int | range | str | None = KIND_STEPS) -> Plan:
     """Answer text -> ``Plan``, or ``ParseError`` saying what is wrong and on which line (a
     refusal included: ``parse_reply`` reads those).
 
     Accepts the published format with any spacing; the ``<think>`` block is optional. ``steps`` is
-    the required number of steps (``None``: any number, at least one).
+    the number of steps required, or a range of them (``None``: any number, at least one; by
+    default a count some registered kind's plans have, ``kind_step_counts``: a kind's own range is
+    its ``violations``' to check).
     """
     reply = parse_reply(text, steps)
     if isinstance(reply, Refusal):
@@ -317,7 +329,7 @@ def parse_answer(text: str, steps: int | None = STEP_COUNT) -> Plan:
     return reply
 
 
-def parse_reply(text: str, steps: int | None = STEP_COUNT) -> Plan | Refusal:
+def parse_reply(text: str, steps: int | range | str | None = KIND_STEPS) -> Plan | Refusal:
     """Answer text -> ``Plan`` or ``Refusal`` (``Refuse: <reason>`` and its ``Candidate:`` lines
     after the reasoning), or ``ParseError``."""
     if not isinstance(text, str):
@@ -352,8 +364,11 @@ def parse_reply(text: str, steps: int | None = STEP_COUNT) -> Plan | Refusal:
         actions.append(_parse_step(match[2], number + 1))
     if not actions:
         raise ParseError("the answer has no steps")
-    if steps is not None and len(actions) != steps:
-        raise ParseError(f"the answer has {len(actions)} steps, expected {steps}")
+    allowed = kind_step_counts() if steps == KIND_STEPS else {steps} if isinstance(steps, int) else steps
+    if allowed is not None and len(actions) not in allowed:
+        counts = sorted(allowed)
+        expected = str(counts[0]) if len(counts) == 1 else f"one of {', '.join(map(str, counts))}"
+        raise ParseError(f"the answer has {len(actions)} steps, expected {expected}")
     return Plan(tuple(actions), reasoning)
 
 
