@@ -172,3 +172,17 @@ def test_a_named_point_is_also_written_as_cells():
     assert tokens.decode_compact(prompt) == (scene, "Move the red cube to [76, 65]")
     assert "Target:" not in tokens.encode_compact(scene, "Stack the red cube on top of the blue star")
     assert tokens.target_line("Move the red cube to [100, 3]") is None  # off the table: no cells
+
+
+def test_the_object_picked_up_is_the_one_the_reasoning_names_as_the_source():
+    rng = random.Random(11)
+    for kind in ("place", "stack", "move"):
+        scene, task = sample_episode(rng, kind, get_profile("default"), references=1.0)
+        made = plan(scene, task)
+        assert tokens.picked_object(scene, made) == task.source
+        # Without a reasoning: the object at the cell of the schema's first step at the source.
+        assert tokens.picked_object(scene, Plan(made.actions, "")) == task.source
+        # A reasoning's Source line wins over where the steps go.
+        other = next(k for k in range(len(scene.objects)) if k != task.source)
+        named = f"Source: {tokens.compact_line(scene.objects[other])}"
+        assert tokens.picked_object(scene, Plan(made.actions, named)) == other

@@ -333,7 +333,7 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
         from alphaspace.policies import ModelPolicy
         from alphaspace.tasks.language import plan_warnings
         from alphaspace.tasks.refusals import refusal_message
-        from alphaspace.tokens import parse_reply
+        from alphaspace.tokens import parse_reply, picked_object
         from alphaspace.world import Refusal, Scene
 
         if not args.scene.is_file():
@@ -355,9 +355,7 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
         print("Reasoning:\n" + plan.reasoning + "\n\nPlan (fine x, y, z, roll, pitch, yaw, gripper):")
         for number, action in enumerate(plan.actions, 1):
             print(f"  {number}. {action.to_list()}")
-        first = plan.actions[0]
-        source = next((i for i, o in enumerate(scene.objects) if (o.x, o.y) == (first.x, first.y)), None)
-        for warning in plan_warnings(scene, args.instruction, source):
+        for warning in plan_warnings(scene, args.instruction, picked_object(scene, plan)):
             print(f"warning: {warning}", file=sys.stderr)
         return 0
 

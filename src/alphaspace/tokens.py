@@ -24,6 +24,7 @@ import re
 from alphaspace.errors import ParseError, SceneError
 from alphaspace.tasks.kinds import get_kind, task_kinds
 from alphaspace.tasks.language import find_point
+from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
 from alphaspace.world import (
     COARSE_SIZE,
     COLORS,
@@ -121,6 +122,24 @@ def cell_tokens(x: int, y: int) -> str:
 def compact_line(obj: SceneObject) -> str:
     """An object as the compact encoding writes it: ``<|shape|><|color|><|r-c|><|local-i-j|> height``."""
     return f"<|{obj.shape}|><|{obj.color}|>{cell_tokens(obj.x, obj.y)} {obj.height}"
+
+
+def picked_object(scene: Scene, plan: Plan, schema: PlanSchema = PICK_AND_PLACE) -> int | None:
+    """The object ``plan`` picks up: the one its reasoning's ``Source`` line quotes (the last such
+    line, after any resolution), else the one at the cell of the first step that ``schema`` puts at
+    the source; None where neither is an object of ``scene``."""
+    lines = {compact_line(obj): k for k, obj in enumerate(scene.objects)}
+    quoted = [line.split(": ", 1)[1].strip() for line in plan.reasoning.splitlines() if _SOURCE_LINE.match(line)]
+    if quoted and quoted[-1] in lines:
+        return lines[quoted[-1]]
+    first = next((k for k, spec in enumerate(schema.steps) if spec.at == "source"), None)
+    if first is None or first >= len(plan.actions):
+        return None
+    at = plan.actions[first]
+    return next((k for k, o in enumerate(scene.objects) if (o.x, o.y) == (at.x, at.y)), None)
+
+
+_SOURCE_LINE = re.compile(r"^Source(?:, [^:]*)?: <\|")
 
 
 def compact_order(scene: Scene) -> list[int]:

@@ -390,8 +390,7 @@ def _plan_reply(scene: Scene, instruction: str, task_data: Any, completion: Comp
         return (
             reply | {"plan": None, "refusal": refusal, "reasoning": answer.reasoning, "error": None, "steps": []} | told
         )
-    first = answer.actions[0]
-    source = next((i for i, o in enumerate(scene.objects) if (o.x, o.y) == (first.x, first.y)), None)
+    source = tokens.picked_object(scene, answer)
     reply |= {"plan": answer.to_lists(), "refusal": None, "reasoning": answer.reasoning, "error": None}
     reply["warnings"] = plan_warnings(scene, instruction, source)
     judged = task or _stand_in(scene, answer)

@@ -1,6 +1,7 @@
 """Plan accuracy of a policy on held-out samples: exact plans and per-field accuracy.
 
-A field is one of the seven action values (x, y, z, roll, pitch, yaw, gripper) over all seven steps;
+A field is one of the seven action values (x, y, z, roll, pitch, yaw, gripper) over every step of the
+expected plans;
 an answer that does not parse counts as wrong in every field.
 """
 
@@ -24,6 +25,7 @@ FIELDS = ("x", "y", "z", "roll", "pitch", "yaw", "gripper")
 @dataclass
 class Accuracy:
     samples: int = 0
+    steps: int = 0  # the expected plans' steps, over which each field is counted
     exact: int = 0
     parsed: int = 0
     field_correct: dict[str, int] = field(default_factory=lambda: dict.fromkeys(FIELDS, 0))
@@ -32,6 +34,7 @@ class Accuracy:
 
     def add(self, kind: str, expected: list[list[int]], answer: str) -> None:
         self.samples += 1
+        self.steps += len(expected)
         counts = self.by_kind.setdefault(kind, [0, 0])
         counts[1] += 1
         try:
@@ -48,7 +51,7 @@ class Accuracy:
             counts[0] += 1
 
     def to_dict(self) -> dict[str, Any]:
-        cells = max(1, self.samples * 7)
+        cells = max(1, self.steps)
         return {
             "samples": self.samples,
             "exact_plan": self.exact / max(1, self.samples),
