@@ -184,7 +184,7 @@ def test_no_held_out_family_reaches_any_split(tmp_path):
     """The instruction families that only paraphrase-900 uses never appear in a dataset."""
     import pyarrow.parquet as pq
 
-    from alphaspace.tasks.language import FRAMES, HELD_OUT, is_held_out
+    from alphaspace.tasks.language import held_out_parts, is_held_out, kind_frames
 
     config = GenerateConfig(
         samples=1500,
@@ -204,11 +204,12 @@ def test_no_held_out_family_reaches_any_split(tmp_path):
     held_words = set(CONTAINER_WORDS[1])
     assert not any(held_words & set(re.findall(r"[a-z]+", r["instruction"].lower())) for r in refusals)
     parts = {part for r in rows for part in r["family"].split("/")[1:]}
-    assert not parts & HELD_OUT and len(parts) > 20
+    assert not parts & held_out_parts() and len(parts) > 20
     # Made-up verbs stand in for a frame's verbs, never for a held-out wording's.
     nonce = [r for r in rows if r["family"].endswith("/nonce")]
     assert 0.15 < len(nonce) / len(rows) < 0.35
-    words = {(f in HELD_OUT, w) for kind in FRAMES.values() for f, t in kind.items() for w in t.split()}
+    held = held_out_parts()
+    words = {(f in held, w) for kind in kind_frames().values() for f, t in kind.items() for w in t.split()}
     held_only = {w for held, w in words if held} - {w for held, w in words if not held}
     assert {"grab", "take", "pile", "balance"} <= held_only
     assert not any(held_only & set(r["instruction"].lower().split()) for r in nonce)

@@ -11,8 +11,6 @@ from alphaspace.tasks import Impossible, parse_instruction, sample_episode
 from alphaspace.tasks.language import (
     COORDINATES,
     FRAME_STRUCTURE_WORDS,
-    FRAMES,
-    HELD_OUT,
     PLACING,
     RELATING,
     REQUESTS,
@@ -21,7 +19,9 @@ from alphaspace.tasks.language import (
     Phrasing,
     copied_name,
     find_point,
+    held_out_parts,
     is_held_out,
+    kind_frames,
     mentioned_objects,
     name_phrases,
     nonce_word,
@@ -81,7 +81,7 @@ def test_held_out_families_never_reach_training_episodes():
         words = task.instruction.lower()
         assert not any(verb in words.split() for verb in ("grab", "deposit", "pile", "relocate", "kindly"))
         _, held = sample_episode(rng, kind, profile, held_out=True)
-        assert is_held_out(held.family) and held.family.split("/")[1] in HELD_OUT
+        assert is_held_out(held.family) and held.family.split("/")[1] in held_out_parts()
 
 
 def _what(task):
@@ -135,7 +135,7 @@ def test_describe_reads_what_a_phrase_says_in_any_wording():
 
 def test_nonce_words_are_never_words_we_write():
     written = {w.strip(",.?!{}").lower() for t in [*REQUESTS.values()] for w in t.split()}
-    written |= {w.strip(",{}") for kind in FRAMES.values() for t in kind.values() for w in t.split()}
+    written |= {w.strip(",{}") for kind in kind_frames().values() for t in kind.values() for w in t.split()}
     rng = random.Random(3)
     made = {nonce_word(rng) for _ in range(3000)}
     assert len(made) > 1000 and not made & written
@@ -147,7 +147,9 @@ def test_nonce_verbs_replace_the_frames_verbs_and_nothing_else():
     for kind, scene, task in _episodes(rng, 300, 0.4):
         made = with_nonce_verbs(Phrasing(task.instruction, task.family), rng)
         assert made.family == task.family + "/nonce" and not is_held_out(made.family)
-        verbs = {w for w in FRAMES[kind][task.family.split("/")[1]].split() if w.isalpha()} - FRAME_STRUCTURE_WORDS
+        verbs = {
+            w for w in kind_frames()[kind][task.family.split("/")[1]].split() if w.isalpha()
+        } - FRAME_STRUCTURE_WORDS
         before, after = task.instruction.split(), made.text.split()
         assert len(before) == len(after) and verbs
         for old, new in zip(before, after, strict=True):
@@ -232,7 +234,7 @@ def test_a_phrase_after_a_relating_preposition_is_the_source_only_where_nothing_
 
 
 def test_every_frame_places_its_source_once_and_never_after_a_preposition_that_bars_its_role():
-    for kind, frames in FRAMES.items():
+    for kind, frames in kind_frames().items():
         for name, frame in frames.items():
             text = frame.format(source="the red cube", target="the blue container", point="[40, 40]")
             roles = phrase_roles(text)

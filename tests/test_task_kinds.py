@@ -16,9 +16,10 @@ from alphaspace.errors import ParseError, TaskError
 from alphaspace.evaluation.runner import EvalResult, markdown_table
 from alphaspace.judging.kinematic import kinematic_execute
 from alphaspace.policies import RandomPolicy
-from alphaspace.tasks import Task, sample_episode, sample_spatial_episode
+from alphaspace.tasks import Task, parse_instruction, sample_episode, sample_spatial_episode
 from alphaspace.tasks.conditions import TABLE
 from alphaspace.tasks.kinds import TaskKind, get_kind, register, task_kinds, unregister
+from alphaspace.tasks.language import held_out_parts, is_held_out
 from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema, StepSpec
 from alphaspace.world import CLOSED, OPEN, Action, Plan, get_profile
 from test_policies import _walk
@@ -77,6 +78,18 @@ def test_a_registered_kind_is_listed_checked_planned_and_judged(lift):
     assert low.check == high.check == "carried_high_to_the_point"
     assert high.success, high.describe()
     assert not low.success and f"rose to {LIFT_HEIGHT - 1}, under {LIFT_HEIGHT}" in low.reason  # the trajectory
+
+
+def test_the_instruction_reader_reads_a_registered_kind(lift):
+    scene, task = sample_episode(random.Random(3), "lift", get_profile("default"))
+    read = parse_instruction(scene, task.instruction)
+    assert (read.kind, read.source, read.target, read.target_cell) == ("lift", task.source, None, task.target_cell)
+    assert read.family.startswith("lift/lift-to/")
+    assert "raise" in held_out_parts() and is_held_out("lift/raise/plain/brackets")
+    unregister("lift")
+    assert "raise" not in held_out_parts()
+    with pytest.raises(TaskError, match="matches none of our phrasings"):
+        parse_instruction(scene, task.instruction)
 
 
 def test_a_registered_kind_reaches_the_dataset_and_the_report(lift, tmp_path):

@@ -6,7 +6,7 @@ import pytest
 from alphaspace.errors import TaskError
 from alphaspace.planner import plan
 from alphaspace.tasks import Task, natural_phrase, parse_instruction, phrase, sample_episode
-from alphaspace.tasks.language import FRAMES, HELD_OUT, REQUESTS
+from alphaspace.tasks.language import REQUESTS, held_out_parts, kind_frames
 from alphaspace.world import Scene, SceneObject, get_profile
 
 
@@ -37,12 +37,13 @@ def test_every_training_frame_and_request_appears():
     rng = random.Random(0)
     seen = set()
     for _ in range(1500):
-        kind = rng.choice(list(FRAMES))
+        kind = rng.choice(list(kind_frames()))
         scene, task = sample_episode(rng, kind, get_profile("paper"))
         seen.update(task.family.split("/")[1:3])
         seen.update(natural_phrase(scene, task, rng, frames="natural").family.split("/")[1:3])
-    training = {name for table in (*FRAMES.values(), REQUESTS) for name in table if name not in HELD_OUT}
-    assert training <= seen and not seen & HELD_OUT
+    held = held_out_parts()
+    training = {name for table in (*kind_frames().values(), REQUESTS) for name in table if name not in held}
+    assert training <= seen and not seen & held
 
 
 def test_stack_in_sequence_names_the_base_first():

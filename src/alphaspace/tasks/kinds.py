@@ -64,8 +64,8 @@ class TaskKind:
     # fixes the dataset's kind schedule, so it does not depend on the order modules are imported.
     order: ClassVar[int] = 100
     # The kind's instruction frames ({source}, {target}, {point}); ``held_out_frames`` of them are the
-    # paraphrase suite's only, never a dataset's. The instruction reader (``language``) knows the
-    # built-in kinds' frames; another kind's are composed, not read back.
+    # held-out suites' only, never a dataset's. The instruction reader (``language.parse_instruction``)
+    # reads every registered kind's frames.
     frames: ClassVar[dict[str, str]] = {}
     held_out_frames: ClassVar[frozenset[str]] = frozenset()
     # Frames that open with the target ("into {target}, put {source}"): they take a request form

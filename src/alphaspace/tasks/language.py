@@ -7,8 +7,9 @@ the names of the objects (colour + shape, the shape or the colour alone where un
 final punctuation and letter case.
 
 Its *family* is ``kind/frame/request`` (``/coordinates`` for a move). Some frames, request forms and
-coordinate formats are held out (``HELD_OUT``): the dataset generator never uses them, only the
-``paraphrase-900`` suite does, so that suite measures wordings a model has never seen.
+coordinate formats are held out (``held_out_parts``: ``HELD_OUT`` and each registered kind's
+``held_out_frames``): the dataset generator never uses them, only the held-out suites do, so those
+measure wordings a model has never seen. The frames are the registered kinds' own (``kind_frames``).
 ``is_held_out(family)`` tells them apart; a test checks that no training split holds one.
 
 ``with_nonce_verbs`` replaces a frame's verbs by made-up words (``nonce_word``), family ``.../nonce``:
@@ -27,16 +28,18 @@ import re
 from dataclasses import dataclass
 
 from alphaspace.errors import TaskError
-from alphaspace.tasks.kinds import get_kind, task_kinds
-from alphaspace.tasks.move import MOVE
-from alphaspace.tasks.place import PLACE
+from alphaspace.tasks.kinds import REGISTRY, get_kind, task_kinds
 from alphaspace.tasks.references import EXTREME_RELATIONS, PAIR_RELATIONS, RELATIONS, Reference, direct_name
-from alphaspace.tasks.stack import STACK
 from alphaspace.world import COLORS, CONTAINER, GRID_SIZE, SHAPES, Scene
 
-# Frames by kind: {source}, {target}, {point}. Lower case; the request form capitalises. Each kind's
-# module holds its own (``TaskKind.frames``; those in ``held_out_frames`` are the paraphrase suite's).
-FRAMES: dict[str, dict[str, str]] = {kind.name: dict(kind.frames) for kind in (PLACE, STACK, MOVE)}
+
+def kind_frames() -> dict[str, dict[str, str]]:
+    """Frames by kind, of every registered kind: {source}, {target}, {point}. Lower case; the
+    request form capitalises. Each kind's module holds its own (``TaskKind.frames``; those in
+    ``held_out_frames`` are the held-out suites' only)."""
+    return {name: dict(get_kind(name).frames) for name in task_kinds()}
+
+
 REQUESTS: dict[str, str] = {
     "plain": "{Frame}",
     "please": "Please {frame}",
@@ -110,7 +113,6 @@ HELD_OUT = frozenset(
         "never-mind",
         "next",
         "afterwards",
-        *(name for kind in (PLACE, STACK, MOVE) for name in kind.held_out_frames),
         "would-you",
         "like",
         "kindly",
@@ -131,9 +133,16 @@ def is_natural(family: str) -> bool:
     return styled or (kind is not None and frame in get_kind(kind).natural_frames)
 
 
+def held_out_parts() -> frozenset[str]:
+    """Every held-out part of a family: ``HELD_OUT`` (requests, coordinate formats, unsupported
+    frames, joins) and each registered kind's ``held_out_frames``."""
+    return HELD_OUT | {frame for name in task_kinds() for frame in get_kind(name).held_out_frames}
+
+
 def is_held_out(family: str) -> bool:
     """Whether an instruction family (``kind/frame/request[/coordinates]``) uses a held-out part."""
-    return any(part in HELD_OUT or part in HELD_OUT_STYLES for part in family.split("/")[1:])
+    held = held_out_parts()
+    return any(part in held or part in HELD_OUT_STYLES for part in family.split("/")[1:])
 
 
 def _parts(table: dict[str, str], held_out: bool | None, held: frozenset[str] = HELD_OUT) -> list[str]:
@@ -457,7 +466,17 @@ _REQUEST_PATTERNS = [
     )
     for name, template in sorted(REQUESTS.items(), key=lambda item: item[0] == "plain")  # plain last
 ]
-_FRAME_PATTERNS = [(kind, name, _pattern(t)) for kind, frames in FRAMES.items() for name, t in frames.items()]
+
+
+def _frame_patterns() -> list[tuple[str, str, re.Pattern[str]]]:
+    """(kind, frame, pattern) of every registered kind's frames, compiled once per registry state."""
+    signature = tuple((name, tuple(REGISTRY[name].frames.items())) for name in task_kinds())
+    return _compiled_frames(signature)
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled_frames(signature: tuple[tuple[str, tuple[tuple[str, str], ...]], ...]) -> list:
+    return [(kind, name, _pattern(template)) for kind, frames in signature for name, template in frames]
 
 
 def parse_instruction(scene: Scene, instruction: str) -> tuple[str, int, int | None, tuple[int, int] | None, str]:
@@ -471,13 +490,13 @@ def parse_instruction(scene: Scene, instruction: str) -> tuple[str, int, int | N
             bodies.append((request, match["frame"].rstrip(".!? ")))
     problems: list[str] = []
     for request, body in bodies:
-        for kind, frame, pattern in _FRAME_PATTERNS:
+        for kind, frame, pattern in _frame_patterns():
             match = pattern.fullmatch(body)
             if match is None:
                 continue
             try:
                 source, _ = read_name(scene, match["source"])
-                if kind == "move":
+                if get_kind(kind).target == "point":
                     point = find_point(match["point"])
                     if point is None:
                         raise TaskError(f"{match['point']!r} is not a point [x, y] on the table")
@@ -1033,7 +1052,6 @@ def reference_words(scene: Scene, index: int, reference: Reference | None, rng: 
 
 __all__ = [
     "COORDINATES",
-    "FRAMES",
     "HELD_OUT",
     "PLACING",
     "PLACING_PREPOSITIONS",
@@ -1047,7 +1065,9 @@ __all__ = [
     "describe",
     "direct_name",
     "find_point",
+    "held_out_parts",
     "is_held_out",
+    "kind_frames",
     "known_words",
     "marked_spans",
     "mentioned_objects",
