@@ -1,14 +1,9 @@
 import random
 
-from alphaspace.planner import (
-    CLEARANCE,
-    grasp_height,
-    plan,
-    plan_violations,
-    published_plan,
-)
+from alphaspace.planner import plan, published_plan
 from alphaspace.tasks import Task
-from alphaspace.world import Action, Plan, Scene, SceneObject
+from alphaspace.tasks.pick_place import CLEARANCE, plan_violations
+from alphaspace.world import Action, Plan, Scene, SceneObject, grasp_height
 
 
 def test_oracle_plans_break_no_rule(episodes):
@@ -104,9 +99,9 @@ def test_published_rules_reproduce_their_known_defect():
 def test_the_reasoning_copies_a_phrase_the_grounded_grammar_offers():
     import random
 
-    from alphaspace.planner import named_as
     from alphaspace.tasks import sample_episode, sample_spatial_episode
     from alphaspace.tasks.language import name_phrases
+    from alphaspace.tasks.pick_place import named_as
     from alphaspace.world import get_profile
 
     rng = random.Random(2)

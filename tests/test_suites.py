@@ -13,7 +13,8 @@ from alphaspace.evaluation.suites import (
     suite_path,
     write_suite,
 )
-from alphaspace.planner import plan, plan_violations, refuse
+from alphaspace.planner import plan, refuse
+from alphaspace.tasks.pick_place import plan_violations
 from alphaspace.world import get_profile
 
 

@@ -20,6 +20,7 @@ from alphaspace.tasks import Task, parse_instruction, sample_episode, sample_spa
 from alphaspace.tasks.conditions import TABLE
 from alphaspace.tasks.kinds import TaskKind, get_kind, register, task_kinds, unregister
 from alphaspace.tasks.language import held_out_parts, is_held_out
+from alphaspace.tasks.pick_place import PickAndPlace, pick_and_place
 from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema, StepSpec
 from alphaspace.world import CLOSED, OPEN, Action, Plan, get_profile
 from test_policies import _walk
@@ -27,7 +28,7 @@ from test_policies import _walk
 LIFT_HEIGHT = 40
 
 
-class Lift(TaskKind):
+class Lift(PickAndPlace):
     name = "lift"
     target = "point"
     check_name = "carried_high_to_the_point"
@@ -115,7 +116,7 @@ class Hover(Lift):
     schema = PlanSchema("hover", (*PICK_AND_PLACE.steps, StepSpec("target", "safe", OPEN)), PICK_AND_PLACE.heights)
 
     def plan(self, scene, task):
-        made = planner.pick_and_place(scene, task)
+        made = pick_and_place(scene, task)
         last = made.actions[-1]
         over = Action(last.x, last.y, made.actions[0].z, last.roll, last.pitch, last.yaw, last.gripper)
         return Plan((*made.actions, over), made.reasoning)
@@ -133,7 +134,7 @@ def test_a_kind_plans_its_own_steps_and_its_range_is_checked(hover):
     plan = planner.plan(scene, task)
     assert len(plan.actions) == 8 and plan.actions[-1].z == plan.actions[0].z
     assert all(8 <= len(RandomPolicy(seed).plan(scene, task).actions) <= 9 for seed in range(6))
-    seven = planner.pick_and_place(scene, task)
+    seven = pick_and_place(scene, task)
     assert hover.violations(scene, task, seven) == [("steps", "7 steps, expected 8 to 9")]
     hover.steps = range(9, 10)  # a plan outside the kind's own range is the kind's bug
     try:
@@ -180,3 +181,23 @@ def test_an_unregistered_kind_is_refused():
         Task("lift", 0, target_cell=(1, 1))
     with pytest.raises(TaskError, match="needs a name and a target"):
         register(type("Nameless", (TaskKind,), {})())
+
+
+def test_the_task_layer_imports_no_planner_judge_or_simulator():
+    """``alphaspace.tasks`` (kinds, their skill, conditions, language) sits below the planner, the
+    judges, the simulator and the decoders: none of its modules imports them, not even when called."""
+    import ast
+    from pathlib import Path
+
+    import alphaspace.tasks
+
+    above = ("alphaspace.planner", "alphaspace.sim", "alphaspace.judging", "alphaspace.decoding", "alphaspace.policies")
+    for path in Path(alphaspace.tasks.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            else:
+                continue
+            assert not [n for n in names if n.startswith(above)], (path.name, names)

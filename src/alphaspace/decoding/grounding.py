@@ -15,7 +15,6 @@ from alphaspace.decoding.pieces import (
     answer_pieces,
     symbols,
 )
-from alphaspace.planner import height_lines, rest_on
 from alphaspace.tasks.language import (
     BOTH_ROLES,
     PHRASE_CHARACTERS,
@@ -29,6 +28,7 @@ from alphaspace.tasks.language import (
     phrase_roles,
     placements,
 )
+from alphaspace.tasks.pick_place import height_lines, rest_on
 from alphaspace.tasks.references import MEASURES, RELATIONS
 from alphaspace.tasks.refusals import standing_at
 from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
@@ -352,7 +352,7 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
 
 
 def height_option(header: Header, context: HeaderContext) -> tuple[tuple[str, ...], Any]:
-    """The height lines (``planner.height_lines``) of the lines chosen, and ``("end", source, target,
+    """The height lines (``pick_place.height_lines``) of the lines chosen, and ``("end", source, target,
     values)``: the grasp height from the source's, the safe height over the tallest, the release
     where the target says the source comes to rest (a container's floor, an object's top, the table
     at the point)."""

@@ -40,8 +40,8 @@ from typing import Any
 
 from alphaspace.decoding.grounding import line_values
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN, step_hand
-from alphaspace.planner import height_lines, rest_on
 from alphaspace.tasks.language import SOURCE, TARGET, copied_name, phrase_roles, placements
+from alphaspace.tasks.pick_place import height_lines, rest_on
 from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
 from alphaspace.tokens import (
     CANDIDATE,

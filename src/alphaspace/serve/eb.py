@@ -181,7 +181,7 @@ def eb_answer(observation: Observation, plan: Plan | None, error: str = "", refu
     """EB-Manipulation's answer JSON for ``plan`` (None: no plan, with ``error``, or the model's
     ``refusal`` in words): the reasoning, a language plan of one line per step and the executable
     plan in EB's bins. Without a plan the executable plan is empty, which ends only that episode."""
-    from alphaspace.planner import STEP_NAMES
+    from alphaspace.tasks.pick_place import STEP_NAMES
 
     objects = "; ".join(f"the {o.name} at [{o.x}, {o.y}], {o.height} tall" for o in observation.scene.objects)
     notes = [f"Warning: {w}." for w in observation.warnings]

@@ -9,8 +9,8 @@ A task kind is one subclass of ``TaskKind`` in one module (``alphaspace.tasks.pl
 * ``schema``: what each step is (``tasks.schema``: the role whose cell it goes to, the height line
   for its Z, its gripper value; the built-in kinds' is the seven-step pick and place), which the
   answer grammar, its grounding and the Lark export lay a plan out by;
-* ``plan``: the oracle's plan with its reasoning (by default the seven-step pick and place onto
-  ``destination``, ``planner.pick_and_place``);
+* ``plan``: the oracle's plan with its reasoning (a ``tasks.pick_place.PickAndPlace`` kind, as every
+  built-in one, plans the seven-step pick and place onto ``destination``);
 * ``check_target``: whether a task's target makes sense in a scene (``TaskError`` when not);
 * ``target_shape``: the target's shape when a scene is sampled for it (None for a point);
 * ``destination`` and ``resting``: where the source goes and where it comes to rest there (the
@@ -44,7 +44,6 @@ if TYPE_CHECKING:
     from alphaspace.tasks import Task
     from alphaspace.world import Scene
 
-# planner imports tasks, so the methods that use it import it when called.
 
 TARGETS = ("container", "object", "point")
 
@@ -119,33 +118,21 @@ class TaskKind:
         return target.x, target.y
 
     def resting(self, scene: Scene, task: Task) -> tuple[str, int]:
-        """Where the source comes to rest, as the release line names it, and that height
-        (``planner.rest_on``)."""
-        from alphaspace.planner import rest_on
-
-        if self.target == "point":
-            return rest_on(None)
-        assert task.target is not None
-        target = scene.objects[task.target]
-        return rest_on(target.shape, target.height)
+        """Where the source comes to rest, as the release line names it, and that height (the pick
+        and place's: ``pick_place.rest_on``)."""
+        raise TaskError(f"the {self.name} kind says nothing of where its source comes to rest")
 
     def plan(self, scene: Scene, task: Task) -> Any:
-        """The oracle's ``Plan`` (``world.Plan``) for a checked ``task`` of this kind: by default the
-        seven-step pick and place (``planner.pick_and_place``)."""
-        from alphaspace.planner import pick_and_place
-
-        return pick_and_place(scene, task)
+        """The oracle's ``Plan`` (``world.Plan``) for a checked ``task`` of this kind (the seven-step
+        pick and place for a ``pick_place.PickAndPlace`` kind)."""
+        raise TaskError(f"the {self.name} kind has no oracle plan")
 
     def violations(self, scene: Scene, task: Task, plan: Any) -> list[tuple[str, str]]:
         """The physical rules ``plan`` breaks, as ``validate`` reports them by kind: a step count
-        outside ``steps``; then, for the pick and place's schema, its rules
-        (``planner.plan_violations``), and for another schema the gripper value it gives each step."""
-        from alphaspace.planner import plan_violations
-
+        outside ``steps``, and a gripper value other than the one its ``schema`` gives the step (a
+        ``pick_place.PickAndPlace`` kind adds the pick and place's rules)."""
         if len(plan.actions) not in self.steps:
             return [("steps", f"{len(plan.actions)} steps, expected {_counts(self.steps)}")]
-        if self.schema == PICK_AND_PLACE:
-            return plan_violations(scene, task, plan)
         grippers = tuple(action.gripper for action in plan.actions)
         if len(grippers) == self.schema.count and grippers != self.schema.grippers:
             expected = list(self.schema.grippers)

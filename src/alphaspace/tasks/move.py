@@ -6,14 +6,15 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, ClassVar
 
 from alphaspace.tasks import conditions as c
-from alphaspace.tasks.kinds import TaskKind, register
+from alphaspace.tasks.kinds import register
+from alphaspace.tasks.pick_place import PickAndPlace
 from alphaspace.world import Scene
 
 if TYPE_CHECKING:
     from alphaspace.tasks import Task
 
 
-class Move(TaskKind):
+class Move(PickAndPlace):
     name = "move"
     order = 2
     target = "point"

@@ -7,14 +7,15 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, ClassVar
 
 from alphaspace.tasks import conditions as c
-from alphaspace.tasks.kinds import TaskKind, register
+from alphaspace.tasks.kinds import register
+from alphaspace.tasks.pick_place import PickAndPlace
 from alphaspace.world import Scene
 
 if TYPE_CHECKING:
     from alphaspace.tasks import Task
 
 
-class Place(TaskKind):
+class Place(PickAndPlace):
     name = "place"
     order = 0
     target = "container"

@@ -56,7 +56,7 @@ class PlanSchema:
 
 
 # The paper's seven-step pick and place: approach at the safe height, lower, grasp, lift, carry over
-# the destination, lower, release; the reasoning's heights in its order (``planner.height_lines``).
+# the destination, lower, release; the reasoning's heights in its order (``pick_place.height_lines``).
 PICK_AND_PLACE = PlanSchema(
     "pick-and-place",
     (
