@@ -26,7 +26,7 @@ from alphaspace import planner, tokens
 from alphaspace.dataset import SPLITS, read_info
 from alphaspace.errors import AlphaSpaceError, DatasetError
 from alphaspace.tasks import Impossible, Task, parse_instruction
-from alphaspace.tasks.kinds import get_kind
+from alphaspace.tasks.kinds import get_kind, kind_for_target
 from alphaspace.tasks.language import find_point
 from alphaspace.world import Action, Plan, Scene, SceneObject, get_profile
 
@@ -309,11 +309,11 @@ def published_task(scene: Scene, row: dict[str, Any]) -> Task:
     else:
         target_index = _resolve_reference(scene, target_value, "Target_Obj")
     if point is not None:
-        task = Task("move", source_index, target_cell=point, instruction=instruction)
+        task = Task(kind_for_target("point"), source_index, target_cell=point, instruction=instruction)
     elif target_index is None:
         raise DatasetError(f"Target_Obj names no object and the instruction {instruction!r} names no point")
     else:
-        kind = "place" if scene.objects[target_index].is_container else "stack"
+        kind = kind_for_target("container" if scene.objects[target_index].is_container else "object")
         task = Task(kind, source_index, target_index, instruction=instruction)
     task.check(scene)
     return task

@@ -191,6 +191,15 @@ def task_kinds() -> tuple[str, ...]:
     return tuple(sorted(names, key=lambda name: (REGISTRY[name].order, names.index(name))))
 
 
+def kind_for_target(target: str) -> str:
+    """The first registered kind (``task_kinds`` order) whose target is ``target`` (``TARGETS``): how a
+    row that names only its objects, as the published format's do, says which kind it is."""
+    found = next((name for name in task_kinds() if REGISTRY[name].target == target), None)
+    if found is None:
+        raise TaskError(f"no registered task kind has a {target} target")
+    return found
+
+
 def get_kind(name: str) -> TaskKind:
     try:
         return REGISTRY[name]

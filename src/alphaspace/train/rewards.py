@@ -5,7 +5,7 @@ Terms (each 0 or 1; ``DEFAULT_WEIGHTS`` gives their weights in the total):
 
 * ``success``: the task kind's success check, by the kinematic checker, or in physics for a sampled
   share of the answers (``physics_fraction``; how often the two judges agree is counted);
-* ``valid``: the answer parses into seven in-range steps;
+* ``valid``: the answer parses into in-range steps, as many as the task kind's plans have;
 * ``grasped``: the gripper closed on the object the task names;
 * ``lifted``: after the grasp, the next step carried it clear of every other object (its bottom above
   their tops) without a collision;
@@ -57,7 +57,7 @@ def score_answer(scene_json: str, task_json: str, answer: str, physics: bool = F
     scene = Scene.from_json(scene_json)
     task = Task.from_dict(json.loads(task_json))
     try:  # every prompt here can be done: a refusal of it earns nothing
-        plan = tokens.parse_answer(answer)
+        plan = tokens.parse_answer(answer, steps=get_kind(task.kind).steps)
     except ParseError as error:
         return Scored(dict(ZERO), "kinematic", error=str(error))
     outcome = kinematic_execute(scene, task, plan)
