@@ -201,3 +201,18 @@ def test_the_task_layer_imports_no_planner_judge_or_simulator():
             else:
                 continue
             assert not [n for n in names if n.startswith(above)], (path.name, names)
+
+
+def test_a_model_decodes_a_kind_with_its_own_plan_schema(hover, tmp_path):
+    from alphaspace.policies import ModelPolicy
+    from alphaspace.world import Refusal
+    from train_helpers import tiny_checkpoint
+
+    policy = ModelPolicy(tiny_checkpoint(tmp_path / "tiny"))
+    scene, task = sample_episode(random.Random(5), "hover", get_profile("default"))
+    assert policy.grammar_for(scene, task).steps == 8  # the task's kind's schema
+    assert policy.grammar_for(scene, task.instruction).steps == 7  # words alone: the pick and place's
+    answer = policy.plan(scene, task)
+    assert isinstance(answer, Refusal) or len(answer.actions) == 8
+    if not isinstance(answer, Refusal):  # the eighth step as the schema lays it out: over the point, open
+        assert (answer.actions[7].x, answer.actions[7].y) == task.target_cell and answer.actions[7].gripper == OPEN

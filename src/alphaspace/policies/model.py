@@ -18,6 +18,8 @@ from typing import Any
 from alphaspace import planner, tokens
 from alphaspace.policies.base import Request, instruction_of
 from alphaspace.tasks import Task
+from alphaspace.tasks.kinds import get_kind
+from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
 from alphaspace.world import Plan, Refusal, Scene
 
 
@@ -89,12 +91,14 @@ class ModelPolicy:
         steps_tokens = steps_reserve(grounded)
         if constrained and max_new_tokens <= steps_tokens:
             raise ValueError(f"max_new_tokens must exceed the {steps_tokens} tokens the steps may need")
+        self.free_unsupported = free_unsupported
         self.grammar = AnswerGrammar(
             self.tokenizer,
             self.prefill,
             reasoning_budget=max(1, max_new_tokens - steps_tokens),
             free_unsupported=free_unsupported,
         )
+        self._grammars: dict[PlanSchema, Any] = {PICK_AND_PLACE: self.grammar}  # by the plan schema
         fast_ok = self.model.config.model_type in Qwen2Decoder.SUPPORTED and self.model.dtype == torch.float32
         fast_ok = fast_ok and device == "cpu"
         if backend == "fast" and not fast_ok:
@@ -135,12 +139,33 @@ class ModelPolicy:
 
     def grammar_for(self, scene: Scene, task: Task | str) -> Any:
         """The grammar one episode is decoded with: None (unconstrained), the answer grammar, or the
-        answer grammar grounded in the scene (its objects' lines, and the point the task names)."""
+        answer grammar grounded in the scene (its objects' lines, and the point the task names). A
+        ``Task`` is decoded with its kind's plan schema (``TaskKind.schema``); an instruction alone
+        with the pick and place's, the built-in kinds'."""
         if not self.constrained:
             return None
+        grammar = self.schema_grammar(get_kind(task.kind).schema if isinstance(task, Task) else PICK_AND_PLACE)
         if not self.grounded:
-            return self.grammar
-        return grounded_in(self.grammar, scene, instruction_of(task))
+            return grammar
+        return grounded_in(grammar, scene, instruction_of(task))
+
+    def schema_grammar(self, schema: PlanSchema) -> Any:
+        """The answer grammar for plans of ``schema`` (made once), its reasoning budget leaving room
+        for that many steps."""
+        if schema not in self._grammars:
+            from alphaspace.decoding import AnswerGrammar
+
+            reserve = steps_reserve(self.grounded, schema.count)
+            if self.max_new_tokens <= reserve:
+                raise ValueError(f"max_new_tokens must exceed the {reserve} tokens {schema.count} steps may need")
+            self._grammars[schema] = AnswerGrammar(
+                self.tokenizer,
+                self.prefill,
+                reasoning_budget=max(1, self.max_new_tokens - reserve),
+                free_unsupported=self.free_unsupported,
+                schema=schema,
+            )
+        return self._grammars[schema]
 
     def answer_batch(self, episodes: Sequence[Request]) -> list[str]:
         """The raw answer texts (prefill included), in batches of ``batch_size``."""
@@ -238,15 +263,12 @@ def grounded_in(grammar: Any, scene: Scene, instruction: str) -> Any:
     return grammar.grounded(lines, tokens.named_point_line(instruction), instruction)
 
 
-def steps_reserve(grounded: bool = True) -> int:
-    """The tokens an answer's budget keeps for the steps (one per symbol, the longest steps the grammar
-    allows) and, grounded, for what the header may write once the reasoning's budget is spent."""
+def steps_reserve(grounded: bool = True, steps: int = tokens.STEP_COUNT) -> int:
+    """The tokens an answer's budget keeps for ``steps`` steps (one per symbol, the longest steps the
+    grammar allows) and, grounded, for what the header may write once the reasoning's budget is spent."""
     from alphaspace.decoding import HEADER_OVERRUN, symbols
 
-    return len(symbols(_LONGEST_STEPS)) + 1 + (HEADER_OVERRUN if grounded else 0)
-
-
-# The longest seven steps the grammar allows, to reserve their tokens in the generation budget.
-_LONGEST_STEPS = "\n\n" + "\n".join(
-    f'Step {k}: ["<|24-24|>", "<|local-3-3|>", 100, 120, 120, 120, 1]' for k in range(1, tokens.STEP_COUNT + 1)
-)
+    longest = "\n\n" + "\n".join(
+        f'Step {k}: ["<|24-24|>", "<|local-3-3|>", 100, 120, 120, 120, 1]' for k in range(1, steps + 1)
+    )
+    return len(symbols(longest)) + 1 + (HEADER_OVERRUN if grounded else 0)
