@@ -490,3 +490,9 @@ def test_name_phrases_are_the_instructions_own():
     assert "the magenta triangular prism" not in phrases  # the anchor, inside the first phrase
     assert "the triangular prism" not in phrases  # whole phrases only: a copy cannot stop half-way
     assert all(text.count(p) for p in phrases) and name_phrases("Grab it") == []
+
+
+def test_a_budget_too_small_for_the_steps_is_refused_when_decoding_is_constrained(checkpoint):
+    with pytest.raises(ValueError, match=r"max_new_tokens must exceed the \d+ tokens 7 steps may need"):
+        ModelPolicy(checkpoint, max_new_tokens=50)
+    assert ModelPolicy(checkpoint, constrained=False, max_new_tokens=50).grammar_for(None, "x") is None

@@ -47,7 +47,7 @@ class ModelPolicy:
         import torch
         from transformers import AutoModelForCausalLM
 
-        from alphaspace.decoding import AnswerGrammar, Qwen2Decoder
+        from alphaspace.decoding import Qwen2Decoder
         from alphaspace.train.model import CheckpointError, check_semantic_tokens, read_metadata
         from alphaspace.train.tokenizer import load_tokenizer
 
@@ -86,19 +86,9 @@ class ModelPolicy:
         )
         self.eos_ids = {int(self.tokenizer.eos_token_id)}
         self.prefill = chat_prefill(self.tokenizer)
-        # The steps may take one token per symbol: reserve that many, and what a grounded header may
-        # write once the budget is spent, so that every answer completes.
-        steps_tokens = steps_reserve(grounded)
-        if constrained and max_new_tokens <= steps_tokens:
-            raise ValueError(f"max_new_tokens must exceed the {steps_tokens} tokens the steps may need")
         self.free_unsupported = free_unsupported
-        self.grammar = AnswerGrammar(
-            self.tokenizer,
-            self.prefill,
-            reasoning_budget=max(1, max_new_tokens - steps_tokens),
-            free_unsupported=free_unsupported,
-        )
-        self._grammars: dict[PlanSchema, Any] = {PICK_AND_PLACE: self.grammar}  # by the plan schema
+        self._grammars: dict[PlanSchema, Any] = {}  # by the plan schema (``schema_grammar``)
+        self.grammar = self.schema_grammar(PICK_AND_PLACE, check=constrained)
         fast_ok = self.model.config.model_type in Qwen2Decoder.SUPPORTED and self.model.dtype == torch.float32
         fast_ok = fast_ok and device == "cpu"
         if backend == "fast" and not fast_ok:
@@ -149,14 +139,15 @@ class ModelPolicy:
             return grammar
         return grounded_in(grammar, scene, instruction_of(task))
 
-    def schema_grammar(self, schema: PlanSchema) -> Any:
+    def schema_grammar(self, schema: PlanSchema, check: bool = True) -> Any:
         """The answer grammar for plans of ``schema`` (made once), its reasoning budget leaving room
-        for that many steps."""
+        for that many steps: the steps may take one token per symbol, and a grounded header may write
+        more once the budget is spent (``steps_reserve``), so that every answer completes."""
         if schema not in self._grammars:
             from alphaspace.decoding import AnswerGrammar
 
             reserve = steps_reserve(self.grounded, schema.count)
-            if self.max_new_tokens <= reserve:
+            if check and self.max_new_tokens <= reserve:
                 raise ValueError(f"max_new_tokens must exceed the {reserve} tokens {schema.count} steps may need")
             self._grammars[schema] = AnswerGrammar(
                 self.tokenizer,
