@@ -151,10 +151,10 @@ class AnswerGrammar:
           (``Header``);
         * in any further line's sum (``... = 7 + 25 + 3 = ``) the value is the sum of what the model
           wrote before it;
-        * each step's cell is the source's (grasp) or the target's (release), as the grammar's plan
-          schema (``tasks.schema``, the pick and place's by default) places it, and its Z the height
-          line it names (safe, grasp, grasp,
-          safe, safe, release, release);
+        * each step's cell is the source's (grasp) or the target's (release), its Z the height line
+          and its orientation and gripper the values the grammar's plan schema gives it
+          (``tasks.schema``; the pick and place's by default: safe, grasp, grasp, safe, safe,
+          release, release);
         * instead of the source's line, or of the target's after it, a refusal line the scene bears
           out ends the answer (``grounding.refusal_options``; ``free_unsupported``: also
           ``Request: unsupported`` where a target could be quoted).
