@@ -321,3 +321,22 @@ def test_held_out_names_and_natural_frames_never_reach_training_wordings():
         assert not is_held_out(phrasing.family), phrasing
         text = f" {phrasing.text.lower()} "
         assert not [w for w in held_words if f" {w} " in text or f" {w}-" in text], phrasing.text
+
+
+def test_eb_manipulations_own_instructions_leave_each_phrase_its_role():
+    """The sentences EmbodiedBench's EB-Manipulation writes (tests/fixtures, copied from its code):
+    the object named first may be the source, what follows "into" only the target, a stack's phrases
+    either, and none of them reads as two requests."""
+    from pathlib import Path
+
+    path = Path(__file__).parent / "fixtures" / "eb_manipulation_instructions.txt"
+    lines = [line for line in path.read_text().splitlines() if line and not line.startswith("#")]
+    assert len(lines) >= 15
+    for line in lines:
+        roles = phrase_roles(line)
+        phrases = list(roles)
+        assert phrases and SOURCE in roles[phrases[0]], line
+        assert placements(line) == (0 if line.startswith(("Stack", "Wipe")) else 1), line
+        for phrase in phrases:
+            after_into = f"into {phrase}" in line
+            assert roles[phrase] == ({TARGET} if after_into else {SOURCE, TARGET}), (line, phrase)
