@@ -88,6 +88,22 @@ def score_answer(scene_json: str, task_json: str, answer: str, physics: bool = F
 Scorer = Callable[[str, str, str, bool], Scored]
 
 
+def _start_worker(scorer: Scorer) -> None:
+    """A scoring worker's start: the process defaults, and the scorer's modules imported (the scorer
+    itself arrived unpickled, its module with it)."""
+    configure_process()
+    import alphaspace.judging.kinematic
+    import alphaspace.tokens  # noqa: F401
+
+
+def _started(_: int) -> int:
+    """A no-op each worker answers once it has started (``RewardPool._over_processes``)."""
+    import time
+
+    time.sleep(0.05)  # so that the pool hands one to each worker
+    return 0
+
+
 def _score(item: tuple[Scorer, str, str, str, bool]) -> Scored:
     scorer, scene_json, task_json, answer, physics = item
     return scorer(scene_json, task_json, answer, physics)
@@ -159,7 +175,12 @@ class RewardPool:
         import time
 
         if self._pool is None:
-            self._pool = multiprocessing.get_context("spawn").Pool(self.workers, initializer=configure_process)
+            # Each worker starts, and imports what the scorer needs, before any answer's clock runs: a
+            # slow start on a busy machine must not fail the first batch's answers.
+            self._pool = multiprocessing.get_context("spawn").Pool(
+                self.workers, initializer=_start_worker, initargs=(self.scorer,)
+            )
+            self._pool.map(_started, range(self.workers), chunksize=1)
         pending = [self._pool.apply_async(_score, (job,)) for job in jobs]
         deadline = time.monotonic() + self.timeout
         results: list[Scored] = []
