@@ -1,3 +1,4 @@
+import json
 import random
 
 import pytest
@@ -5,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from alphaspace import tokens
-from alphaspace.errors import ParseError
+from alphaspace.errors import ParseError, SceneError
 from alphaspace.planner import plan
 from alphaspace.tasks import sample_episode
 from alphaspace.world import COLORS, SHAPES, Action, Plan, Scene, SceneObject, get_profile
@@ -44,7 +45,14 @@ def scenes(draw):
         )
     )
     objects = tuple(
-        SceneObject(color, shape, draw(st.integers(0, 99)), draw(st.integers(0, 99)), draw(st.integers(1, 30)))
+        SceneObject(
+            color,
+            shape,
+            draw(st.integers(0, 99)),
+            draw(st.integers(0, 99)),
+            draw(st.integers(1, 30)),
+            draw(st.sampled_from([0, 0, 1, 45, 119])),
+        )
         for color, shape in keys
     )
     return Scene(objects, draw(st.sampled_from(["paper", "default"])))
@@ -150,7 +158,7 @@ def test_parser_step_count_can_be_relaxed():
 
 
 def test_vocabulary():
-    assert len(tokens.SEMANTIC_TOKENS) == len(set(tokens.SEMANTIC_TOKENS)) == 625 + 16 + 19 + 6 + 1 + 6
+    assert len(tokens.SEMANTIC_TOKENS) == len(set(tokens.SEMANTIC_TOKENS)) == 625 + 16 + 19 + 6 + 1 + 6 + 119
     assert "<|triangular prism|>" in tokens.SEMANTIC_TOKENS and "<|24-24|>" in tokens.SEMANTIC_TOKENS
 
 
@@ -186,3 +194,28 @@ def test_the_object_picked_up_is_the_one_the_reasoning_names_as_the_source():
         other = next(k for k in range(len(scene.objects)) if k != task.source)
         named = f"Source: {tokens.compact_line(scene.objects[other])}"
         assert tokens.picked_object(scene, Plan(made.actions, named)) == other
+
+
+def test_a_turned_object_carries_its_yaw_and_an_unturned_one_none():
+    """Yaw tokens appear only for turned objects: an unrotated scene's prompts are format 5's, byte
+    for byte (the desk prompt the published one), and both prompts and a candidate line read back
+    the yaw."""
+    turned = SceneObject("red", "cube", 21, 38, 9, yaw=30)
+    plain = SceneObject("blue", "star", 60, 12, 6)
+    scene = Scene((turned, plain))
+    compact = tokens.encode_compact(scene, "Put the red cube down")
+    assert "<|cube|><|red|><|yaw-30|><|5-9|><|local-1-2|> 9" in compact
+    assert "<|star|><|blue|><|15-3|><|local-0-0|> 6" in compact
+    desk = tokens.encode_desk(scene, "x")
+    assert "<|local-1-2|><|red|><|cube|><|yaw-30|>" in desk and "<|yaw-" not in desk.replace("<|yaw-30|>", "")
+    assert tokens.decode_compact(compact)[0].objects == (turned, plain)
+    assert tokens.decode_desk(desk)[0].objects == (turned, plain)
+    unturned = Scene((SceneObject("red", "cube", 21, 38, 9), plain))
+    assert "yaw" not in tokens.encode_desk(unturned, "x") and "<|yaw-" not in tokens.encode_compact(unturned, "x")
+    refusal = tokens.parse_reply(f"<think>\n</think>\n\nRefuse: ambiguous\nCandidate: {tokens.compact_line(turned)}")
+    assert refusal.candidates == (turned,)
+    assert Scene.from_dict(scene.to_dict()) == scene and "yaw" not in json.dumps(unturned.to_dict())
+    with pytest.raises(ParseError, match=r"yaw of the red cube \(bins of 3 degrees\) must be in \[0, 119\], got 120"):
+        tokens.decode_compact("<scene>\n<|cube|><|red|><|yaw-120|><|1-1|><|local-0-0|> 3\n</scene>")
+    with pytest.raises(SceneError, match="yaw of the red cube"):
+        Scene.from_dict({"objects": [{"color": "red", "shape": "cube", "x": 1, "y": 1, "height": 3, "yaw": -3}]})

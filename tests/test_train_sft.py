@@ -161,7 +161,7 @@ def test_checkpoint_without_the_semantic_tokens_is_refused(dataset, tmp_path):
     from alphaspace.train.sft import train
 
     checkpoint = tiny_checkpoint(tmp_path / "bare", with_semantic_tokens=False)
-    with pytest.raises(CheckpointError, match="lacks 673 of the 673 semantic tokens"):
+    with pytest.raises(CheckpointError, match="lacks 792 of the 792 semantic tokens"):
         train(_config(dataset, tmp_path / "run", f"model={checkpoint}", "add_semantic_tokens=false"))
 
 

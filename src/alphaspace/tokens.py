@@ -2,15 +2,23 @@
 
 * ``desk``: the published format token for token: a description of the grid, the objects' heights
   as a JSON map, the task, then ``<desk>``, 25 lines of 25 coarse cells, ``</desk>``. A cell is
-  ``<|r-c|><|empty|>`` or ``<|r-c|>`` followed by ``<|local-i-j|><|color|><|shape|>`` per object in it.
+  ``<|r-c|><|empty|>`` or ``<|r-c|>`` followed by ``<|local-i-j|><|color|><|shape|>`` per object in it
+  (and ``<|yaw-k|>`` after the shape of a turned object: a scene without rotation is the published
+  format byte for byte).
 * ``compact``: one line per object, tallest first: ``<|shape|><|color|><|r-c|><|local-i-j|> height``,
-  then the task. The object's name comes first so that a model finds an object named in the task by
-  the tokens that name it and reads its cell and height right after (the reasoning repeats the line).
+  with ``<|yaw-k|>`` after the colour where the object is turned, then the task. The object's name
+  comes first so that a model finds an object named in the task by the tokens that name it and reads
+  its cell and height right after (the reasoning repeats the line).
   The shape leads because a task always names the shape and names the colour only when the shape is
   not unique: the model writes the shape from the task, then copies what follows it in the scene.
   (Colour first, a shape-only task made the model recall the token *before* the shape, and it chose
   the wrong object for ~70% of such tasks.) The tallest object, which sets the safe height, is the
   first line.
+
+An object's yaw (``world.SceneObject.yaw``) is one token ``<|yaw-k|>``, k in 1-119 bins of 3 degrees
+counter-clockwise seen from above (a corner 2 cm from the centre moves 1 mm a bin). An object at its
+shape's reference pose (yaw 0, as every object of place, stack and move stands) has none, so that
+unrotated scenes read as before and a kind that never turns its objects pays no tokens for it.
 
 An answer is ``<think>`` reasoning ``</think>``, a blank line, then one line per step:
 ``Step k: ["<|r-c|>", "<|local-i-j|>", Z, Roll, Pitch, Yaw, Gripper]``.
@@ -34,6 +42,7 @@ from alphaspace.world import (
     MAX_Z,
     REFUSAL_REASONS,
     SHAPES,
+    YAW_BINS,
     Action,
     Cell,
     Plan,
@@ -43,14 +52,16 @@ from alphaspace.world import (
 )
 
 ENCODINGS = ("desk", "compact")
-# Version of the prompt and answer text, recorded in datasets and checkpoints. 5: "Stack the A and
+# Version of the prompt and answer text, recorded in datasets and checkpoints. 6: a turned object
+# carries a yaw token, and the compact prompt's first line names no step count (a kind's plan has
+# its own, ``tasks.schema``); 5: "Stack the A and
 # the B in sequence" puts B on A (4: A on B), instructions from many families, relative references
 # resolved in the reasoning, a named point found in any coordinate format; 4: the reasoning starts
 # with the tallest object, source included (3: "Tallest other" after the target); 3: a point the task
 # names (a move's target) is in the compact prompt as cell tokens too (2: coordinates only); 2:
 # compact lines put the shape before the colour (1: colour first). A model only plans well with the
 # version it learned.
-FORMAT_VERSION = 5
+FORMAT_VERSION = 6
 
 
 def format_mismatch(recorded: object) -> str | None:
@@ -60,21 +71,32 @@ def format_mismatch(recorded: object) -> str | None:
         return None
     return (
         f"prompt format {recorded}; this version writes format {FORMAT_VERSION} "
-        "(stacks 'in sequence' base first, relative references resolved in the reasoning, reasoning from "
-        "the tallest object, move targets as cells, scene lines shape first)"
+        "(yaw tokens and no fixed step count in the compact prompt, stacks 'in sequence' base first, "
+        "relative references resolved in the reasoning, reasoning from the tallest object, move targets "
+        "as cells, scene lines shape first)"
     )
 
 
-STEP_COUNT = 7
+STEP_COUNT = PICK_AND_PLACE.count  # the pick and place's steps: where no kind's schema is given
 
 COARSE_TOKENS = [f"<|{r}-{c}|>" for r in range(COARSE_SIZE) for c in range(COARSE_SIZE)]
 LOCAL_TOKENS = [f"<|local-{i}-{j}|>" for i in range(LOCAL_SIZE) for j in range(LOCAL_SIZE)]
 COLOR_TOKENS = [f"<|{color}|>" for color in COLORS]
 SHAPE_TOKENS = [f"<|{shape}|>" for shape in SHAPES]
+YAW_TOKENS = [f"<|yaw-{k}|>" for k in range(1, YAW_BINS)]
 EMPTY_TOKEN = "<|empty|>"
 MARKUP_TOKENS = ["<desk>", "</desk>", "<scene>", "</scene>", "<think>", "</think>"]
-# The whole semantic vocabulary, in a fixed order (tokenizers add these as normal tokens).
-SEMANTIC_TOKENS = [*COARSE_TOKENS, *LOCAL_TOKENS, *COLOR_TOKENS, *SHAPE_TOKENS, EMPTY_TOKEN, *MARKUP_TOKENS]
+# The whole semantic vocabulary, in a fixed order (tokenizers add these as normal tokens; the yaw
+# tokens, the newest, last).
+SEMANTIC_TOKENS = [
+    *COARSE_TOKENS,
+    *LOCAL_TOKENS,
+    *COLOR_TOKENS,
+    *SHAPE_TOKENS,
+    EMPTY_TOKEN,
+    *MARKUP_TOKENS,
+    *YAW_TOKENS,
+]
 
 DESK_SYSTEM = (
     "You control a robot arm above a table seen as a 100x100 grid. The grid is written as a 25x25 "
@@ -86,7 +108,8 @@ DESK_SYSTEM = (
     "height, rotations in 0-120 (3 degrees each) and gripper 1 open, 0 closed."
 )
 COMPACT_SYSTEM = (
-    "Objects, tallest first, as shape, colour, cell, local cell, height. Answer with <think></think> and 7 steps."
+    "Objects, tallest first, as shape, colour, yaw where turned, cell, local cell, height. "
+    "Answer with <think></think> and the plan's steps."
 )
 
 # Lookup tables by fine coordinate: encoding a desk is the generator's hot loop.
@@ -97,8 +120,13 @@ _COARSE_OF = [[_CELL_PREFIX[x // LOCAL_SIZE][y // LOCAL_SIZE] for y in range(GRI
 _LOCAL_OF = [[f"<|local-{x % LOCAL_SIZE}-{y % LOCAL_SIZE}|>" for y in range(GRID_SIZE)] for x in range(GRID_SIZE)]
 
 
+def yaw_token(yaw: int) -> str:
+    """An object's yaw as the prompts write it: ``<|yaw-k|>``, or nothing at yaw 0."""
+    return f"<|yaw-{yaw}|>" if yaw else ""
+
+
 def _object_tokens(obj: SceneObject) -> str:
-    return f"{_LOCAL_OF[obj.x][obj.y]}<|{obj.color}|><|{obj.shape}|>"
+    return f"{_LOCAL_OF[obj.x][obj.y]}<|{obj.color}|><|{obj.shape}|>{yaw_token(obj.yaw)}"
 
 
 def encode_desk(scene: Scene, instruction: str) -> str:
@@ -120,8 +148,9 @@ def cell_tokens(x: int, y: int) -> str:
 
 
 def compact_line(obj: SceneObject) -> str:
-    """An object as the compact encoding writes it: ``<|shape|><|color|><|r-c|><|local-i-j|> height``."""
-    return f"<|{obj.shape}|><|{obj.color}|>{cell_tokens(obj.x, obj.y)} {obj.height}"
+    """An object as the compact encoding writes it: ``<|shape|><|color|><|r-c|><|local-i-j|> height``
+    (``<|yaw-k|>`` after the colour where it is turned)."""
+    return f"<|{obj.shape}|><|{obj.color}|>{yaw_token(obj.yaw)}{cell_tokens(obj.x, obj.y)} {obj.height}"
 
 
 def picked_object(scene: Scene, plan: Plan, schema: PlanSchema = PICK_AND_PLACE) -> int | None:
@@ -186,9 +215,10 @@ def encode_prompt(scene: Scene, instruction: str, encoding: str = "compact") -> 
 
 _COLOR_ALT = "|".join(COLORS)
 _SHAPE_ALT = "|".join(sorted(SHAPES, key=len, reverse=True))
-_OBJECT_RE = re.compile(rf"<\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|>")
+_YAW = r"(?:<\|yaw-(\d+)\|>)?"
+_OBJECT_RE = re.compile(rf"<\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|>{_YAW}")
 _COMPACT_LINE_RE = re.compile(
-    rf"<\|({_SHAPE_ALT})\|><\|({_COLOR_ALT})\|><\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s+(\d+)"
+    rf"<\|({_SHAPE_ALT})\|><\|({_COLOR_ALT})\|>{_YAW}<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s+(\d+)"
 )
 _DESK_CELL_RE = re.compile(r"<\|(\d+)-(\d+)\|>((?:(?!<\|\d+-\d+\|>).)*)")
 
@@ -210,9 +240,7 @@ def decode_compact(prompt: str, profile: str = "default") -> tuple[Scene, str]:
         match = _COMPACT_LINE_RE.fullmatch(line.strip())
         if match is None:
             raise ParseError("malformed scene line", number, line)
-        r, c, i, j = (int(v) for v in match.group(3, 4, 5, 6))
-        x, y = _cell_to_fine(r, c, i, j, number)
-        objects.append(_make_object(match[2], match[1], x, y, int(match[7]), number))
+        objects.append(_line_object(match, number))
     return Scene(tuple(objects), profile), instruction
 
 
@@ -240,7 +268,7 @@ def decode_desk(prompt: str, profile: str = "paper") -> tuple[Scene, str]:
                 key = f"<|{m[3]}|><|{m[4]}|>"
                 if key not in heights:
                     raise ParseError(f"no height given for {key}", number)
-                objects.append(_make_object(m[3], m[4], x, y, heights[key], number))
+                objects.append(_make_object(m[3], m[4], x, y, heights[key], number, m[5]))
     return Scene(tuple(objects), profile), instruction
 
 
@@ -251,11 +279,19 @@ def _cell_to_fine(r: int, c: int, i: int, j: int, line: int) -> tuple[int, int]:
         raise ParseError(str(error), line) from None
 
 
-def _make_object(color: str, shape: str, x: int, y: int, height: object, line: int) -> SceneObject:
+def _make_object(
+    color: str, shape: str, x: int, y: int, height: object, line: int, yaw: str | None = None
+) -> SceneObject:
     try:
-        return SceneObject(color, shape, x, y, height)  # type: ignore[arg-type]
+        return SceneObject(color, shape, x, y, height, int(yaw or 0))  # type: ignore[arg-type]
     except SceneError as error:
         raise ParseError(str(error), line) from None
+
+
+def _line_object(match: re.Match[str], line: int) -> SceneObject:
+    """The object of a matched compact line (``_COMPACT_LINE_RE``)."""
+    x, y = _cell_to_fine(*(int(v) for v in match.group(4, 5, 6, 7)), line)
+    return _make_object(match[2], match[1], x, y, int(match[8]), line, match[3])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -406,6 +442,5 @@ def _parse_refusal(body: list[tuple[int, str]], reasoning: str) -> Refusal:
             raise ParseError(
                 "a candidate is a scene line <|shape|><|color|><|r-c|><|local-i-j|> height", number + 1, line
             )
-        x, y = _cell_to_fine(*(int(v) for v in match.group(3, 4, 5, 6)), number + 1)
-        candidates.append(_make_object(match[2], match[1], x, y, int(match[7]), number + 1))
+        candidates.append(_line_object(match, number + 1))
     return Refusal(reason, reasoning, tuple(candidates))

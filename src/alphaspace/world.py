@@ -30,6 +30,11 @@ UNIT_METRES = 0.005
 MIN_HEIGHT, MAX_HEIGHT = 1, 30
 MAX_Z = 100
 MAX_ROTATION = 120  # rotation bins, 3 degrees each: degrees = bin * 3 - 180
+# An object's yaw: its turn about the vertical from its shape's reference pose (a cube's faces along
+# the table's axes, a prism's face toward the fingers at the default grasp), counter-clockwise seen
+# from above, in bins of YAW_DEGREES (0 to YAW_BINS - 1). One bin turns a point 2 cm from the centre
+# (a prism's or a cube's corner) by 1 mm.
+YAW_BINS, YAW_DEGREES = 120, 3
 DEFAULT_ORIENTATION = (0, 60, 90)  # roll, pitch, yaw bins: a top-down grasp in EB-Manipulation's convention
 START_POSE = (10, 50, 60)  # x, y, Z: the tool starts above the table's near edge, pointing down
 OPEN, CLOSED = 1, 0
@@ -151,11 +156,15 @@ def _check_int(name: str, value: object, low: int, high: int, error: type[Except
 
 @dataclass(frozen=True)
 class SceneObject:
+    """An object on the table: its colour and shape, the fine cell of its centre, its height and its
+    yaw (``YAW_BINS`` bins of ``YAW_DEGREES``; 0, the shape's reference pose, by default)."""
+
     color: str
     shape: str
     x: int
     y: int
     height: int
+    yaw: int = 0
 
     def __post_init__(self) -> None:
         if self.color not in COLORS:
@@ -165,6 +174,13 @@ class SceneObject:
         _check_int("x", self.x, 0, GRID_SIZE - 1, SceneError)
         _check_int("y", self.y, 0, GRID_SIZE - 1, SceneError)
         _check_int(f"height of the {self.name}", self.height, MIN_HEIGHT, MAX_HEIGHT, SceneError)
+        if type(self.yaw) is not int or not 0 <= self.yaw < YAW_BINS:
+            _check_int(f"yaw of the {self.name} (bins of {YAW_DEGREES} degrees)", self.yaw, 0, YAW_BINS - 1, SceneError)
+
+    @property
+    def degrees(self) -> int:
+        """The yaw in degrees, counter-clockwise seen from above."""
+        return self.yaw * YAW_DEGREES
 
     @property
     def name(self) -> str:
@@ -184,7 +200,9 @@ class SceneObject:
         return self.shape == CONTAINER
 
     def to_dict(self) -> dict[str, Any]:
-        return {"color": self.color, "shape": self.shape, "x": self.x, "y": self.y, "height": self.height}
+        """The object as a scene's JSON writes it; ``yaw`` only where it is turned (not 0)."""
+        data = {"color": self.color, "shape": self.shape, "x": self.x, "y": self.y, "height": self.height}
+        return data | {"yaw": self.yaw} if self.yaw else data
 
 
 @dataclass(frozen=True)
@@ -229,7 +247,8 @@ class Scene:
             missing = {"color", "shape", "x", "y", "height"} - item.keys()
             if missing:
                 raise SceneError(f"object {index} lacks {', '.join(sorted(missing))}")
-            objects.append(SceneObject(item["color"], item["shape"], item["x"], item["y"], item["height"]))
+            values = (item["color"], item["shape"], item["x"], item["y"], item["height"], item.get("yaw", 0))
+            objects.append(SceneObject(*values))
         return cls(tuple(objects), str(data.get("profile", "default")))
 
     @classmethod
