@@ -2,17 +2,27 @@
 and no simulator (it imports neither MuJoCo nor ``alphaspace.sim``).
 
 It is a quick filter (a plan in about 10 ms, against about 0.3 s in physics). The hand is modelled
-as the simulator's Panda is built, in grid units: two fingers 2.1 units wide along y that span
-``FINGER_GAP`` to ``FINGER_REACH`` from the grasp centre along x when open (from the held object's
-half-width to 5.3 units beyond it when closed), and a hand body 9.3 units above the fingertips,
-41.6 x 12.6 units. Footprints are the circles of ``world.SHAPE_GEOMETRY``; containers are square
-rings. Only the top-down orientation (0, 60, 90) is modelled; others are reported unreachable.
+as the simulator's Panda is built, in grid units: two fingers 2.1 units wide across the closing axis
+that span ``FINGER_GAP`` to ``FINGER_REACH`` from the grasp centre along it when open (from the held
+object's half-width to 5.3 units beyond it when closed), and a hand body 9.3 units above the
+fingertips, 41.6 units along the closing axis and 12.6 across. Only top-down grasps (roll 0, pitch
+60) are modelled, at any yaw: the fingers and the hand are rectangles turned with the action's yaw
+(the closing axis along table x at yaw 90, the default), turned on the way from one yaw to the next
+by the shorter way round, and a held object turns with them; other orientations are reported
+unreachable.
 
-Rules: a move is sampled every half unit and stops before the fingers, the hand or the held object
-would enter another object (or the held object the table); a close grasps the object between the
-fingers whose top is above the fingertips; an open lets the held object fall straight down onto what
-is under its centre: the container's floor, an object's top (it stays there when the drop is at most
-``MAX_STACK_DROP`` and its centre is over the top, else it topples onto the table) or the table.
+Footprints are the circles of ``world.SHAPE_GEOMETRY``, the same at any yaw, and so is the width a
+grasp closes on; containers are square rings whose walls turn with the container's yaw.
+
+Rules: a move is sampled every half unit (of the tip's path, and of the hand's end's arc when it
+turns) and stops before the fingers, the hand or the held object would enter another object (or the
+held object the table); a close grasps the object between the fingers whose top is above the
+fingertips; an open lets the held object fall straight down onto what is under its centre: the
+container's floor, an object's top (it stays there when the drop is at most ``MAX_STACK_DROP`` and
+its centre is over the top, else it topples onto the table) or the table.
+
+``KinematicEpisode`` runs a plan a step at a time (``judging.outcome.SteppedEpisode``) and
+``kinematic_execute`` runs it whole.
 """
 
 from __future__ import annotations
@@ -23,13 +33,14 @@ from typing import Any
 
 from alphaspace.judging.outcome import (
     COLLIDED,
-    MAX_STEPS,
-    SKIPPED,
     UNREACHABLE,
+    Observation,
     Outcome,
     StepFeedback,
+    observed_object,
     plan_steps,
     read_step,
+    skipped,
     step_values,
 )
 from alphaspace.tasks import Task
@@ -57,6 +68,33 @@ FINGER_LENGTH = 9.3  # fingertips to the hand's underside
 CENTRING_TOLERANCE = 1.5  # across the closing axis, the object's centre within this of the pads' centre
 MAX_STACK_DROP = 3.0
 SAMPLE_STEP = 0.5
+# An action's rotation bins are 3 degrees; at DEFAULT_ORIENTATION's yaw bin the closing axis is the
+# table's x, and the hand's turn from there is (bin - UNTURNED_YAW) * 3 degrees, counter-clockwise.
+ACTION_DEGREES_PER_BIN = 3
+UNTURNED_YAW = DEFAULT_ORIENTATION[2]
+
+# A rectangle as (cos, sin, u0, u1, v0, v1): its sides run along the axes of a frame turned by that
+# angle about the table's origin, and it spans [u0, u1] x [v0, v1] in that frame. Turning about the
+# origin (not the rectangle's centre) keeps unturned geometry's arithmetic exactly the table frame's.
+Box = tuple[float, float, float, float, float, float]
+
+
+def _rotation(degrees: float) -> tuple[float, float]:
+    """(cos, sin) of a turn counter-clockwise; exactly (1, 0) for none."""
+    radians = math.radians(degrees % 360)
+    return math.cos(radians), math.sin(radians)
+
+
+def _into(rotation: tuple[float, float], x: float, y: float) -> tuple[float, float]:
+    """A table point in the frame turned by ``rotation``."""
+    cos, sin = rotation
+    return cos * x + sin * y, cos * y - sin * x
+
+
+def _out_of(rotation: tuple[float, float], u: float, v: float) -> tuple[float, float]:
+    """A point of the frame turned by ``rotation`` in the table frame."""
+    cos, sin = rotation
+    return cos * u - sin * v, sin * u + cos * v
 
 
 @dataclass
@@ -66,6 +104,7 @@ class _Body:
     x: float
     y: float
     bottom: float
+    yaw: float = 0.0  # degrees, counter-clockwise
     upright: bool = True
     resting_on: str | int = TABLE
 
@@ -78,22 +117,50 @@ class _Body:
         return SHAPE_GEOMETRY[self.shape].radius
 
 
-def _box_circle_overlap(cx: float, cy: float, x0: float, x1: float, y0: float, y1: float, r: float) -> bool:
-    nearest_x, nearest_y = min(max(cx, x0), x1), min(max(cy, y0), y1)
-    return (cx - nearest_x) ** 2 + (cy - nearest_y) ** 2 < r * r
+def _box_circle_overlap(box: Box, cx: float, cy: float, r: float) -> bool:
+    cos, sin, x0, x1, y0, y1 = box
+    u, v = cos * cx + sin * cy, cos * cy - sin * cx  # _into, inlined: the checker's hottest line
+    nearest_u, nearest_v = min(max(u, x0), x1), min(max(v, y0), y1)
+    return (u - nearest_u) ** 2 + (v - nearest_v) ** 2 < r * r
+
+
+def _corners(box: Box) -> list[tuple[float, float]]:
+    cos, sin, u0, u1, v0, v1 = box
+    return [_out_of((cos, sin), u, v) for u in (u0, u1) for v in (v0, v1)]
+
+
+def _boxes_overlap(a: Box, b: Box) -> bool:
+    """Whether two rectangles share more than an edge: side by side in a common frame, else by the
+    separating axis test on both frames' axes."""
+    if a[:2] == b[:2]:
+        return a[2] < b[3] and b[2] < a[3] and a[4] < b[5] and b[4] < a[5]
+    corners_a, corners_b = _corners(a), _corners(b)
+    for cos, sin in (a[:2], b[:2]):
+        for axis_x, axis_y in ((cos, sin), (-sin, cos)):
+            along_a = [axis_x * x + axis_y * y for x, y in corners_a]
+            along_b = [axis_x * x + axis_y * y for x, y in corners_b]
+            if max(along_a) <= min(along_b) or max(along_b) <= min(along_a):
+                return False
+    return True
 
 
 class KinematicWorld:
+    """The bodies and the hand of one kinematic episode. ``turn`` is the hand's yaw from the default
+    grasp (degrees, counter-clockwise)."""
+
     def __init__(self, scene: Scene) -> None:
         self.scene = scene
-        self.bodies = [_Body(o.shape, o.height, float(o.x), float(o.y), 0.0) for o in scene.objects]
+        self.bodies = [_Body(o.shape, o.height, float(o.x), float(o.y), 0.0, float(o.degrees)) for o in scene.objects]
         self.tip = [float(START_POSE[0]), float(START_POSE[1]), float(START_POSE[2])]
+        self.turn = 0.0
         self.open = True
         self.held: int | None = None
         self.hang = 0.0
+        self.held_yaw = 0.0  # the held body's yaw less the hand's turn
 
-    def _blocked(self, x: float, y: float, z: float) -> int | str | None:
-        """What the hand, fingers or held object would be inside with the tip at (x, y, z)."""
+    def _blocked(self, x: float, y: float, z: float, rotation: tuple[float, float]) -> int | str | None:
+        """What the hand, fingers or held object would be inside with the tip at (x, y, z) and the
+        hand turned by ``rotation``."""
         held = self.held
         inner = (
             FINGER_GAP
@@ -102,29 +169,30 @@ class KinematicWorld:
         )
         outer = FINGER_REACH if self.open else inner + FINGER_THICKNESS
         lowest = z if held is None else z - self.hang  # the lowest point of the fingers or the load
+        u, v = _into(rotation, x, y)
+        cos, sin = rotation
+        fingers: list[Box] = []
+        for sign in (-1, 1):
+            near, far = sorted((u + sign * inner, u + sign * outer))
+            fingers.append((cos, sin, near, far, v - FINGER_HALF_WIDTH, v + FINGER_HALF_WIDTH))
+        hand = (cos, sin, u - HAND_HALF_LENGTH, u + HAND_HALF_LENGTH, v - HAND_HALF_WIDTH, v + HAND_HALF_WIDTH)
         for index, body in enumerate(self.bodies):
             if index == held or lowest >= body.top:
                 continue  # everything that moves is above this body
-            parts: list[tuple[float, float, float, float] | None] = (
-                list(_container_walls(body)) if body.shape == "container" else [None]
-            )
+            parts: list[Box | None] = list(_container_walls(body)) if body.shape == "container" else [None]
             for part in parts:
                 top = body.top
-                for sign in (-1, 1):  # the two fingers
-                    x0, x1 = sorted((x + sign * inner, x + sign * outer))
-                    if z < top and _hits(body, part, x0, x1, y - FINGER_HALF_WIDTH, y + FINGER_HALF_WIDTH):
+                for finger in fingers:
+                    if z < top and _hits(body, part, finger):
                         return index
-                hand_bottom = z + FINGER_LENGTH
-                if hand_bottom < top and _hits(
-                    body, part, x - HAND_HALF_LENGTH, x + HAND_HALF_LENGTH, y - HAND_HALF_WIDTH, y + HAND_HALF_WIDTH
-                ):
+                if z + FINGER_LENGTH < top and _hits(body, part, hand):
                     return index
             if held is not None:
                 carried = self.bodies[held]
                 bottom = z - self.hang
                 if body.shape == "container":
                     for wall in _container_walls(body):
-                        if bottom < body.top and _box_circle_overlap(x, y, *wall, carried.radius):
+                        if bottom < body.top and _box_circle_overlap(wall, x, y, carried.radius):
                             return index
                 elif bottom < body.top and math.hypot(body.x - x, body.y - y) < body.radius + carried.radius:
                     return index
@@ -132,34 +200,45 @@ class KinematicWorld:
             return TABLE
         return None
 
-    def move(self, x: float, y: float, z: float) -> str | int | None:
-        start = self.tip
+    def move(self, x: float, y: float, z: float, degrees: float = 0.0) -> str | int | None:
+        """Move the tip to (x, y, z) with the hand turned ``degrees``; what stopped it, or None."""
+        start, start_turn = self.tip, self.turn
+        swing = (degrees - start_turn + 180) % 360 - 180  # the shorter way round
         length = math.dist(start, (x, y, z))
-        samples = max(1, math.ceil(length / SAMPLE_STEP))
-        already = self._blocked(*start)
+        arc = HAND_HALF_LENGTH * math.radians(abs(swing))
+        samples = max(1, math.ceil(length / SAMPLE_STEP), math.ceil(arc / SAMPLE_STEP))
+        rotation = _rotation(start_turn)
+        already = self._blocked(start[0], start[1], start[2], rotation)
         for k in range(1, samples + 1):
             t = k / samples
             point = [start[i] + t * ((x, y, z)[i] - start[i]) for i in range(3)]
-            hit = self._blocked(*point)
+            turned = start_turn + t * swing
+            if swing:
+                rotation = _rotation(turned)
+            hit = self._blocked(point[0], point[1], point[2], rotation)
             if hit is not None and hit != already:
                 return hit
-            self.tip = point
+            self.tip, self.turn = point, turned
             if self.held is not None:
                 body = self.bodies[self.held]
                 body.x, body.y, body.bottom = point[0], point[1], point[2] - self.hang
+                body.yaw = self.held_yaw + turned
         return None
 
     def close(self) -> str:
         self.open = False
         x, y, z = self.tip
+        rotation = _rotation(self.turn)
+        tip_u, tip_v = _into(rotation, x, y)
         for index, body in enumerate(self.bodies):
             width = SHAPE_GEOMETRY[body.shape].width
             if body.shape == "container" or not body.upright:
                 continue
-            between = abs(body.x - x) <= (GRIPPER_OPENING - width) / 2 and abs(body.y - y) <= CENTRING_TOLERANCE
+            u, v = _into(rotation, body.x, body.y)
+            between = abs(u - tip_u) <= (GRIPPER_OPENING - width) / 2 and abs(v - tip_v) <= CENTRING_TOLERANCE
             if between and body.bottom <= z < body.top - 0.5:
-                self.held, self.hang = index, z - body.bottom
-                body.x = x  # the fingers centre it along the closing axis
+                self.held, self.hang, self.held_yaw = index, z - body.bottom, body.yaw - self.turn
+                body.x, body.y = _out_of(rotation, tip_u, v)  # the fingers centre it along the closing axis
                 return f" Grasped the {self.scene.objects[index].name}."
         return " The gripper closed on nothing."
 
@@ -176,11 +255,8 @@ class KinematicWorld:
                 continue
             if other.shape == "container":
                 inner = SHAPE_GEOMETRY[other.shape].width / 2 - CONTAINER_WALL
-                if (
-                    abs(body.x - other.x) < inner
-                    and abs(body.y - other.y) < inner
-                    and other.bottom + CONTAINER_FLOOR > rest
-                ):
+                u, v = _into(_rotation(other.yaw), body.x - other.x, body.y - other.y)
+                if abs(u) < inner and abs(v) < inner and other.bottom + CONTAINER_FLOOR > rest:
                     rest, support = other.bottom + CONTAINER_FLOOR, other_index
             elif math.hypot(body.x - other.x, body.y - other.y) < other.radius and rest <= other.top <= body.bottom:
                 rest, support = other.top, other_index
@@ -191,67 +267,111 @@ class KinematicWorld:
         body.bottom, body.resting_on = rest, support
 
     def poses(self) -> list[ObjectPose]:
-        tilted = (math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0)
+        """Each body's pose; a toppled one lies on its side (turned a quarter about its x axis)."""
+        lean_cos, lean_sin = math.cos(math.pi / 4), math.sin(math.pi / 4)
         poses = []
         for index, body in enumerate(self.bodies):
             touching: tuple[str | int, ...] = (ROBOT,) if index == self.held else (body.resting_on,)
-            quaternion = (1.0, 0.0, 0.0, 0.0) if body.upright else tilted
+            half_yaw = math.radians(body.yaw % 360) / 2
+            yaw_cos, yaw_sin = math.cos(half_yaw), math.sin(half_yaw)
+            if body.upright:
+                quaternion = (yaw_cos, 0.0, 0.0, yaw_sin)
+            else:
+                quaternion = (yaw_cos * lean_cos, yaw_cos * lean_sin, yaw_sin * lean_sin, yaw_sin * lean_cos)
             poses.append(
                 ObjectPose(self.scene.objects[index].name, (body.x, body.y, body.bottom), quaternion, touching)
             )
         return poses
 
+    def observe(self) -> Observation:
+        """The scene read back from the bodies (rounded as ``Observation`` says). The kinematic world
+        does not model which way an object falls: a toppled one stays centred where it was and lies
+        on its side, as tall as its shape's width (its collisions still use its standing height).
+        The held object is off the table once its bottom is above it."""
+        objects, toppled = [], []
+        for index, (obj, body) in enumerate(zip(self.scene.objects, self.bodies, strict=True)):
+            lying = None if body.upright else SHAPE_GEOMETRY[body.shape].width
+            objects.append(observed_object(obj, body.x, body.y, body.yaw, lying))
+            if not body.upright:
+                toppled.append(index)
+        held = self.held if self.held is not None and self.bodies[self.held].bottom > 0 else None
+        return Observation(Scene(tuple(objects), self.scene.profile), held, tuple(toppled))
 
-def _container_walls(body: _Body) -> list[tuple[float, float, float, float]]:
+
+def _container_walls(body: _Body) -> list[Box]:
     half = SHAPE_GEOMETRY[body.shape].width / 2
     inner = half - CONTAINER_WALL
-    x, y = body.x, body.y
+    rotation = _rotation(body.yaw)
+    x, y = _into(rotation, body.x, body.y)
     return [
-        (x - half, x - inner, y - half, y + half),
-        (x + inner, x + half, y - half, y + half),
-        (x - half, x + half, y - half, y - inner),
-        (x - half, x + half, y + inner, y + half),
+        (*rotation, x - half, x - inner, y - half, y + half),
+        (*rotation, x + inner, x + half, y - half, y + half),
+        (*rotation, x - half, x + half, y - half, y - inner),
+        (*rotation, x - half, x + half, y + inner, y + half),
     ]
 
 
-def _hits(
-    body: _Body, wall: tuple[float, float, float, float] | None, x0: float, x1: float, y0: float, y1: float
-) -> bool:
+def _hits(body: _Body, wall: Box | None, box: Box) -> bool:
     if wall is None:
-        return _box_circle_overlap(body.x, body.y, x0, x1, y0, y1, body.radius)
-    return x0 < wall[1] and wall[0] < x1 and y0 < wall[3] and wall[2] < y1
+        return _box_circle_overlap(box, body.x, body.y, body.radius)
+    return _boxes_overlap(box, wall)
 
 
-def kinematic_execute(scene: Scene, task: Task, plan: Plan | list[Any]) -> Outcome:
-    """Judge ``plan`` by the geometry rules above; the same ``Outcome`` as ``execute``."""
-    task.check(scene)
-    world = KinematicWorld(scene)
-    feedback = []
-    for number, raw in enumerate(plan_steps(plan), start=1):
+class KinematicEpisode:
+    """One episode judged by the rules above, a step at a time (``judging.outcome.SteppedEpisode``):
+    ``kinematic_execute`` is its steps in a row, then ``finish`` and ``outcome``."""
+
+    def __init__(self, scene: Scene, task: Task) -> None:
+        task.check(scene)
+        self.scene, self.task = scene, task
+        self.world = KinematicWorld(scene)
+        self.steps: list[StepFeedback] = []
+
+    def step(self, raw: Any) -> StepFeedback:
+        """Run one raw action and return its feedback (kept for ``outcome``)."""
+        number = len(self.steps) + 1
+        feedback = skipped(number, raw) or self._run(number, raw)
+        self.steps.append(feedback)
+        return feedback
+
+    def _run(self, number: int, raw: Any) -> StepFeedback:
         values = step_values(raw)
-        if number > MAX_STEPS:
-            feedback.append(StepFeedback(number, values, SKIPPED, f"Skipped: over {MAX_STEPS} steps."))
-            continue
         action, status, message = read_step(raw)
         if action is None:
-            feedback.append(StepFeedback(number, values, status, message))
-            continue
-        if (action.roll, action.pitch, action.yaw) != DEFAULT_ORIENTATION:
-            feedback.append(
-                StepFeedback(number, values, UNREACHABLE, "Could not find a path (only top-down yaw 90 is modelled).")
-            )
-            continue
-        hit = world.move(action.x, action.y, action.z)
+            return StepFeedback(number, values, status, message)
+        if (action.roll, action.pitch) != DEFAULT_ORIENTATION[:2]:
+            message = "Could not find a path (only top-down grasps are modelled)."
+            return StepFeedback(number, values, UNREACHABLE, message)
+        world = self.world
+        hit = world.move(action.x, action.y, action.z, (action.yaw - UNTURNED_YAW) * ACTION_DEGREES_PER_BIN)
         if hit is None:
             status, message = "reached", f"Reached [{action.x}, {action.y}, {action.z}]."
         else:
-            name = "the table" if hit == TABLE else f"the {scene.objects[hit].name}"  # type: ignore[index]
+            name = "the table" if hit == TABLE else f"the {self.scene.objects[hit].name}"  # type: ignore[index]
             status, message = COLLIDED, f"Collided with {name}."
         if action.gripper == CLOSED and world.open:
             message += world.close()
         elif action.gripper != CLOSED and not world.open:
             world.release()
-        feedback.append(StepFeedback(number, values, status, message))
-    poses = world.poses()
-    success, check, reason = judge(scene, task, poses, feedback)
-    return Outcome(success, check, reason, tuple(feedback), tuple(poses), 0.0, judge="kinematic")
+        return StepFeedback(number, values, status, message)
+
+    def observe(self) -> Observation:
+        return self.world.observe()
+
+    def finish(self) -> None:
+        """Nothing to do: the kinematic world has no motion to settle."""
+
+    def outcome(self) -> Outcome:
+        """The verdict from the current poses and the steps run so far."""
+        poses = self.world.poses()
+        success, check, reason = judge(self.scene, self.task, poses, self.steps)
+        return Outcome(success, check, reason, tuple(self.steps), tuple(poses), 0.0, judge="kinematic")
+
+
+def kinematic_execute(scene: Scene, task: Task, plan: Plan | list[Any]) -> Outcome:
+    """Judge ``plan`` by the geometry rules above; the same ``Outcome`` as ``execute``."""
+    episode = KinematicEpisode(scene, task)
+    for raw in plan_steps(plan):
+        episode.step(raw)
+    episode.finish()
+    return episode.outcome()

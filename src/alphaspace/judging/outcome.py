@@ -1,14 +1,29 @@
 """What executing a plan returns: per-action feedback in the spirit of EB-Manipulation's, the judge's
-verdict and the final poses. Shared by the physics simulator and the kinematic checker."""
+verdict and the final poses; and what a judge's episode driven a step at a time reads back (an
+``Observation``) and offers (a ``SteppedEpisode``). Shared by the physics simulator and the kinematic
+checker."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from alphaspace.errors import ActionError
 from alphaspace.tasks.conditions import ObjectPose
-from alphaspace.world import GRID_SIZE, MAX_ROTATION, MAX_Z, Action, Plan
+from alphaspace.world import (
+    GRID_SIZE,
+    MAX_HEIGHT,
+    MAX_ROTATION,
+    MAX_Z,
+    MIN_HEIGHT,
+    YAW_BINS,
+    YAW_DEGREES,
+    Action,
+    Plan,
+    Scene,
+    SceneObject,
+)
 
 MAX_STEPS = 15  # EB-Manipulation's episode limit; later steps are skipped with feedback
 REACHED, UNREACHABLE, OUTSIDE, COLLIDED, DROPPED, INVALID, SKIPPED = (
@@ -111,3 +126,59 @@ def step_values(raw: Any) -> tuple[Any, ...]:
         return tuple(raw)
     except TypeError:
         return (raw,)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """The scene as a judge's state has it now, in the scene's own terms, so that a closed loop can
+    plan again from it.
+
+    ``scene`` lists the original scene's objects in the same order: index k is the same object, which
+    is how identity is kept (never by matching colours or positions). Each object is read back as
+    ``observed_object`` rounds it: its centre to the nearest fine cell (halves up), clamped to the
+    grid; its yaw to the nearest ``YAW_DEGREES`` bin; its height as built, but for a toppled object
+    its vertical extent now (rounded, halves up, within ``MIN_HEIGHT`` and ``MAX_HEIGHT``). ``held``
+    is the index of the object between the fingers and off the table (None when there is none);
+    ``toppled`` the indices of the objects that no longer stand upright, in order."""
+
+    scene: Scene
+    held: int | None
+    toppled: tuple[int, ...]
+
+
+def _nearest(value: float) -> int:
+    return math.floor(value + 0.5)
+
+
+def observed_object(obj: SceneObject, x: float, y: float, degrees: float, height: float | None = None) -> SceneObject:
+    """``obj`` as a judge reads it back: centred at (``x``, ``y``) fine units, turned ``degrees``
+    counter-clockwise and, when given, ``height`` units tall, rounded as ``Observation`` says."""
+    cell_x, cell_y = (min(max(_nearest(v), 0), GRID_SIZE - 1) for v in (x, y))
+    yaw = _nearest(degrees / YAW_DEGREES) % YAW_BINS
+    tall = obj.height if height is None else min(max(_nearest(height), MIN_HEIGHT), MAX_HEIGHT)
+    return SceneObject(obj.color, obj.shape, cell_x, cell_y, tall, yaw)
+
+
+class SteppedEpisode(Protocol):
+    """One episode a judge runs a step at a time, so that it can stop, be observed and go on (the
+    kinematic ``KinematicEpisode`` and the physics ``sim.PhysicsEpisode``, each made from a scene and
+    a task). ``step`` runs one raw action (an ``Action`` or any 7 values; bad ones become feedback)
+    and returns its feedback, a step over ``MAX_STEPS`` being skipped; ``observe`` reads the scene
+    back; ``finish`` does what the judge does after a whole plan; ``outcome`` is the verdict from
+    the current poses and the steps run so far. Executing a plan is its steps in a row, then
+    ``finish`` and ``outcome``."""
+
+    def step(self, raw: Any) -> StepFeedback: ...
+
+    def observe(self) -> Observation: ...
+
+    def finish(self) -> None: ...
+
+    def outcome(self) -> Outcome: ...
+
+
+def skipped(number: int, raw: Any) -> StepFeedback | None:
+    """The feedback of step ``number`` when it is over ``MAX_STEPS`` (it is not run), else None."""
+    if number <= MAX_STEPS:
+        return None
+    return StepFeedback(number, step_values(raw), SKIPPED, f"Skipped: over {MAX_STEPS} steps.")

@@ -2,6 +2,8 @@
 they worked.
 
 * ``execute(scene, task, plan) -> Outcome``: physics (``alphaspace.sim.execute``).
+* ``PhysicsEpisode(scene, task)``: the same a step at a time (``step``, ``observe``, ``finish``,
+  ``outcome``; ``judging.outcome.SteppedEpisode``), so that an episode can stop, be observed and go on.
 * ``alphaspace.judging.kinematic_execute(scene, task, plan) -> Outcome``, the same interface with
   geometry rules only, for quick filtering, lives outside this package: it needs no simulator.
 * ``evaluate(episodes, workers)``: many episodes over processes, identical for any worker count.
@@ -14,8 +16,8 @@ judges read are the task kinds' (``alphaspace.tasks.conditions``).
 
 from __future__ import annotations
 
-from alphaspace.judging.outcome import Outcome, StepFeedback
-from alphaspace.sim.execute import Simulation, execute
+from alphaspace.judging.outcome import Observation, Outcome, StepFeedback
+from alphaspace.sim.execute import PhysicsEpisode, Simulation, execute
 from alphaspace.sim.parallel import evaluate
 from alphaspace.sim.robot import SimulationError
 from alphaspace.tasks.conditions import ObjectPose
@@ -36,7 +38,9 @@ _register()
 __all__ = [
     "ENV_ID",
     "ObjectPose",
+    "Observation",
     "Outcome",
+    "PhysicsEpisode",
     "Simulation",
     "SimulationError",
     "StepFeedback",

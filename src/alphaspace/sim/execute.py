@@ -13,6 +13,9 @@ touching when the move began, or presses 2 mm deeper into one it was: that is a 
 action has bounded simulated time. After the last action the judge lifts the tool ``WITHDRAW_HEIGHT``
 straight up (the gripper as the plan left it), lets the scene settle for ``SETTLE_TIME`` and runs the
 task kind's success check.
+
+``PhysicsEpisode`` runs a plan a step at a time (``judging.outcome.SteppedEpisode``), and
+``Simulation.observe`` reads the scene back from the simulator's state; ``execute`` runs a plan whole.
 """
 
 from __future__ import annotations
@@ -28,14 +31,15 @@ import numpy as np
 from alphaspace.judging.outcome import (
     COLLIDED,
     DROPPED,
-    MAX_STEPS,
     REACHED,
-    SKIPPED,
     UNREACHABLE,
+    Observation,
     Outcome,
     StepFeedback,
+    observed_object,
     plan_steps,
     read_step,
+    skipped,
     step_values,
 )
 from alphaspace.sim.mapping import action_pose, to_grid
@@ -51,9 +55,9 @@ from alphaspace.sim.robot import (
 )
 from alphaspace.sim.scene import build_model, object_body_name
 from alphaspace.tasks import Task
-from alphaspace.tasks.conditions import FLOOR, ROBOT, TABLE, ObjectPose
+from alphaspace.tasks.conditions import FLOOR, ROBOT, TABLE, UPRIGHT_DEGREES, ObjectPose
 from alphaspace.tasks.kinds import judge
-from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN, START_POSE, Plan, Scene
+from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN, START_POSE, UNIT_METRES, Plan, Scene
 
 FREE_SPEED = 0.4  # m/s along a straight line, nothing in the fingers
 CARRY_SPEED = 0.3  # m/s along a straight line while holding an object
@@ -131,6 +135,7 @@ class Simulation:
             {g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body(name).id} for name in FINGER_BODIES
         ]
         self.object_bodies = [model.body(object_body_name(i)).id for i in range(len(scene.objects))]
+        self.object_geoms = [np.flatnonzero(model.geom_bodyid == body) for body in self.object_bodies]
         self.held: int | None = None
         self.gripper_open = True
         self.on_frame = on_frame
@@ -219,6 +224,51 @@ class Simulation:
             quaternion = tuple(float(v) for v in self.data.xquat[body])
             poses.append(ObjectPose(self.scene.objects[index].name, position, quaternion, self._touching(index)))  # type: ignore[arg-type]
         return poses
+
+    def observe(self) -> Observation:
+        """The scene read back from the simulator's state, rounded as ``Observation`` says. An object
+        stands at its body's origin (its bottom face's centre) and is turned as its body's x axis
+        points; one that leans more than ``UPRIGHT_DEGREES`` is toppled, read at the middle of its
+        axis (half its height up from the bottom face), as tall as its geoms reach from lowest to
+        highest, and with the heading of its x axis for a yaw (which then says little). ``held``: the
+        object touching both fingers and not the table."""
+        objects, toppled = [], []
+        for index, pose in enumerate(self.final_poses()):
+            obj, rotation = self.scene.objects[index], pose.rotation()
+            degrees = math.degrees(math.atan2(rotation[1, 0], rotation[0, 0]))
+            if pose.tilt <= UPRIGHT_DEGREES:
+                objects.append(observed_object(obj, pose.position[0], pose.position[1], degrees))
+                continue
+            toppled.append(index)
+            x, y, _ = np.array(pose.position) + rotation[:, 2] * (obj.height / 2)
+            objects.append(observed_object(obj, x, y, degrees, self._vertical_extent(index) / UNIT_METRES))
+        held = self._between_fingers()
+        if held is not None and TABLE in self._touching(held):
+            held = None
+        return Observation(Scene(tuple(objects), self.scene.profile), held, tuple(toppled))
+
+    def _vertical_extent(self, index: int) -> float:
+        """Metres from the lowest to the highest point of object ``index``'s geoms (boxes, cylinders
+        and convex meshes, as ``sim.scene`` builds them)."""
+        model, data = self.model, self.data
+        lowest, highest = math.inf, -math.inf
+        for geom in self.object_geoms[index]:
+            up = data.geom_xmat[geom].reshape(3, 3)[2]  # the world's z in the geom's frame
+            size, centre = model.geom_size[geom], float(data.geom_xpos[geom][2])
+            kind = model.geom_type[geom]
+            if kind == mujoco.mjtGeom.mjGEOM_BOX:
+                half = float(np.abs(up) @ size)
+                low, high = centre - half, centre + half
+            elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+                half = abs(up[2]) * size[1] + size[0] * math.sqrt(max(0.0, 1 - up[2] ** 2))
+                low, high = centre - half, centre + half
+            else:
+                mesh = model.geom_dataid[geom]
+                start = model.mesh_vertadr[mesh]
+                heights = centre + model.mesh_vert[start : start + model.mesh_vertnum[mesh]] @ up
+                low, high = float(heights.min()), float(heights.max())
+            lowest, highest = min(lowest, low), max(highest, high)
+        return highest - lowest
 
     def _name(self, owner: int) -> str:
         return "the table" if owner == -2 else "the floor" if owner == -3 else f"the {self.scene.objects[owner].name}"
@@ -354,6 +404,46 @@ class Simulation:
         self._run(SETTLE_TIME)
 
 
+class PhysicsEpisode:
+    """One episode judged by physics, a step at a time (``judging.outcome.SteppedEpisode``): a fresh
+    ``Simulation`` of ``scene`` (built with ``visual``, ``on_frame`` and ``frame_period`` as there).
+    ``execute`` is its steps in a row, then ``finish`` and ``outcome``."""
+
+    def __init__(
+        self,
+        scene: Scene,
+        task: Task,
+        visual: bool = False,
+        on_frame: Callable[[Simulation], None] | None = None,
+        frame_period: float = 0.1,
+    ) -> None:
+        task.check(scene)
+        self.scene, self.task = scene, task
+        self.simulation = Simulation(scene, visual=visual, on_frame=on_frame, frame_period=frame_period)
+        self.steps: list[StepFeedback] = []
+
+    def step(self, raw: Any) -> StepFeedback:
+        """Run one raw action and return its feedback (kept for ``outcome``)."""
+        number = len(self.steps) + 1
+        feedback = skipped(number, raw) or self.simulation.step(raw, number)
+        self.steps.append(feedback)
+        return feedback
+
+    def observe(self) -> Observation:
+        return self.simulation.observe()
+
+    def finish(self) -> None:
+        """What the judge does after a plan: lift the tool ``WITHDRAW_HEIGHT`` and let the scene
+        settle for ``SETTLE_TIME`` (again at each call)."""
+        self.simulation.withdraw_and_settle()
+
+    def outcome(self) -> Outcome:
+        """The verdict from the current poses (unsettled unless ``finish`` ran) and the steps run so far."""
+        poses = self.simulation.final_poses()
+        success, check, reason = judge(self.scene, self.task, poses, self.steps)
+        return Outcome(success, check, reason, tuple(self.steps), tuple(poses), float(self.simulation.data.time))
+
+
 def execute(
     scene: Scene,
     task: Task,
@@ -364,15 +454,9 @@ def execute(
 ) -> Outcome:
     """Run ``plan`` for ``task`` in a fresh simulation of ``scene`` and judge the result by physics."""
     task.check(scene)
-    steps_in = plan_steps(plan)
-    simulation = Simulation(scene, visual=visual, on_frame=on_frame, frame_period=frame_period)
-    feedback = []
-    for number, raw in enumerate(steps_in, start=1):
-        if number > MAX_STEPS:
-            feedback.append(StepFeedback(number, step_values(raw), SKIPPED, f"Skipped: over {MAX_STEPS} steps."))
-            continue
-        feedback.append(simulation.step(raw, number))
-    simulation.withdraw_and_settle()
-    poses = simulation.final_poses()
-    success, check, reason = judge(scene, task, poses, feedback)
-    return Outcome(success, check, reason, tuple(feedback), tuple(poses), float(simulation.data.time))
+    steps = plan_steps(plan)
+    episode = PhysicsEpisode(scene, task, visual=visual, on_frame=on_frame, frame_period=frame_period)
+    for raw in steps:
+        episode.step(raw)
+    episode.finish()
+    return episode.outcome()

@@ -1,7 +1,9 @@
 """Building a MuJoCo model from a ``Scene``: the table, the Panda beside it and one free body per object.
 
 Sizes come from ``world.SHAPE_GEOMETRY`` and ``UNIT_METRES`` (1 unit = 5 mm); each body's frame sits at
-the centre of its footprint on its bottom face, so its position is the object's grid cell and height 0.
+the centre of its footprint on its bottom face, so its position is the object's grid cell and height 0,
+and it is turned about the vertical by the object's yaw (counter-clockwise seen from above; at yaw 0,
+the reference pose the shapes below are described in, its axes are the table's).
 
 * cube: a box, 3 cm square (6 units), ``height`` tall.
 * cylinder: 3 cm across (6 units).
@@ -18,6 +20,7 @@ the centre of its footprint on its bottom face, so its position is the object's 
 from __future__ import annotations
 
 import functools
+import math
 
 import mujoco
 import numpy as np
@@ -71,7 +74,9 @@ def _prism(outline: list[tuple[float, float]], height: float) -> list[float]:
 def _add_object(spec: mujoco.MjSpec, index: int, obj: SceneObject, color: tuple[int, int, int]) -> None:
     x, y = cell_centre(obj.x, obj.y)
     height = obj.height * UNIT_METRES
-    body = spec.worldbody.add_body(name=object_body_name(index), pos=[x, y, 0.0])
+    half_turn = math.radians(obj.degrees) / 2
+    quaternion = [math.cos(half_turn), 0.0, 0.0, math.sin(half_turn)]
+    body = spec.worldbody.add_body(name=object_body_name(index), pos=[x, y, 0.0], quat=quaternion)
     body.add_freejoint(name=f"{object_body_name(index)}_free")
     colour = rgba(color)
     geometry = SHAPE_GEOMETRY[obj.shape]
