@@ -98,6 +98,23 @@ def test_place_says_no():
     assert not object_in_container(SCENE, task, poses(o0=inside, o1=toppled_box))[0]
 
 
+def test_place_needs_the_container_upright():
+    """The cube inside a container that tipped over: only ``Upright`` fails, and says so. No plan
+    tips a container in the kinematic judge (it moves only what the gripper holds)."""
+    inside = ObjectPose("red cube", (60, 60, 1), UPRIGHT, (1,))
+    toppled_box = ObjectPose("blue container", (60, 60, 0), FALLEN, ("table",))
+    verdict = object_in_container(SCENE, Task("place", 0, 1), poses(o0=inside, o1=toppled_box))
+    assert verdict == (False, "the blue container tipped over (90 degrees)")
+
+
+def test_place_rests_in_the_container_not_on_the_table():
+    """Inside the walls and touching the container, the cube must not touch the table as well (the
+    kinematic judge's poses touch one thing only, so only a pose shows it)."""
+    inside_on_table = ObjectPose("red cube", (60, 60, 0), UPRIGHT, (1, "table"))
+    verdict = object_in_container(SCENE, Task("place", 0, 1), poses(o0=inside_on_table))
+    assert verdict == (False, "the red cube does not rest in the blue container (touching [1, 'table'])")
+
+
 def test_stack_on_the_target_top():
     task = Task("stack", 0, 2)
     on_top = ObjectPose("red cube", (30.5, 69.5, 10.1), UPRIGHT, (2,))
@@ -116,6 +133,33 @@ def test_stack_says_no():
     for pose in (on_table, on_other, leaning, still_held):
         assert not object_on_target(SCENE, task, poses(o0=pose))[0]
     assert not object_on_target(SCENE, task, poses(o0=on_top, o2=fallen_target))[0]
+
+
+def test_stack_needs_the_object_flat_on_the_top():
+    """Resting on the cylinder alone, the cube must lie flat on its top: not 3 units above it, not
+    on its side, its centre not 4 units off. Only ``FlatOnTop`` fails in each; no plan leaves an
+    object resting on another but not flat on its top in the kinematic judge."""
+    task = Task("stack", 0, 2)
+    above = ObjectPose("red cube", (30, 70, 13), UPRIGHT, (2,))
+    on_its_side = ObjectPose("red cube", (30, 70, 10), FALLEN, (2,))
+    off_centre = ObjectPose("red cube", (34, 70, 10), UPRIGHT, (2,))
+    not_flat = "the red cube is not flat on the green cylinder's top"
+    assert object_on_target(SCENE, task, poses(o0=above)) == (False, f"{not_flat} (gap 3.0, tilt 0)")
+    assert object_on_target(SCENE, task, poses(o0=on_its_side)) == (False, f"{not_flat} (gap 0.0, tilt 90)")
+    assert object_on_target(SCENE, task, poses(o0=off_centre)) == (
+        False,
+        "the red cube's centre is 4.0 units off the green cylinder's top",
+    )
+
+
+def test_stack_rests_on_the_target_alone():
+    """Flat on the cylinder's top but touching the star too, the cube does not rest on the cylinder
+    alone (the kinematic judge's poses touch one thing only, so only a pose shows it)."""
+    also_on_star = ObjectPose("red cube", (30, 70, 10), UPRIGHT, (2, 3))
+    assert object_on_target(SCENE, Task("stack", 0, 2), poses(o0=also_on_star)) == (
+        False,
+        "the red cube also rests on [3], not on the green cylinder alone",
+    )
 
 
 def test_move_within_tolerance():
