@@ -4,7 +4,8 @@
 
 * the dataset rows a seed gives (``dataset.make_sample`` for every kind schedule entry, three seeds
   and both profiles' encodings): one SHA-256 per seed over every row's JSON;
-* the kinematic judge's verdict on the oracle's plan for every episode of every committed suite;
+* the kinematic judge's verdict on the oracle's plan for every episode of every committed suite
+  (requests that cannot be done aside);
 * each committed suite file's SHA-256 and a rebuild's (``build_suite``).
 
 Two digests are equal when nothing of these changed: ``cmp a.json b.json``.
@@ -53,9 +54,11 @@ def suite_digests() -> dict[str, object]:
         path = suites.suite_path(name)
         with tempfile.TemporaryDirectory() as folder:
             rebuilt = suites.write_suite(name, Path(folder) / path.name).read_bytes()
+        # A request that cannot be done has no plan to judge: its digest is the suite file's.
         verdicts = [
             int(kinematic_execute(e.scene, e.task, plan(e.scene, e.task)).success)
             for e in suites.load_suite(name).episodes
+            if not hasattr(e.task, "reason")
         ]
         found[name] = {
             "file": hashlib.sha256(path.read_bytes()).hexdigest(),

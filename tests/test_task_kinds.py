@@ -12,17 +12,17 @@ import pytest
 from alphaspace import planner, tokens
 from alphaspace.dataset import GenerateConfig, generate, load
 from alphaspace.decoding import AnswerGrammar
-from alphaspace.errors import ParseError, TaskError
+from alphaspace.errors import ParseError, SceneError, TaskError
 from alphaspace.evaluation.runner import EvalResult, markdown_table
 from alphaspace.judging.kinematic import kinematic_execute
-from alphaspace.policies import RandomPolicy
-from alphaspace.tasks import Task, parse_instruction, sample_episode, sample_spatial_episode
+from alphaspace.policies import OraclePolicy, RandomPolicy, respond
+from alphaspace.tasks import Task, free_cell, parse_instruction, sample_episode, sample_spatial_episode
 from alphaspace.tasks.conditions import TABLE
 from alphaspace.tasks.kinds import TaskKind, get_kind, register, task_kinds, unregister
 from alphaspace.tasks.language import held_out_parts, is_held_out
-from alphaspace.tasks.pick_place import PickAndPlace, pick_and_place
-from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema, StepSpec
-from alphaspace.world import CLOSED, OPEN, Action, Plan, get_profile
+from alphaspace.tasks.pick_place import PickAndPlace, pick_and_place, pick_place_values
+from alphaspace.tasks.schema import PICK_AND_PLACE, Facts, PlanSchema, StepSpec
+from alphaspace.world import CLOSED, OPEN, YAW_DEGREES, Action, Plan, SceneObject, get_profile
 from test_policies import _walk
 
 LIFT_HEIGHT = 40
@@ -135,7 +135,7 @@ def test_a_kind_plans_its_own_steps_and_its_range_is_checked(hover):
     assert len(plan.actions) == 8 and plan.actions[-1].z == plan.actions[0].z
     assert all(8 <= len(RandomPolicy(seed).plan(scene, task).actions) <= 9 for seed in range(6))
     seven = pick_and_place(scene, task)
-    assert hover.violations(scene, task, seven) == [("steps", "7 steps, expected 8 to 9")]
+    assert hover.violations(scene, task, seven) == [("steps", "7 steps; the hover kind's plans have 8 to 9")]
     hover.steps = range(9, 10)  # a plan outside the kind's own range is the kind's bug
     try:
         with pytest.raises(TaskError, match="planned 8 steps, outside its range"):
@@ -216,3 +216,189 @@ def test_a_model_decodes_a_kind_with_its_own_plan_schema(hover, tmp_path):
     assert isinstance(answer, Refusal) or len(answer.actions) == 8
     if not isinstance(answer, Refusal):  # the eighth step as the schema lays it out: over the point, open
         assert (answer.actions[7].x, answer.actions[7].y) == task.target_cell and answer.actions[7].gripper == OPEN
+
+
+def _turn(source):
+    """The gripper's yaw bin to grasp ``source`` across its faces: a cube repeats every 90 degrees,
+    so the least of its yaws from the default top-down grasp (90); any other shape is not turned."""
+    quarter = 90 // YAW_DEGREES
+    offset = (source.yaw + quarter // 2) % quarter - quarter // 2 if source.shape == "cube" else 0
+    return offset, 90 + offset
+
+
+def tour_values(chosen, tallest):
+    """The pick and place's height lines, then the turn the source's yaw asks for."""
+    lines, values = pick_place_values(chosen, tallest)
+    offset, turn = _turn(chosen["source"])
+    return [*lines, f"Turn = 90 {'-' if offset < 0 else '+'} {abs(offset)} = {turn}"], (*values, turn)
+
+
+class Tour(PickAndPlace):
+    """A toy kind with a plan of its own shape: grasp a turned cube across its faces (the gripper
+    turned to the cube's yaw, as the reasoning's ``Turn`` line computes it), carry it over a third
+    object (the ``via`` role) and through the two points the instruction names, then drop it into a
+    container and rise: eleven steps, three roles, a list of points and a non-zero yaw."""
+
+    name = "tour"
+    target = "container"
+    check_name = "object_in_container"
+    steps = range(11, 12)
+    schema = PlanSchema(
+        "tour",
+        (
+            StepSpec("source", "safe", OPEN, yaw="turn"),
+            StepSpec("source", "grasp", OPEN, yaw="turn"),
+            StepSpec("source", "grasp", CLOSED, yaw="turn"),
+            StepSpec("source", "safe", CLOSED, yaw="turn"),
+            StepSpec("via", "safe", CLOSED),
+            StepSpec("point 1", "safe", CLOSED),
+            StepSpec("point 2", "safe", CLOSED),
+            StepSpec("target", "safe", CLOSED),
+            StepSpec("target", "release", CLOSED),
+            StepSpec("target", "release", OPEN),
+            StepSpec("target", "safe", OPEN),
+        ),
+        ("grasp", "safe", "release", "turn"),
+        roles=("source", "target", "via"),
+        values=tour_values,
+    )
+
+    def conditions(self, scene, task):
+        return get_kind("place").conditions(scene, task)
+
+    def plan(self, scene, task):
+        """The reasoning as the grounded header writes it: the tallest, source and target lines,
+        then the via's and the points', then the value lines; the steps from them."""
+        made = pick_and_place(scene, task)
+        quoted = made.reasoning.splitlines()[:-3]
+        source, via = scene.objects[task.source], scene.objects[task.role("via")]
+        target = scene.objects[task.target]
+        tallest = scene.objects[tokens.compact_order(scene)[0]]
+        facts = {
+            name: Facts(o.x, o.y, o.height, o.shape, o.yaw) for name, o in (("source", source), ("target", target))
+        }
+        values, (grasp_z, safe_z, release_z, turn) = tour_values(facts, Facts(0, 0, tallest.height))
+        lines = [
+            *quoted,
+            f"Via: {tokens.compact_line(via)}",
+            *(f"Point {k}: {tokens.point_line(*point)}" for k, point in enumerate(task.points, 1)),
+            *values,
+        ]
+        at = {"source": (source.x, source.y), "via": (via.x, via.y), "target": (target.x, target.y)}
+        z = {"grasp": grasp_z, "safe": safe_z, "release": release_z}
+        actions = []
+        for spec in self.schema.steps:
+            x, y = task.points[spec.point] if spec.point is not None else at[spec.at]
+            actions.append(Action(x, y, z[spec.z], 0, 60, turn if spec.yaw else 90, spec.gripper))
+        return Plan(tuple(actions), "\n".join(lines))
+
+
+@pytest.fixture
+def tour():
+    kind = register(Tour())
+    yield kind
+    unregister("tour")
+
+
+def _tour_episode(seed=11):
+    """A place episode's scene with its source a cube turned 36 degrees, and a tour of it past
+    another object and through two free points."""
+    rng = random.Random(seed)
+    profile = get_profile("default")
+    while True:
+        scene, task = sample_episode(rng, "place", profile)
+        source = scene.objects[task.source]
+        others = [k for k in range(len(scene.objects)) if k not in (task.source, task.target)]
+        points = [free_cell(rng, scene, task.source, profile) for _ in range(2)]
+        if source.shape == "cube" and others and None not in points:
+            break
+    objects = list(scene.objects)
+    objects[task.source] = dataclasses.replace(source, yaw=12)
+    scene = dataclasses.replace(scene, objects=tuple(objects))
+    names = [f"the {scene.objects[k].name}" for k in (task.source, others[0], task.target)]
+    (ax, ay), (bx, by) = points
+    instruction = f"take {names[0]} past {names[1]} over [{ax}, {ay}] and [{bx}, {by}] and drop it into {names[2]}"
+    return scene, Task(
+        "tour", task.source, task.target, None, instruction, roles={"via": others[0]}, points=tuple(points)
+    )
+
+
+def test_a_kind_of_eleven_steps_three_roles_points_and_a_yaw_goes_through_every_stage(tour, tokenizer):
+    scene, task = _tour_episode()
+    task.check(scene)
+    assert Task.from_dict(task.to_dict()) == task and task.to_dict()["roles"] == {"via": task.role("via")}
+    plan = planner.plan(scene, task)  # the planner checks the count against the kind's range
+    assert len(plan.actions) == 11 and {a.yaw for a in plan.actions[:4]} == {102} and plan.actions[4].yaw == 90
+    assert [(a.x, a.y) for a in plan.actions[5:7]] == list(task.points) and "Turn = 90 + 12 = 102" in plan.reasoning
+    assert "<|yaw-12|>" in tokens.encode_compact(scene, "x") and tour.violations(scene, task, plan) == []
+    answer = tokens.encode_answer(plan)
+    assert tokens.parse_answer(answer) == plan  # 11 is a registered kind's count
+    assert len(RandomPolicy(0).plan(scene, task).actions) == 11
+    # The answer grammar lays out the kind's eleven steps, and grounded, its header quotes the via's
+    # line and the points the instruction names and computes the turn from the source's yaw.
+    grammar = AnswerGrammar(tokenizer, reasoning_budget=4000, schema=tour.schema)
+    state = _walk(grammar, tokenizer, answer)
+    assert grammar.steps == 11 and state is not None and grammar.is_final(state)
+    lines = [tokens.compact_line(scene.objects[k]) for k in tokens.compact_order(scene)]
+    grounded = grammar.grounded(lines, tokens.named_point_line(task.instruction), task.instruction)
+    state = _walk(grounded, tokenizer, answer)
+    assert state is not None and grounded.is_final(state)
+    wrongs = {
+        "Turn = 90 + 12 = 102": ("Turn = 90 + 12 = 103", "Turn = 90 + 11 = 101"),  # a wrong sum, a wrong yaw
+        ", 60, 102, 1]": (", 60, 99, 1]",),  # a yaw that is not the turn's
+        ", 60, 90, 1]": (", 60, 102, 1]",),  # the release turned
+    }
+    for right, changes in wrongs.items():
+        for wrong in changes:
+            if wrong != right:
+                assert _walk(grounded, tokenizer, answer.replace(right, wrong, 1)) is None, wrong
+    other = next(k for k in range(len(scene.objects)) if k not in (task.source, task.target, task.role("via")))
+    swapped = answer.replace(
+        tokens.compact_line(scene.objects[task.role("via")]), tokens.compact_line(scene.objects[other])
+    )
+    assert _walk(grounded, tokenizer, swapped) is None  # another via line, but the fifth step still at the first
+    assert Tour.schema.grounds
+    # The Lark export, read by llguidance, takes the answer and not one turned the wrong way.
+    import llguidance.hf
+
+    from alphaspace.decoding.lark import grounded_lark
+    from test_lark_export import _accepts
+
+    lark = grounded_lark(tokenizer, lines, tokens.named_point_line(task.instruction), task.instruction, 11, tour.schema)
+    lltokenizer = llguidance.hf.from_tokenizer(tokenizer)
+    assert _accepts(lltokenizer, tokenizer, lark, answer)
+    for wrong in (answer.replace(", 60, 102, 1]", ", 60, 99, 1]", 1), swapped):
+        assert not _accepts(lltokenizer, tokenizer, lark, wrong)
+    # Both judges: the oracle's tour ends in the container; one that never lets go does not.
+    outcome = kinematic_execute(scene, task, plan)
+    assert outcome.success and outcome.check == "object_in_container", outcome.describe()
+    held = Plan((*plan.actions[:9], *(dataclasses.replace(a, gripper=CLOSED) for a in plan.actions[9:])))
+    assert not kinematic_execute(scene, task, held).success
+    (response,) = respond(OraclePolicy(), [(scene, task)])
+    assert response.plan == plan and response.answer == answer
+    assert " | tour | " in markdown_table([EvalResult("toy", "oracle", "kinematic", [])]).splitlines()[0]
+
+
+def test_a_kind_says_what_it_lacks(tour):
+    """A role the kind lacks, a missing one, a wrong number of points, a plan longer than the kind
+    allows and a yaw out of range: each error names the kind (or the object) and the limit."""
+    scene, task = _tour_episode()
+    with pytest.raises(TaskError, match=r"the place kind has no role 'via' \(its other roles: none besides"):
+        Task("place", task.source, task.target, roles={"via": 0}).check(scene)
+    with pytest.raises(TaskError, match=r"the tour kind has no role 'over' \(its other roles: via\)"):
+        dataclasses.replace(task, roles={"over": task.role("via")}).check(scene)
+    with pytest.raises(TaskError, match=r"names each of its roles \['via'\] once, got \[\]"):
+        dataclasses.replace(task, roles=()).check(scene)
+    with pytest.raises(TaskError, match="a tour task has 2 points, got 1"):
+        dataclasses.replace(task, points=task.points[:1]).check(scene)
+    with pytest.raises(TaskError, match="the via must be another object"):
+        dataclasses.replace(task, roles={"via": task.source}).check(scene)
+    plan = planner.plan(scene, task)
+    longer = Plan((*plan.actions, plan.actions[-1]), plan.reasoning)
+    assert tour.violations(scene, task, longer) == [("steps", "12 steps; the tour kind's plans have 11")]
+    with pytest.raises(SceneError, match=r"yaw of the red cube \(bins of 3 degrees\) must be in \[0, 119\], got 120"):
+        SceneObject("red", "cube", 10, 10, 5, yaw=120)
+    with pytest.raises(TaskError, match="step 1 takes its yaw from 'spin', not a value line"):
+        PlanSchema("bad", (StepSpec("source", "safe", OPEN, yaw="spin"),), ("safe",))
+    with pytest.raises(TaskError, match="must go to one of"):
+        PlanSchema("bad", (StepSpec("via", "safe", OPEN),), ("safe",))

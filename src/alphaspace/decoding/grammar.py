@@ -165,6 +165,11 @@ class AnswerGrammar:
         """
         copy = object.__new__(AnswerGrammar)
         copy.__dict__.update(self.__dict__)
+        if not self.schema.grounds:
+            raise ValueError(
+                f"the {self.schema.name} plan schema cannot be grounded: the grounded header writes the pick and "
+                "place's reasoning (roles source and target, heights grasp, safe, release); decode it ungrounded"
+            )
         copy.pieces = grounded_pieces(lines, point, self.steps, instruction, self.free_unsupported, self.schema)
         copy._local = ({}, {}, {})
         copy._symbol_steps, copy._resolved = {}, {}  # keyed by states with this answer's memory
@@ -229,15 +234,17 @@ class AnswerGrammar:
         if resolved is None:
             if piece.kind == "cells":
                 cells = memory[0]
-                if piece.at is not None and len(cells) == 2:  # (the source's, the target's)
-                    cells = cells[:1] if piece.at == "source" else cells[1:]
+                places = ("source", "target", *(r for r in self.schema.places if r not in ("source", "target")))
+                if piece.at in places and len(cells) == len(places):  # the header's, in that order
+                    cells = (cells[places.index(piece.at)],)
                 options = tuple(dict.fromkeys(cells))
             else:
                 values = memory[1]
                 heights = self.schema.heights
                 if piece.at is not None and len(values) >= len(heights):  # the height lines come first
                     values = (values[heights.index(piece.at)],)
-                options = tuple(tuple(str(v)) for v in dict.fromkeys(values) if 0 <= v <= MAX_Z)
+                high = piece.fallback.high if isinstance(piece.fallback, Number) else MAX_Z  # a Z, or a yaw
+                options = tuple(tuple(str(v)) for v in dict.fromkeys(values) if 0 <= v <= high)
             resolved = Quote(options) if options or piece.fallback is None else piece.fallback
             self._resolved[key] = resolved
         return resolved
@@ -282,12 +289,14 @@ class AnswerGrammar:
         return trie
 
     def _header_end(self, index: int, piece: Header, ending: Any, memory: Memory) -> State:
-        """The state after the header's height lines: the source's and target's cells cited, the
-        heights computed."""
-        _, source, target, values = ending
+        """The state after the header's value lines: the cells of the places the steps go to cited
+        (``PlanSchema.places``: the roles' lines, the target's point, the points), the values
+        computed."""
+        _, source, target, values, extra = ending
         target_line = piece.lines[target] if target >= 0 else piece.point
         assert target_line is not None
-        cells = (*memory[0], cell_run(piece.lines[source]), cell_run(target_line))
+        quoted = [piece.lines[source], target_line, *(piece.lines[k] for k in extra), *piece.named_points]
+        cells = (*memory[0], *(cell_run(line) for line in quoted))
         return self._following(index, (cells, (*memory[1], *values)))
 
     def _advance_symbol(self, state: State, symbol: str) -> State | None:

@@ -24,15 +24,16 @@ from alphaspace.tasks.language import (
     copied_name,
     describe,
     named_point,
+    named_points,
     off_table,
     phrase_roles,
     placements,
 )
-from alphaspace.tasks.pick_place import height_lines, rest_on
+from alphaspace.tasks.pick_place import height_lines, pick_place_values
 from alphaspace.tasks.references import MEASURES, RELATIONS
 from alphaspace.tasks.refusals import standing_at
-from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
-from alphaspace.tokens import CANDIDATE, REFUSE, STEP_COUNT
+from alphaspace.tasks.schema import PICK_AND_PLACE, Facts, PlanSchema
+from alphaspace.tokens import CANDIDATE, REFUSE, STEP_COUNT, point_line
 from alphaspace.world import CONTAINER, MAX_Z, PROFILES
 
 
@@ -90,9 +91,28 @@ class Header:
     off_table: bool = False  # the instruction names a point off the table
     free_unsupported: bool = False  # the model may refuse as unsupported where it could quote a target
     placements: int = 0  # how many places the instruction names (``language.placements``)
+    yaws: tuple[int, ...] = ()  # each line's yaw bin
+    schema: PlanSchema = PICK_AND_PLACE  # the plan's roles, points and value lines
+    named_points: tuple[tuple[str, ...], ...] = ()  # the point lines of the points the instruction names
+
+    @property
+    def extras(self) -> tuple[str, ...]:
+        """The schema's roles besides the source and the target, in its order."""
+        return tuple(role for role in self.schema.roles if role not in ("source", "target"))
+
+    @property
+    def value_stage(self) -> int:
+        """The stage of the value lines: after the tallest, source, target, further roles and points."""
+        return 3 + len(self.extras) + self.schema.point_count
+
+    @property
+    def places_allowed(self) -> int:
+        """How many places the instruction may name: the target, and each point the plan visits."""
+        return 1 + self.schema.point_count
 
 
 _LINE_VALUES = re.compile(r"<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s*(\d+)$")
+_LINE_YAW = re.compile(r"<\|yaw-(\d+)\|>")
 _LINE_KIND = re.compile(r"^<\|([a-z ]+)\|><\|([a-z]+)\|>")
 
 
@@ -143,16 +163,21 @@ def grounded_pieces(
     if found is not None:
         r, c, i, j, _ = (int(v) for v in found.groups())
         point_at = (4 * r + i, 4 * c + j)
+    yaws = tuple(int(found[1]) if (found := _LINE_YAW.search(line)) else 0 for line in lines)
+    visits = schema.point_count
     header = Header(
         tuple(symbols(line) for line in lines),
-        symbols(point) if point else None,
+        symbols(point) if point and not visits else None,  # a kind that visits points has an object target
         tuple(values),
         names,
         tuple(kinds),
-        point_at,
+        point_at if not visits else None,
         named is not None and off_table(named),
         free_unsupported,
         placements(instruction),
+        yaws,
+        schema,
+        tuple(symbols(point_line(*p)) for p in named_points(instruction)[:visits] if not off_table(p)),
     )
     free = answer_pieces(steps, grounded=True, schema=schema)
     return [*free[:1], header, Reasoning(calculates=True), *free[2:]]  # the header ends with its "\n"
@@ -162,12 +187,14 @@ REFUSED = ("refuse",)  # a header line's context after it when it ends the answe
 
 
 class HeaderContext(NamedTuple):
-    """Where the header is: ``stage`` 0 expects the Tallest line, 1 the source, 2 the target, 3 the
-    heights. ``block``: None, or a resolution under way: (measure, direction, anchor line or -1,
-    candidates listed, done, pool, exhaustive), the candidates drawn from the pool, all of them when
-    exhaustive (the phrase said which), else two or more. ``name``: the phrase the block resolves,
+    """Where the header is: ``stage`` 0 expects the Tallest line, 1 the source, 2 the target, then
+    one stage for each further role of the schema and each point it visits (``Header.extras``),
+    and then the value lines (``Header.value_stage``). ``block``: None, or a resolution under way:
+    (measure, direction, anchor line or -1, candidates listed, done, pool, exhaustive), the
+    candidates drawn from the pool, all of them when exhaustive (the phrase said which), else two
+    or more. ``name``: the phrase the block resolves,
     then the source's. ``source``, ``target``, ``tallest``: the lines chosen (-1: none yet, or the
-    target is the point)."""
+    target is the point). ``extra``: the further roles' lines chosen."""
 
     stage: int
     source: int = -1
@@ -175,6 +202,7 @@ class HeaderContext(NamedTuple):
     name: int = -1
     tallest: int = -1
     target: int = -1
+    extra: tuple[int, ...] = ()
 
 
 HEADER_START = HeaderContext(0)
@@ -190,7 +218,7 @@ def role_names(header: Header, stage: int, source: int, used: int) -> list[tuple
     target is then the point alone). An instruction that names two places or more has no target:
     that is two requests in one. When none is left, the role has no line to quote: only a refusal
     remains (``refusal_options``)."""
-    if stage == 2 and header.placements > 1:
+    if stage == 2 and header.placements > header.places_allowed:
         return []
     count = len(header.lines)
     eligible = frozenset(k for k in range(count) if k != source)
@@ -231,7 +259,7 @@ def refusal_options(
     free = stage == 2 and header.free_unsupported
     # A move to a point off the table is a request a kind does, to a point it cannot reach: it is
     # off-table, not unsupported.
-    sequence = stage == 2 and header.placements > 1  # two requests in one
+    sequence = stage == 2 and header.placements > header.places_allowed  # two requests in one
     specific = stage == 2 and header.off_table and not sequence
     unsupported = (free or not planning) and not specific
     options = [_refusal(header, "Request: unsupported", "unsupported")] if unsupported else []
@@ -272,8 +300,9 @@ def _refusal(header: Header, line: str, reason: str, candidates: Sequence[int] =
 
 def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[str, ...], Any], ...]:
     """The whole lines (each ending in a newline) the header allows next, each with the context after
-    it, or ``("end", source, target, heights)`` (target -1: the point) once the heights are written."""
-    stage, source, block, used, tallest, _ = context
+    it, or ``("end", source, target, values, extra)`` (target -1: the point) once the value lines are
+    written."""
+    stage, source, block, used, tallest = context[:5]
     count = len(header.lines)
 
     def line(k: int) -> str:
@@ -286,8 +315,10 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
             for k in range(count)
             if header.values[k][2] == top
         )
-    if stage == 3:
+    if stage == header.value_stage:
         return (height_option(header, context),)
+    if stage >= 3:
+        return further_options(header, context)
     role = _ROLES[stage]
 
     def chosen(k: int, name: int) -> Any:
@@ -324,7 +355,8 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
             if name.relation is None:
                 resolutions = direct + resolutions
             options += [(head + name.symbols + rest, after) for rest, after in resolutions or direct]
-        if stage == 2 and header.point is not None and header.placements <= 1 and not point_taken(header, source):
+        point_free = header.placements <= header.places_allowed and not point_taken(header, source)
+        if stage == 2 and header.point is not None and point_free:
             options.append((symbols(f"Target: {''.join(header.point)}\n"), HeaderContext(3, source, None, -1, tallest)))
         return tuple(options + refusal_options(header, stage, source, used, planning=bool(options)))
     measure, direction, anchor, candidates, done, pool, exhaustive = block
@@ -351,26 +383,59 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
     return tuple(options)
 
 
+def further_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[str, ...], Any], ...]:
+    """A further role's line (``Via: <line>``: any line the source, the target and the roles before
+    it did not take; the instruction's words are not read for it), or a point's (``Point k: <point
+    line>``: the k-th point the instruction names; without it only ``Request: unsupported``)."""
+    stage, extra = context.stage, context.extra
+    roles = header.extras
+    if stage - 3 < len(roles):
+        role = roles[stage - 3].capitalize()
+        taken = {context.source, context.target, *extra}
+        return tuple(
+            (symbols(f"{role}: {''.join(header.lines[k])}\n"), context._replace(stage=stage + 1, extra=(*extra, k)))
+            for k in range(len(header.lines))
+            if k not in taken
+        ) or (_refusal(header, "Request: unsupported", "unsupported"),)
+    k = stage - 3 - len(roles)
+    if k >= len(header.named_points):
+        return (_refusal(header, "Request: unsupported", "unsupported"),)
+    return ((symbols(f"Point {k + 1}: {''.join(header.named_points[k])}\n"), context._replace(stage=stage + 1)),)
+
+
+def facts_of(line: str) -> Facts:
+    """What a compact scene line says of its object (``line_values``, and its yaw)."""
+    (x, y, height), (shape, _) = line_values(line)
+    found = _LINE_YAW.search(line)
+    return Facts(x, y, height, shape, int(found[1]) if found else 0)
+
+
+def line_facts(header: Header, k: int) -> Facts:
+    """What line ``k`` says of its object, as a kind's value lines read it."""
+    x, y, height = header.values[k]
+    return Facts(x, y, height, header.kinds[k][0] if header.kinds else None, header.yaws[k] if header.yaws else 0)
+
+
 def height_option(header: Header, context: HeaderContext) -> tuple[tuple[str, ...], Any]:
-    """The height lines (``pick_place.height_lines``) of the lines chosen, and ``("end", source, target,
-    values)``: the grasp height from the source's, the safe height over the tallest, the release
-    where the target says the source comes to rest (a container's floor, an object's top, the table
-    at the point)."""
+    """The schema's value lines (the pick and place's by default, ``pick_place.pick_place_values``:
+    the grasp height from the source's line, the safe height over the tallest, the release where
+    the target says the source comes to rest) from the lines chosen, and ``("end", source, target,
+    values, extra)``."""
     source, tallest, target = context.source, context.tallest, context.target
-    if target < 0:
-        resting = rest_on(None)
-    else:
-        resting = rest_on(header.kinds[target][0] if header.kinds else None, header.values[target][2])
-    lines, values = height_lines(header.values[source][2], header.values[tallest][2], *resting)
-    return symbols("\n".join(lines) + "\n"), ("end", source, target, values)
+    chosen: dict[str, Facts | None] = {"source": line_facts(header, source)}
+    chosen["target"] = line_facts(header, target) if target >= 0 else None
+    chosen |= {role: line_facts(header, k) for role, k in zip(header.extras, context.extra, strict=True)}
+    lines, values = (header.schema.values or pick_place_values)(chosen, line_facts(header, tallest))
+    return symbols("\n".join(lines) + "\n"), ("end", source, target, values, context.extra)
 
 
 def shortest_lines(options: Sequence[tuple[tuple[str, ...], Any]], context: HeaderContext) -> list[Any]:
     """Of ``options``, those that end the header soonest: a role line rather than a resolution, and
     in a resolution the best value as soon as it may come (else every option)."""
     block = context[2]
-    if context[0] in (0, 3) or (block is not None and (block[4] or len(block[3]) < 2)):
-        return list(options)  # the Tallest line, the heights, a chosen line, a second candidate: all needed
+    if context[0] == 0 or context[0] >= 3 or (block is not None and (block[4] or len(block[3]) < 2)):
+        # the Tallest line, the further lines and heights, a chosen line, a second candidate: all needed
+        return list(options)
     if block is not None:
         shortest = [o for o in options if o[1] != REFUSED and o[1][2] is not None and o[1][2][4]]  # the best value
     else:

@@ -33,16 +33,17 @@ grammar is built for one tokenizer.
 
 from __future__ import annotations
 
+import itertools
 import json
 import re
 from collections.abc import Sequence
 from typing import Any
 
-from alphaspace.decoding.grounding import line_values
+from alphaspace.decoding.grounding import facts_of, line_values
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN, step_hand
-from alphaspace.tasks.language import SOURCE, TARGET, copied_name, phrase_roles, placements
-from alphaspace.tasks.pick_place import height_lines, rest_on
-from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
+from alphaspace.tasks.language import SOURCE, TARGET, copied_name, named_points, off_table, phrase_roles, placements
+from alphaspace.tasks.pick_place import pick_place_values
+from alphaspace.tasks.schema import PICK_AND_PLACE, Facts, PlanSchema
 from alphaspace.tokens import (
     CANDIDATE,
     COARSE_TOKENS,
@@ -52,8 +53,9 @@ from alphaspace.tokens import (
     SEMANTIC_TOKENS,
     SHAPE_TOKENS,
     STEP_COUNT,
+    point_line,
 )
-from alphaspace.world import CONTAINER, REFUSAL_REASONS
+from alphaspace.world import CONTAINER, DEFAULT_ORIENTATION, REFUSAL_REASONS
 
 _NUMBERS = {
     "Z": r"/(0|[1-9][0-9]?|100)/",
@@ -132,6 +134,18 @@ def _values(line: str) -> tuple[int, int, int, str]:
     return x, y, height, shape
 
 
+def _hand(schema: PlanSchema, k: int, values: Sequence[int]) -> str:
+    """Step ``k``'s roll, pitch, yaw and gripper: the schema's own (``step_hand``), or top-down at the
+    yaw its value line gave."""
+    fixed = step_hand(schema, k)
+    if fixed is not None:
+        return fixed
+    spec = schema.steps[k - 1]
+    assert spec.yaw is not None
+    roll, pitch, _ = DEFAULT_ORIENTATION
+    return f"{roll}, {pitch}, {values[schema.heights.index(spec.yaw)]}, {spec.gripper}"
+
+
 def _cell(line: str, tokenizer: Any) -> str:
     found = re.search(r"(<\|\d+-\d+\|>)(<\|local-\d+-\d+\|>)", line)
     assert found is not None
@@ -150,6 +164,8 @@ def grounded_lark(
     line, ``tokens.named_point_line``) in Lark, as far as Lark can express it (module docstring)."""
     if not lines:
         raise ValueError("a grounded grammar needs the scene's lines")
+    if not schema.grounds:
+        raise ValueError(f"the {schema.name} plan schema cannot be grounded (``PlanSchema.grounds``)")
     values = [_values(line) for line in lines]
     count = len(lines)
     rules = [f"line{k}: {_text(line, tokenizer)}" for k, line in enumerate(lines)]
@@ -189,32 +205,46 @@ def grounded_lark(
                 f' | "{role}" {copy[role]} resolution "{role}: " line{k} "\\n"'
             )
     pairs = []
-    # An instruction that names two places is two requests in one: no plan, only the refusal.
-    for s in range(count if placements(instruction) <= 1 else 0):
+    facts = [facts_of(line) for line in lines]
+    tallest = next(f for f in facts if f.height == top)
+    extras = [role for role in schema.roles if role not in ("source", "target")]
+    visits = schema.point_count
+    points = [p for p in named_points(instruction) if not off_table(p)][:visits]
+    # The points the plan visits, as the instruction names them (too few: no plan, only a refusal).
+    quoted_points = [f'"Point {k}: " {_text(point_line(*p), tokenizer)} "\\n"' for k, p in enumerate(points, 1)]
+    # An instruction that names more places than the plan visits is two requests in one: only the refusal.
+    planned = placements(instruction) <= 1 + visits and len(points) == visits
+    for s in range(count if planned else 0):
         if values[s][3] == CONTAINER:
             continue
         targets: list[int | None] = [t for t in range(count) if t != s]
-        if point is not None:
+        if point is not None and not visits:  # a kind that visits points has an object target
             targets.append(None)
         for t in targets:
-            shape = None if t is None else values[t][3]
-            resting = rest_on(shape, 0 if t is None else values[t][2])
-            heights, zs = height_lines(values[s][2], top, *resting)
-            target = f"target{t}" if t is not None else f'"Target: " {_text(point or "", tokenizer)} "\\n"'
-            target_cell = _cell(lines[t] if t is not None else point or "", tokenizer)
-            cells = {"source": _cell(lines[s], tokenizer), "target": target_cell}
-            if steps == schema.count:
-                body = " ".join(
-                    _step(k, steps, cells[spec.at], f'"{zs[schema.heights.index(spec.z)]}"', step_hand(schema, k))
-                    for k, spec in enumerate(schema.steps, 1)
-                )
-            else:
-                z = "(" + _alternatives([f'"{v}"' for v in zs]) + ")"
-                body = " ".join(_step(k, steps, 'coarse "\\", \\"" local', z) for k in range(1, steps + 1))
-            name = f"pair{s}_{'p' if t is None else t}"
-            head = " ".join(json.dumps(h + "\n") for h in heights)
-            rules.append(f'{name}: tallest source{s} {target} {head} reasoning {THINK_CLOSE} "\\n\\n" {body}')
-            pairs.append(name)
+            for extra in itertools.permutations([k for k in range(count) if k not in (s, t)], len(extras)):
+                further = list(zip(extras, extra, strict=True))
+                chosen: dict[str, Facts | None] = {"source": facts[s], "target": None if t is None else facts[t]}
+                chosen |= {role: facts[k] for role, k in further}
+                heights, zs = (schema.values or pick_place_values)(chosen, tallest)
+                target = f"target{t}" if t is not None else f'"Target: " {_text(point or "", tokenizer)} "\\n"'
+                target_line = lines[t] if t is not None else point or ""
+                cells = {"source": _cell(lines[s], tokenizer), "target": _cell(target_line, tokenizer)}
+                cells |= {role: _cell(lines[k], tokenizer) for role, k in further}
+                cells |= {f"point {k}": _cell(point_line(*p), tokenizer) for k, p in enumerate(points, 1)}
+                if steps == schema.count:
+                    body = " ".join(
+                        _step(k, steps, cells[spec.at], f'"{zs[schema.heights.index(spec.z)]}"', _hand(schema, k, zs))
+                        for k, spec in enumerate(schema.steps, 1)
+                    )
+                else:
+                    z = "(" + _alternatives([f'"{v}"' for v in zs]) + ")"
+                    body = " ".join(_step(k, steps, 'coarse "\\", \\"" local', z) for k in range(1, steps + 1))
+                name = f"pair{s}_{'p' if t is None else t}" + "".join(f"_{k}" for k in extra)
+                roles = [f'"{role.capitalize()}: " line{k} "\\n"' for role, k in further]
+                head = " ".join(json.dumps(h + "\n") for h in heights)
+                quoted = " ".join([f"source{s}", target, *roles, *quoted_points, head])
+                rules.append(f'{name}: tallest {quoted} reasoning {THINK_CLOSE} "\\n\\n" {body}')
+                pairs.append(name)
     # A refusal instead of the source's line, or of the target's after it.
     refusing = [f'"Source" {copy["Source"]} ": " REASON', '"Request: unsupported"']
     refusing += ['"Target: off-table"', f'"Target" {copy["Target"]} ": " REASON']

@@ -19,7 +19,7 @@ from alphaspace.tokens import (
     SHAPE_TOKENS,
     STEP_COUNT,
 )
-from alphaspace.world import MAX_HEIGHT, MAX_ROTATION, MAX_Z, REFUSAL_REASONS
+from alphaspace.world import DEFAULT_ORIENTATION, MAX_HEIGHT, MAX_ROTATION, MAX_Z, REFUSAL_REASONS
 
 THINK_OPEN, THINK_CLOSE = "<think>", "</think>"
 SEMANTIC = set(SEMANTIC_TOKENS)
@@ -108,7 +108,8 @@ def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False, schema: PlanS
     """The answer's pieces; ``grounded``: each step as ``schema`` lays it out (where it has ``steps``
     steps): its cell the one the reasoning chose for the role it goes to (the source's for the
     grasp, the target's for the release), its Z the height line it names, and its orientation and
-    gripper the schema's own (``step_hand``)."""
+    gripper the schema's own (``step_hand``), or for a step that turns, top-down at the yaw its
+    value line gave (``StepSpec.yaw``)."""
     coarse, local = Choice(frozenset(COARSE_TOKENS)), Choice(frozenset(LOCAL_TOKENS))
     pieces: list[Any] = [Literal((THINK_OPEN,)), Reasoning(), Literal(symbols("\n\n"))]  # Reasoning ends at </think>
     for k in range(1, steps + 1):
@@ -123,6 +124,11 @@ def answer_pieces(steps: int = STEP_COUNT, grounded: bool = False, schema: PlanS
         hand = step_hand(schema, k) if grounded and spec is not None else None
         if hand is not None:  # the schema holds the gripper so, and opens and closes it at its steps
             pieces += [z, Literal(symbols(f", {hand}{end}"))]
+            continue
+        if grounded and spec is not None and spec.yaw is not None:  # top-down, turned by the yaw line's value
+            roll, pitch, _ = DEFAULT_ORIENTATION
+            yaw = Cited("values", Number(MAX_ROTATION), at=spec.yaw)
+            pieces += [z, Literal(symbols(f", {roll}, {pitch}, ")), yaw, Literal(symbols(f", {spec.gripper}{end}"))]
             continue
         for number in (z, Number(MAX_ROTATION), Number(MAX_ROTATION), Number(MAX_ROTATION)):
             pieces += [number, Literal(symbols(", "))]

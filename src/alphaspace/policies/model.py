@@ -131,11 +131,12 @@ class ModelPolicy:
         """The grammar one episode is decoded with: None (unconstrained), the answer grammar, or the
         answer grammar grounded in the scene (its objects' lines, and the point the task names). A
         ``Task`` is decoded with its kind's plan schema (``TaskKind.schema``); an instruction alone
-        with the pick and place's, the built-in kinds'."""
+        with the pick and place's, the built-in kinds'. A schema the grounded header cannot ground
+        (``PlanSchema.grounds``) is decoded by the answer grammar of its step count."""
         if not self.constrained:
             return None
         grammar = self.schema_grammar(get_kind(task.kind).schema if isinstance(task, Task) else PICK_AND_PLACE)
-        if not self.grounded:
+        if not self.grounded or not grammar.schema.grounds:  # a schema the header cannot ground: its steps' count
             return grammar
         return grounded_in(grammar, scene, instruction_of(task))
 

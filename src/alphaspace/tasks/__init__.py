@@ -15,8 +15,8 @@ coordinate formats, objects named directly or by relative references (``alphaspa
 from __future__ import annotations
 
 import random
-from collections.abc import Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, replace
 from typing import Any
 
 from alphaspace.errors import ConstraintError, TaskError
@@ -27,6 +27,7 @@ from alphaspace.world import (
     COLORS,
     CONTAINER,
     GRASPABLE_SHAPES,
+    GRID_SIZE,
     REFUSAL_REASONS,
     SHAPES,
     Scene,
@@ -43,7 +44,12 @@ class Task:
     """What to do in a scene. ``source`` and ``target`` index ``Scene.objects``; a move has a
     ``target_cell`` (fine x, y) instead of a target object. ``source_ref`` / ``target_ref``: the
     relative references the instruction names them by (None: named directly); ``family``: the
-    instruction's template family (``language.is_held_out``)."""
+    instruction's template family (``language.is_held_out``).
+
+    A kind whose plan schema names more roles than the source and the target (``tasks.schema``)
+    gives them in ``roles`` ((name, object index) pairs; a mapping is taken too), and ``points`` is
+    the task's ordered list of points of the table, fine (x, y) each: a sweep's waypoints, a move's
+    one point (its ``target_cell``, which fills ``points`` when only it is given)."""
 
     kind: str
     source: int
@@ -53,11 +59,26 @@ class Task:
     source_ref: Reference | None = None
     target_ref: Reference | None = None
     family: str = ""
+    roles: tuple[tuple[str, int], ...] = ()
+    points: tuple[tuple[int, int], ...] = ()
 
     def __post_init__(self) -> None:
         get_kind(self.kind)  # TaskError for a kind nobody registered
         if self.target_cell is not None:
             object.__setattr__(self, "target_cell", tuple(self.target_cell))
+        pairs = self.roles.items() if isinstance(self.roles, Mapping) else self.roles
+        object.__setattr__(self, "roles", tuple((str(name), index) for name, index in pairs))
+        points = tuple(tuple(point) for point in self.points)
+        object.__setattr__(self, "points", points or ((self.target_cell,) if self.target_cell is not None else ()))
+
+    def role(self, name: str) -> int | None:
+        """The object index that fills role ``name`` (``source``, ``target`` or one of ``roles``), or
+        None where the task has none (a move's target is its point)."""
+        if name == "source":
+            return self.source
+        if name == "target":
+            return self.target
+        return dict(self.roles).get(name)
 
     def check(self, scene: Scene) -> None:
         """Raise ``TaskError`` unless this task makes sense in ``scene`` (its references included)."""
@@ -69,24 +90,44 @@ class Task:
             raise TaskError(f"the source must be graspable, got the {source.name}")
         if self.source_ref is not None and self.source_ref.resolve(scene) != self.source:
             raise TaskError(f"'{self.source_ref.words(scene)}' names another object than the {source.name}")
-        get_kind(self.kind).check_target(scene, self)
+        kind = get_kind(self.kind)
+        kind.check_target(scene, self)
+        self._check_roles(scene)
         if self.target is None:
             return
         target = scene.objects[self.target]
         if self.target_ref is not None and self.target_ref.resolve(scene, exclude=self.source) != self.target:
             raise TaskError(f"'{self.target_ref.words(scene)}' names another object than the {target.name}")
 
+    def _check_roles(self, scene: Scene) -> None:
+        """Raise ``TaskError`` unless ``roles`` are the kind's other roles, each a distinct object of
+        ``scene``, and ``points`` are as many points of the table as the kind's plan visits."""
+        kind = get_kind(self.kind)
+        schema = kind.schema
+        others = [role for role in schema.roles if role not in ("source", "target")]
+        names = [name for name, _ in self.roles]
+        for name in names:
+            if name not in others:
+                offered = ", ".join(others) if others else "none besides the source and the target"
+                raise TaskError(f"the {self.kind} kind has no role {name!r} (its other roles: {offered})")
+        missing = [role for role in others if role not in names]
+        if missing or len(set(names)) != len(names):
+            raise TaskError(f"a {self.kind} task names each of its roles {others} once, got {names}")
+        count = len(scene.objects)
+        taken = {self.source, self.target}
+        for name, index in self.roles:
+            if type(index) is not int or not 0 <= index < count or index in taken:
+                raise TaskError(f"the {name} must be another object in [0, {count - 1}], got {index!r}")
+            taken.add(index)
+        wanted = schema.point_count if kind.target != "point" else max(schema.point_count, 1)
+        if len(self.points) != wanted:
+            raise TaskError(f"a {self.kind} task has {wanted} points, got {len(self.points)}")
+        for point in self.points:
+            if len(point) != 2 or not all(type(v) is int and 0 <= v < GRID_SIZE for v in point):
+                raise TaskError(f"a point is a fine cell [x, y] in [0, {GRID_SIZE - 1}], got {list(point)!r}")
+
     def with_instruction(self, phrasing: language.Phrasing) -> Task:
-        return Task(
-            self.kind,
-            self.source,
-            self.target,
-            self.target_cell,
-            phrasing.text,
-            self.source_ref,
-            self.target_ref,
-            phrasing.family,
-        )
+        return replace(self, instruction=phrasing.text, family=phrasing.family)
 
     def to_dict(self) -> dict[str, Any]:
         data: dict[str, Any] = {
@@ -101,6 +142,10 @@ class Task:
                 data[name] = reference.to_dict()
         if self.family:
             data["family"] = self.family
+        if self.roles:
+            data["roles"] = dict(self.roles)
+        if self.points != ((self.target_cell,) if self.target_cell is not None else ()):
+            data["points"] = [list(point) for point in self.points]
         return data
 
     @classmethod
@@ -118,7 +163,17 @@ class Task:
             references[0],
             references[1],
             str(data.get("family", "")),
+            _roles_of(data.get("roles")),
+            tuple(tuple(point) for point in data.get("points") or ()),
         )
+
+
+def _roles_of(data: object) -> tuple[tuple[str, int], ...]:
+    if data is None:
+        return ()
+    if not isinstance(data, dict):
+        raise TaskError(f"a task's roles are a mapping of role to object index, got {data!r}")
+    return tuple(data.items())
 
 
 ROLES = ("source", "target", "request")
@@ -243,7 +298,16 @@ def phrase(
     target = None
     if task.target is not None:
         target = language.reference_words(scene, task.target, task.target_ref, rng)
-    return language.compose(task.kind, source, target, task.target_cell, rng, held_out, frame, request)
+    further = further_names(scene, task, rng)
+    return language.compose(
+        task.kind, source, target, task.target_cell, rng, held_out, frame, request, further=further, points=task.points
+    )
+
+
+def further_names(scene: Scene, task: Task, rng: random.Random) -> dict[str, str]:
+    """A name for each further role of ``task`` (``Task.roles``), as its kind's frames say them
+    (``{via}``): the object's direct name."""
+    return {role: language.reference_words(scene, index, None, rng) for role, index in task.roles}
 
 
 def natural_phrase(
@@ -273,7 +337,10 @@ def natural_phrase(
     natural = frames == "natural" or (frames != "ordinary" and (rng.random() < 0.5 or set(styles) == {"article"}))
     source, target = names
     assert source is not None
-    phrasing = language.compose(task.kind, source, target, task.target_cell, rng, held_out, natural=natural)
+    further = further_names(scene, task, rng)
+    phrasing = language.compose(
+        task.kind, source, target, task.target_cell, rng, held_out, natural=natural, further=further, points=task.points
+    )
     parts = [s for s in dict.fromkeys(styles) if s != "article"]
     return language.Phrasing(phrasing.text, "/".join([phrasing.family, *parts]))
 
@@ -298,7 +365,7 @@ def with_references(rng: random.Random, scene: Scene, task: Task) -> Task:
         keep = rng.choice(("source", "target", "both"))
         source_ref = source_ref if keep != "target" else None
         target_ref = target_ref if keep != "source" else None
-    return Task(task.kind, task.source, task.target, task.target_cell, "", source_ref, target_ref)
+    return replace(task, instruction="", family="", source_ref=source_ref, target_ref=target_ref)
 
 
 def _identities(rng: random.Random, kind: str, profile: SceneProfile, unique: bool) -> list[tuple[str, str, int]]:
@@ -359,6 +426,10 @@ def sample_episode(
             if cell is None:
                 continue
             task = Task(kind, source, target_cell=cell)
+        completed = get_kind(kind).complete(rng, scene, task, profile)
+        if completed is None:
+            continue
+        scene, task = completed
         if references and rng.random() < references:
             task = with_references(rng, scene, task)
         return scene, task.with_instruction(phrase(scene, task, rng, held_out))
@@ -407,6 +478,10 @@ def sample_spatial_episode(
             if source_ref is None or target_ref is None:
                 continue
             task = Task(kind, source, target, source_ref=source_ref, target_ref=target_ref)
+        completed = task_kind.complete(rng, scene, task, profile)
+        if completed is None:
+            continue
+        scene, task = completed
         frame = task_kind.eb_frame if eb_wording else None
         return scene, task.with_instruction(phrase(scene, task, rng, frame=frame, request="plain" if frame else None))
     raise ConstraintError(f"no spatial {kind} episode with clear references in {attempts} attempts")

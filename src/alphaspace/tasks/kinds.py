@@ -12,6 +12,8 @@ A task kind is one subclass of ``TaskKind`` in one module (``alphaspace.tasks.pl
 * ``plan``: the oracle's plan with its reasoning (a ``tasks.pick_place.PickAndPlace`` kind, as every
   built-in one, plans the seven-step pick and place onto ``destination``);
 * ``check_target``: whether a task's target makes sense in a scene (``TaskError`` when not);
+* ``complete``: a sampled episode made whole: the further roles and points its schema names, and
+  any turned objects;
 * ``target_shape``: the target's shape when a scene is sampled for it (None for a point);
 * ``destination`` and ``resting``: where the source goes and where it comes to rest there (the
   oracle's plan and the grounded grammar's height lines);
@@ -108,6 +110,13 @@ class TaskKind:
         ``object`` ("the left object")."""
         return shape
 
+    def complete(self, rng: random.Random, scene: Scene, task: Task, profile: Any) -> tuple[Scene, Task] | None:
+        """A sampled episode made whole for this kind (``sample_episode`` and
+        ``sample_spatial_episode`` call it once the source and the target are drawn): a kind with
+        further roles or points (``schema``) draws them here, and may turn objects (their yaw);
+        None to draw another scene. The built-in kinds need nothing and draw nothing."""
+        return scene, task
+
     def destination(self, scene: Scene, task: Task) -> tuple[int, int]:
         """Fine (x, y) where the source should end up."""
         if self.target == "point":
@@ -132,7 +141,7 @@ class TaskKind:
         outside ``steps``, and a gripper value other than the one its ``schema`` gives the step (a
         ``pick_place.PickAndPlace`` kind adds the pick and place's rules)."""
         if len(plan.actions) not in self.steps:
-            return [("steps", f"{len(plan.actions)} steps, expected {_counts(self.steps)}")]
+            return [("steps", f"{len(plan.actions)} steps; the {self.name} kind's plans have {_counts(self.steps)}")]
         grippers = tuple(action.gripper for action in plan.actions)
         if len(grippers) == self.schema.count and grippers != self.schema.grippers:
             expected = list(self.schema.grippers)

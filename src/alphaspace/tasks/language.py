@@ -25,6 +25,7 @@ from __future__ import annotations
 import functools
 import random
 import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from alphaspace.errors import TaskError
@@ -191,11 +192,15 @@ def compose(
     frame: str | None = None,
     request: str | None = None,
     natural: bool = False,
+    further: Mapping[str, str] | None = None,
+    points: Sequence[tuple[int, int]] = (),
 ) -> Phrasing:
     """An instruction from its parts. ``held_out``: the frame is always a held-out one, the request
     form and coordinate format any; otherwise every part is a training one. ``frame`` and
     ``request`` fix those parts (then it ends with a full stop, in sentence case). ``natural``: the
-    frame is one of the kind's ``natural_frames`` (a whole sentence, with no request form)."""
+    frame is one of the kind's ``natural_frames`` (a whole sentence, with no request form).
+    ``further``: the names of a kind's further roles (``{via}``); ``points``: the task's points,
+    for a frame's ``{points}`` (all of them, in one coordinate format, joined by "and")."""
     fixed = frame is not None or request is not None
     task_kind = get_kind(kind)
     frames = task_kind.frames
@@ -213,11 +218,13 @@ def compose(
     ]
     request = request or rng.choice(requests)
     family = f"{kind}/{frame}/{request}"
-    values = {"source": source, "target": target or ""}
-    if "{point}" in frames[frame]:
-        assert point is not None
+    values = {"source": source, "target": target or "", **(further or {})}
+    if "{point}" in frames[frame] or "{points}" in frames[frame]:
+        assert point is not None or points
         style = rng.choice(_parts(COORDINATES, None if held_out else False))
-        values["point"] = format_point(*point, style)
+        if point is not None:
+            values["point"] = format_point(*point, style)
+        values["points"] = " and ".join(format_point(*p, style) for p in points)
         family += f"/{style}"
     body = frames[frame].format(**values)
     text = REQUESTS[request].format(frame=body, Frame=body[0].upper() + body[1:])
@@ -386,6 +393,12 @@ def named_point(text: str) -> tuple[int, int] | None:
         return None
     match = min(found, key=lambda m: m.start())
     return int(match[1]), int(match[2])
+
+
+def named_points(text: str) -> list[tuple[int, int]]:
+    """Every point ``text`` names, in the order it names them (``named_point``'s formats)."""
+    found = {m.start(): m for pattern in _POINT_PATTERNS for m in pattern.finditer(text)}
+    return [(int(found[start][1]), int(found[start][2])) for start in sorted(found)]
 
 
 def find_point(text: str) -> tuple[int, int] | None:

@@ -29,6 +29,7 @@ is the tallest.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 # tokens reads the registered kinds (tasks), and this module writes scene lines with it: imported as
@@ -44,7 +45,7 @@ from alphaspace.tasks.language import (
     phrase_roles,
 )
 from alphaspace.tasks.references import Reference
-from alphaspace.tasks.schema import PICK_AND_PLACE
+from alphaspace.tasks.schema import PICK_AND_PLACE, Facts
 from alphaspace.world import (
     CLOSED,
     CONTAINER,
@@ -142,6 +143,17 @@ def height_lines(source_height: int, tallest_height: int, resting: str, rest: in
         f"Release Z = {resting} {rest} + {grasp_z} + {RELEASE_GAP} = {release_z}",
     ]
     return lines, (grasp_z, safe_z, release_z)
+
+
+def pick_place_values(chosen: Mapping[str, Facts | None], tallest: Facts) -> tuple[list[str], tuple[int, ...]]:
+    """The pick and place's value lines (``height_lines``) from the facts of the lines the reasoning
+    quoted: the source's height, the tallest's, and where the target says the source comes to rest
+    (a container's floor, an object's top, the table at a point)."""
+    target = chosen.get("target")
+    resting = rest_on(None) if target is None or target.shape is None else rest_on(target.shape, target.height)
+    source = chosen["source"]
+    assert source is not None
+    return height_lines(source.height, tallest.height, *resting)
 
 
 def named_as(scene: Scene, task: Task, index: int, reference: Reference | None, role: str = "Source") -> str:

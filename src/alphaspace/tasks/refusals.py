@@ -221,6 +221,8 @@ def _plain_body(rng: random.Random, scene: Scene, task: Task, held_out: bool) ->
         values["target"] = _name(rng, scene, task.target, held_out)
     if task.target_cell is not None:
         values["point"] = language.format_point(*task.target_cell, "brackets")
+    values |= {role: _name(rng, scene, index, held_out) for role, index in task.roles}
+    values["points"] = " and ".join(language.format_point(*p, "brackets") for p in task.points)
     return frames[frame].format(**values), values["source"]
 
 

@@ -1,19 +1,42 @@
 """A task kind's plan schema: how many steps its plans have and what each step is.
 
-Each step says which role's cell it goes to (``at``: one of the schema's ``roles``), which of the
-reasoning's height lines sets its Z (``z``: one of ``heights``, in the order the reasoning writes
-them), and the gripper value it leaves (``gripper``). A schema that does not ``turn`` holds the
-gripper at the default top-down orientation on every step. The answer grammar, its grounding and
-the Lark export lay out a plan's steps from the schema; the planner's rule checks and ``validate``
-read its step count and gripper sequence (``TaskKind.schema``).
+Each step says where it goes (``at``: one of the schema's ``roles``, whose object's cell it takes,
+or ``point k``, the task's k-th point, counted from 1), which of the reasoning's value lines sets
+its Z (``z``: one of ``heights``, in the order the reasoning writes them), which sets its yaw
+(``yaw``: one of ``heights`` as well, a gripper yaw bin; None: the default top-down orientation)
+and the gripper value it leaves (``gripper``). A schema ``turns`` where some step has a yaw line.
+The answer grammar, its grounding and the Lark export lay out a plan's steps from the schema; the
+planner's rule checks and ``validate`` read its step count and gripper sequence
+(``TaskKind.schema``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from alphaspace.errors import TaskError
 from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN
+
+
+class Facts(NamedTuple):
+    """What a reasoning line quotes of an object, as a kind's value lines read it: its fine cell, its
+    height, its shape and its yaw; a point of the table has height 0 and no shape."""
+
+    x: int
+    y: int
+    height: int
+    shape: str | None = None
+    yaw: int = 0
+
+
+# A kind's value lines from the lines its reasoning quoted: (lines, values), the values in the order
+# of the schema's ``heights``. Given the facts of each role's line (None: the target is a point) and
+# of the tallest object's.
+ValueLines = Callable[[Mapping[str, "Facts | None"], Facts], tuple[list[str], tuple[int, ...]]]
+
+POINT = "point "  # ``StepSpec.at`` of a step at one of the task's points: "point 1", "point 2", ...
 
 
 @dataclass(frozen=True)
@@ -21,6 +44,14 @@ class StepSpec:
     at: str
     z: str
     gripper: int
+    yaw: str | None = None
+
+    @property
+    def point(self) -> int | None:
+        """The 0-based index in the task's points of the point this step goes to, or None."""
+        if not self.at.startswith(POINT) or not self.at[len(POINT) :].isdigit():
+            return None
+        return int(self.at[len(POINT) :]) - 1
 
 
 @dataclass(frozen=True)
@@ -29,17 +60,24 @@ class PlanSchema:
     steps: tuple[StepSpec, ...]
     heights: tuple[str, ...]
     roles: tuple[str, ...] = ("source", "target")
-    turns: bool = False
+    # The value lines the grounded grammar writes after the quoted lines (None: the pick and
+    # place's three height lines, ``pick_place.pick_place_values``).
+    values: ValueLines | None = None
 
     def __post_init__(self) -> None:
         if not self.steps:
             raise TaskError(f"the {self.name} schema has no steps")
+        if len(set(self.roles)) != len(self.roles) or "source" not in self.roles:
+            raise TaskError(f"the {self.name} schema's roles {self.roles} must be distinct and include the source")
         for k, step in enumerate(self.steps, 1):
-            if step.at not in self.roles or step.z not in self.heights or step.gripper not in (OPEN, CLOSED):
+            at = step.at in self.roles or (step.point is not None and step.point >= 0)
+            if not at or step.z not in self.heights or step.gripper not in (OPEN, CLOSED):
                 raise TaskError(
-                    f"the {self.name} schema's step {k} ({step}) must go to one of {self.roles}, take its Z "
-                    f"from one of {self.heights} and leave the gripper {OPEN} or {CLOSED}"
+                    f"the {self.name} schema's step {k} ({step}) must go to one of {self.roles} or a point "
+                    f"('{POINT}1', ...), take its Z from one of {self.heights} and leave the gripper {OPEN} or {CLOSED}"
                 )
+            if step.yaw is not None and step.yaw not in self.heights:
+                raise TaskError(f"the {self.name} schema's step {k} takes its yaw from {step.yaw!r}, not a value line")
 
     @property
     def count(self) -> int:
@@ -49,10 +87,36 @@ class PlanSchema:
     def grippers(self) -> tuple[int, ...]:
         return tuple(step.gripper for step in self.steps)
 
+    @property
+    def turns(self) -> bool:
+        """Whether some step turns the gripper (takes its yaw from a value line)."""
+        return any(step.yaw is not None for step in self.steps)
+
+    @property
+    def point_count(self) -> int:
+        """How many of the task's points the plan visits (the highest ``point k`` of a step)."""
+        return max((step.point + 1 for step in self.steps if step.point is not None), default=0)
+
+    @property
+    def grounds(self) -> bool:
+        """Whether the grounded grammar (``decoding.grounding``) and its Lark export can ground
+        plans of this schema: they write a reasoning header of the tallest object, the source, the
+        target, any further roles, the points and then the value lines, so the schema has a source
+        and a target, and its own value lines where its heights are not the pick and place's."""
+        own = self.values is not None or self.heights == ("grasp", "safe", "release")
+        return "target" in self.roles and own
+
+    @property
+    def places(self) -> tuple[str, ...]:
+        """Where steps may go, in the order the grounded header quotes them: the roles, then the
+        points (``point 1``, ...)."""
+        return (*self.roles, *(f"{POINT}{k}" for k in range(1, self.point_count + 1)))
+
     def hand(self, k: int) -> tuple[int, int, int, int] | None:
-        """Step ``k``'s (1-based) roll, pitch, yaw and gripper where the schema fixes them (it does
-        not turn), else None."""
-        return None if self.turns else (*DEFAULT_ORIENTATION, self.steps[k - 1].gripper)
+        """Step ``k``'s (1-based) roll, pitch, yaw and gripper where the schema fixes them all (the
+        step does not turn), else None."""
+        step = self.steps[k - 1]
+        return None if step.yaw is not None else (*DEFAULT_ORIENTATION, step.gripper)
 
 
 # The paper's seven-step pick and place: approach at the safe height, lower, grasp, lift, carry over
