@@ -16,13 +16,14 @@ from alphaspace.errors import ParseError, SceneError, TaskError
 from alphaspace.evaluation.runner import EvalResult, markdown_table
 from alphaspace.judging.kinematic import kinematic_execute
 from alphaspace.policies import OraclePolicy, RandomPolicy, respond
+from alphaspace.serve.eb import step_words
 from alphaspace.tasks import Task, free_cell, parse_instruction, sample_episode, sample_spatial_episode
 from alphaspace.tasks.conditions import TABLE
 from alphaspace.tasks.kinds import TaskKind, get_kind, register, task_kinds, unregister
 from alphaspace.tasks.language import held_out_parts, is_held_out
 from alphaspace.tasks.pick_place import PickAndPlace, pick_and_place, pick_place_values
 from alphaspace.tasks.schema import PICK_AND_PLACE, Facts, PlanSchema, StepSpec
-from alphaspace.world import CLOSED, OPEN, YAW_DEGREES, Action, Plan, SceneObject, get_profile
+from alphaspace.world import CLOSED, OPEN, YAW_BINS, YAW_DEGREES, Action, Plan, SceneObject, get_profile
 from test_policies import _walk
 
 LIFT_HEIGHT = 40
@@ -181,6 +182,11 @@ def test_an_unregistered_kind_is_refused():
         Task("lift", 0, target_cell=(1, 1))
     with pytest.raises(TaskError, match="needs a name and a target"):
         register(type("Nameless", (TaskKind,), {})())
+    with pytest.raises(TaskError, match="or its own check_target and target_shape"):
+        register(type("Areal", (TaskKind,), {"name": "areal", "target": "area"})())
+    own = {"name": "areal", "target": "area", "check_target": lambda *a: None, "target_shape": lambda *a: "cube"}
+    assert register(type("Areal", (TaskKind,), own)()).target == "area"  # a target type of the kind's own
+    unregister("areal")
 
 
 def test_the_task_layer_imports_no_planner_judge_or_simulator():
@@ -263,8 +269,21 @@ class Tour(PickAndPlace):
         values=tour_values,
     )
 
+    frames: ClassVar[dict[str, str]] = {"tour": "take {source} past {via} over {points} and drop it into {target}"}
+
     def conditions(self, scene, task):
         return get_kind("place").conditions(scene, task)
+
+    def complete(self, rng, scene, task, profile):
+        """The source turned by a random yaw, another object to pass over and two free points."""
+        others = [k for k in range(len(scene.objects)) if k not in (task.source, task.target)]
+        points = [free_cell(rng, scene, task.source, profile) for _ in range(2)]
+        if not others or None in points:
+            return None
+        objects = list(scene.objects)
+        objects[task.source] = dataclasses.replace(objects[task.source], yaw=rng.randrange(1, YAW_BINS))
+        task = dataclasses.replace(task, roles={"via": rng.choice(others)}, points=tuple(points))
+        return dataclasses.replace(scene, objects=tuple(objects)), task
 
     def plan(self, scene, task):
         """The reasoning as the grounded header writes it: the tallest, source and target lines,
@@ -376,6 +395,9 @@ def test_a_kind_of_eleven_steps_three_roles_points_and_a_yaw_goes_through_every_
     assert not kinematic_execute(scene, task, held).success
     (response,) = respond(OraclePolicy(), [(scene, task)])
     assert response.plan == plan and response.answer == answer
+    said = step_words(plan)  # EB's language plan, from the steps themselves
+    assert len(said) == 11 and said[0].endswith("turned to yaw 102") and said[2] == "close the gripper"
+    assert said[4].endswith("turned to yaw 90") and said[9] == "open the gripper"
     assert " | tour | " in markdown_table([EvalResult("toy", "oracle", "kinematic", [])]).splitlines()[0]
 
 
@@ -402,3 +424,35 @@ def test_a_kind_says_what_it_lacks(tour):
         PlanSchema("bad", (StepSpec("source", "safe", OPEN, yaw="spin"),), ("safe",))
     with pytest.raises(TaskError, match="must go to one of"):
         PlanSchema("bad", (StepSpec("via", "safe", OPEN),), ("safe",))
+
+
+def test_a_kind_of_its_own_shape_is_generated_validated_trained_on_and_answered(tour, tmp_path):
+    """The toy kind's episodes are sampled (its hook draws the further role, the points and the
+    yaw), worded, written to a dataset that validates, trained on for a few steps, and answered by
+    the trained model under the kind's grounded grammar; the oracle's tour succeeds in physics."""
+    from alphaspace.policies import ModelPolicy
+    from alphaspace.sim import execute
+    from alphaspace.train.sft import train
+    from alphaspace.validate import check_row
+    from test_train_sft import _config
+
+    config = GenerateConfig(samples=32, mix={"tour": 1}, seed=4, shard_size=32, validation_fraction=0.1)
+    generate(config, tmp_path / "ds", workers=1, progress=False)
+    rows = load(tmp_path / "ds")["train"]
+    tours = [row for row in rows if row["task_kind"] == "tour"]
+    assert tours and all(len(row["solution"]) == 11 for row in tours)
+    worded = [row["instruction"].lower() for row in tours if not row["family"].endswith("/nonce")]
+    assert worded and all(" past " in text and " over " in text for text in worded)
+    assert any("<|yaw-" in row["Conversation"][0]["content"] for row in tours)
+    assert [problem for row in rows for problem in check_row(row)] == []  # ``validate``'s check of every row
+    result = train(_config(tmp_path / "ds", tmp_path / "run", "max_length=2048"))  # eleven steps are long
+    assert result.steps == 3
+    policy = ModelPolicy(result.run_dir, max_new_tokens=1500)
+    scene, task = sample_episode(random.Random(9), "tour", get_profile("default"))
+    assert policy.grammar_for(scene, task).steps == 11
+    (response,) = respond(policy, [(scene, task)])
+    assert response.error_kind is None, response.error
+    assert response.refusal is not None or len(response.plan.actions) == 11
+    scene, task = _tour_episode()
+    outcome = execute(scene, task, planner.plan(scene, task))
+    assert outcome.success, outcome.describe()

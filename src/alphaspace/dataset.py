@@ -624,9 +624,10 @@ the held-out wordings).
 ## Columns
 
 `Source_Obj`, `Target_Obj`, `Thinking`, `Object`, `instruction`, `solution`, `Conversation` follow the
-published AlphaSpace format (`solution` is the 7x7 plan `[x, y, z, roll, pitch, yaw, gripper]` in
-fine-grid units; `Conversation` is the user prompt and the assistant answer). `task_kind`, `scene`
-(JSON), `task` (JSON), `seed` (the sample's own seed), `encoding`, `profile` and `unique` are ours.
+published AlphaSpace format (`solution` is the plan, one `[x, y, z, roll, pitch, yaw, gripper]` per step
+(seven for place, stack and move; as many as the kind's plan schema says for another) in fine-grid units;
+`Conversation` is the user prompt and the assistant answer). `task_kind`, `scene` (JSON), `task` (JSON),
+`seed` (the sample's own seed), `encoding`, `profile` and `unique` are ours.
 """
     )
 

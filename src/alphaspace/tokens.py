@@ -30,13 +30,22 @@ import json
 import re
 
 from alphaspace.errors import ParseError, SceneError
+from alphaspace.lines import (  # noqa: F401  (scene lines are part of the prompt format's interface)
+    CELL_PREFIX,
+    COARSE_OF,
+    LOCAL_OF,
+    cell_tokens,
+    compact_line,
+    compact_order,
+    point_line,
+    yaw_token,
+)
 from alphaspace.tasks.kinds import get_kind, task_kinds
 from alphaspace.tasks.language import find_point
 from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
 from alphaspace.world import (
     COARSE_SIZE,
     COLORS,
-    GRID_SIZE,
     LOCAL_SIZE,
     MAX_ROTATION,
     MAX_Z,
@@ -112,17 +121,12 @@ COMPACT_SYSTEM = (
     "Answer with <think></think> and the plan's steps."
 )
 
+
 # Lookup tables by fine coordinate: encoding a desk is the generator's hot loop.
-_CELL_PREFIX = [[f"<|{r}-{c}|>" for c in range(COARSE_SIZE)] for r in range(COARSE_SIZE)]
+_CELL_PREFIX = CELL_PREFIX
 _EMPTY_CELLS = [[f"{prefix}{EMPTY_TOKEN}" for prefix in row] for row in _CELL_PREFIX]
 _EMPTY_ROWS = ["".join(row) for row in _EMPTY_CELLS]
-_COARSE_OF = [[_CELL_PREFIX[x // LOCAL_SIZE][y // LOCAL_SIZE] for y in range(GRID_SIZE)] for x in range(GRID_SIZE)]
-_LOCAL_OF = [[f"<|local-{x % LOCAL_SIZE}-{y % LOCAL_SIZE}|>" for y in range(GRID_SIZE)] for x in range(GRID_SIZE)]
-
-
-def yaw_token(yaw: int) -> str:
-    """An object's yaw as the prompts write it: ``<|yaw-k|>``, or nothing at yaw 0."""
-    return f"<|yaw-{yaw}|>" if yaw else ""
+_COARSE_OF, _LOCAL_OF = COARSE_OF, LOCAL_OF
 
 
 def _object_tokens(obj: SceneObject) -> str:
@@ -142,17 +146,6 @@ def encode_desk(scene: Scene, instruction: str) -> str:
     return f"{DESK_SYSTEM}\nObject heights: {heights}\nTask: {instruction}\n<desk>\n" + "\n".join(rows) + "\n</desk>"
 
 
-def cell_tokens(x: int, y: int) -> str:
-    """A point's cell as semantic tokens: ``<|r-c|><|local-i-j|>``."""
-    return f"{_COARSE_OF[x][y]}{_LOCAL_OF[x][y]}"
-
-
-def compact_line(obj: SceneObject) -> str:
-    """An object as the compact encoding writes it: ``<|shape|><|color|><|r-c|><|local-i-j|> height``
-    (``<|yaw-k|>`` after the colour where it is turned)."""
-    return f"<|{obj.shape}|><|{obj.color}|>{yaw_token(obj.yaw)}{cell_tokens(obj.x, obj.y)} {obj.height}"
-
-
 def picked_object(scene: Scene, plan: Plan, schema: PlanSchema = PICK_AND_PLACE) -> int | None:
     """The object ``plan`` picks up: the one its reasoning's ``Source`` line quotes (the last such
     line, after any resolution), else the one at the cell of the first step that ``schema`` puts at
@@ -169,17 +162,6 @@ def picked_object(scene: Scene, plan: Plan, schema: PlanSchema = PICK_AND_PLACE)
 
 
 _SOURCE_LINE = re.compile(r"^Source(?:, [^:]*)?: <\|")
-
-
-def compact_order(scene: Scene) -> list[int]:
-    """Indices of ``scene.objects`` in the compact encoding's order: tallest first, ties in scene order."""
-    return sorted(range(len(scene.objects)), key=lambda i: -scene.objects[i].height)
-
-
-def point_line(x: int, y: int) -> str:
-    """A point of the table as the compact encoding writes it: ``[x, y] <|r-c|><|local-i-j|> 0``, its
-    cells then its height (the table's, 0), so that it reads like an object's line."""
-    return f"[{x}, {y}] {cell_tokens(x, y)} 0"
 
 
 def named_point_line(instruction: str) -> str | None:

@@ -462,3 +462,11 @@ def _measure(header: Header, measure: str, anchor: int, k: int) -> int:
         ax, ay, _ = header.values[anchor]
         return abs(x - ax) + abs(y - ay)
     return {"x": x, "y": y, "height": height}[measure]
+
+
+def header_overrun(schema: PlanSchema = PICK_AND_PLACE) -> int:
+    """``HEADER_OVERRUN`` for plans of ``schema``: its further roles' and points' lines and any
+    value lines beyond the pick and place's three, each at most as long as a role's line."""
+    further = len([r for r in schema.roles if r not in ("source", "target")]) + schema.point_count
+    further += max(0, len(schema.heights) - 3)
+    return HEADER_OVERRUN + further * len(symbols(f"Target, {'x' * PHRASE_CHARACTERS}: {_LONGEST_LINE}\n"))

@@ -147,7 +147,7 @@ class ModelPolicy:
         if schema not in self._grammars:
             from alphaspace.decoding import AnswerGrammar
 
-            reserve = steps_reserve(self.grounded, schema.count)
+            reserve = steps_reserve(self.grounded, schema.count, schema)
             if check and self.max_new_tokens <= reserve:
                 raise ValueError(f"max_new_tokens must exceed the {reserve} tokens {schema.count} steps may need")
             self._grammars[schema] = AnswerGrammar(
@@ -255,12 +255,14 @@ def grounded_in(grammar: Any, scene: Scene, instruction: str) -> Any:
     return grammar.grounded(lines, tokens.named_point_line(instruction), instruction)
 
 
-def steps_reserve(grounded: bool = True, steps: int = tokens.STEP_COUNT) -> int:
+def steps_reserve(grounded: bool = True, steps: int = tokens.STEP_COUNT, schema: PlanSchema = PICK_AND_PLACE) -> int:
     """The tokens an answer's budget keeps for ``steps`` steps (one per symbol, the longest steps the
-    grammar allows) and, grounded, for what the header may write once the reasoning's budget is spent."""
-    from alphaspace.decoding import HEADER_OVERRUN, symbols
+    grammar allows) and, grounded, for what the header of plans of ``schema`` may write once the
+    reasoning's budget is spent (``grounding.header_overrun``)."""
+    from alphaspace.decoding import symbols
+    from alphaspace.decoding.grounding import header_overrun
 
     longest = "\n\n" + "\n".join(
         f'Step {k}: ["<|24-24|>", "<|local-3-3|>", 100, 120, 120, 120, 1]' for k in range(1, steps + 1)
     )
-    return len(symbols(longest)) + 1 + (HEADER_OVERRUN if grounded else 0)
+    return len(symbols(longest)) + 1 + (header_overrun(schema) if grounded else 0)

@@ -7,7 +7,7 @@ Endpoints (``create_app``):
   ``stop``, ``stream``, ``seed``). The last user message is read in one of two ways:
   - **our prompt** (a ``<scene>`` or ``<desk>`` block, as ``tokens.encode_prompt`` writes it): the
     model reads it as it is (re-encoded only when it is in another encoding than the checkpoint's)
-    and the reply is the model's answer text, ``<think>`` ... and the seven steps;
+    and the reply is the model's answer text, ``<think>`` ... and the plan's steps;
   - **EB-Manipulation's text** (the instruction and ``{'object 1': [x, y, z], ...}``; follow-up
     turns with EB's feedback are read too, ``serve.eb``): the reply is EB's JSON,
     ``reasoning_and_reflection``, ``language_plan`` and ``executable_plan`` in EB's bins.

@@ -31,7 +31,18 @@ from dataclasses import dataclass
 from typing import Any
 
 from alphaspace.errors import RequestError
-from alphaspace.world import COLORS, CONTAINER, GRID_SIZE, MAX_HEIGHT, MIN_HEIGHT, SHAPES, Plan, Scene, SceneObject
+from alphaspace.world import (
+    COLORS,
+    CONTAINER,
+    DEFAULT_ORIENTATION,
+    GRID_SIZE,
+    MAX_HEIGHT,
+    MIN_HEIGHT,
+    SHAPES,
+    Plan,
+    Scene,
+    SceneObject,
+)
 
 TABLE_BIN = 15  # EB's z bin of the table top
 UNKNOWN_SHAPE = "cube"  # what an object whose key names no shape is taken for
@@ -177,12 +188,31 @@ def to_eb_action(values: list[int], z_mode: str = "eb") -> list[int]:
     return [x, y, TABLE_BIN + z if z_mode == "eb" else z, *rest]
 
 
+def step_words(plan: Plan) -> list[str]:
+    """Each step of ``plan`` in words, from what it changes (the plan of any kind, whatever its
+    schema): the gripper closing or opening, a lift or a descent over the same cell, or a move to
+    another cell (turned, where the yaw changes)."""
+    words = []
+    previous = None
+    for action in plan.actions:
+        if previous is not None and (action.x, action.y, action.z) == (previous.x, previous.y, previous.z):
+            said = "close the gripper" if action.gripper < previous.gripper else "open the gripper"
+            said = said if action.gripper != previous.gripper else "hold still"
+        elif previous is not None and (action.x, action.y) == (previous.x, previous.y):
+            said = f"{'lift' if action.z > previous.z else 'lower'} to Z {action.z}"
+        else:
+            said = f"move above [{action.x}, {action.y}] at Z {action.z}"
+        if action.yaw != (previous.yaw if previous is not None else DEFAULT_ORIENTATION[2]):
+            said += f", turned to yaw {action.yaw}"
+        words.append(said)
+        previous = action
+    return words
+
+
 def eb_answer(observation: Observation, plan: Plan | None, error: str = "", refusal: str = "") -> str:
     """EB-Manipulation's answer JSON for ``plan`` (None: no plan, with ``error``, or the model's
     ``refusal`` in words): the reasoning, a language plan of one line per step and the executable
     plan in EB's bins. Without a plan the executable plan is empty, which ends only that episode."""
-    from alphaspace.tasks.pick_place import STEP_NAMES
-
     objects = "; ".join(f"the {o.name} at [{o.x}, {o.y}], {o.height} tall" for o in observation.scene.objects)
     notes = [f"Warning: {w}." for w in observation.warnings]
     if observation.feedback:
@@ -195,9 +225,7 @@ def eb_answer(observation: Observation, plan: Plan | None, error: str = "", refu
             "executable_plan": [],
         }
     else:
-        steps = [
-            f"{n}. {STEP_NAMES[n - 1] if n <= len(STEP_NAMES) else 'move'}" for n in range(1, len(plan.actions) + 1)
-        ]
+        steps = [f"{n}. {words}" for n, words in enumerate(step_words(plan), 1)]
         answer = {
             "visual_state_description": objects,
             "reasoning_and_reflection": " ".join([*notes, plan.reasoning]).strip(),

@@ -47,7 +47,7 @@ if TYPE_CHECKING:
     from alphaspace.world import Scene
 
 
-TARGETS = ("container", "object", "point")
+TARGETS = ("container", "object", "point")  # the target types ``TaskKind`` checks and samples itself
 
 
 class TaskKind:
@@ -176,8 +176,13 @@ def judge(scene: Scene, task: Task, poses: list[ObjectPose], trajectory: Sequenc
 
 def register(kind: TaskKind) -> TaskKind:
     """Add ``kind`` to the registry (a name already there is replaced: a kind's module re-imported)."""
-    if not kind.name or kind.target not in TARGETS:
-        raise TaskError(f"a task kind needs a name and a target in {TARGETS}, got {kind.name!r}, {kind.target!r}")
+    # A target of another type (an area to wipe, a sorter) is the kind's own to check and to sample.
+    own = all(getattr(type(kind), name) is not getattr(TaskKind, name) for name in ("check_target", "target_shape"))
+    if not kind.name or (kind.target not in TARGETS and not own):
+        raise TaskError(
+            f"a task kind needs a name and a target in {TARGETS} (or its own check_target and target_shape), "
+            f"got {kind.name!r}, {kind.target!r}"
+        )
     if not isinstance(kind.steps, range) or not kind.steps or kind.steps.start < 1 or kind.steps.step != 1:
         raise TaskError(f"the {kind.name} kind's steps must be a non-empty range of counts from 1, got {kind.steps!r}")
     if kind.schema.count not in kind.steps:

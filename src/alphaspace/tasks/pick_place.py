@@ -32,9 +32,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
-# tokens reads the registered kinds (tasks), and this module writes scene lines with it: imported as
-# a module, its names are looked up when called, whichever of the two is imported first.
-from alphaspace import tokens
+from alphaspace.lines import compact_line, compact_order, point_line
 from alphaspace.tasks.kinds import TaskKind, get_kind
 from alphaspace.tasks.language import (
     SOURCE,
@@ -105,16 +103,16 @@ def pick_and_place(scene: Scene, task: Task) -> Plan:
     """The seven-step pick and place of ``task``'s source onto its destination (``destination``):
     approach, lower, grasp, lift, carry over the destination, lower, release."""
     source = scene.objects[task.source]
-    tallest = scene.objects[tokens.compact_order(scene)[0]]
+    tallest = scene.objects[compact_order(scene)[0]]
     heights, (grasp_z, safe_z, release_z) = height_lines(source.height, tallest.height, *resting(scene, task))
     dest_x, dest_y = destination(scene, task)
     roll, pitch, yaw = DEFAULT_ORIENTATION
 
-    lines = [f"Tallest: {tokens.compact_line(tallest)}"]
+    lines = [f"Tallest: {compact_line(tallest)}"]
     lines += role_lines(scene, task, "Source", task.source, task.source_ref)
     if get_kind(task.kind).target == "point":
-        # The compact prompt's own target line (tokens.target_line), copied like an object's.
-        lines.append(f"Target: {tokens.point_line(dest_x, dest_y)}")
+        # The compact prompt's own target line (``tokens.target_line``), copied like an object's.
+        lines.append(f"Target: {point_line(dest_x, dest_y)}")
     else:
         assert task.target is not None
         lines += role_lines(scene, task, "Target", task.target, task.target_ref, exclude=task.source)
@@ -185,7 +183,7 @@ def role_lines(
     resolution (``resolution_lines``) and then ``Source: <line>``."""
     named = named_as(scene, task, index, reference, role)
     head = f"{role}, {named}" if named else role
-    line = tokens.compact_line(scene.objects[index])
+    line = compact_line(scene.objects[index])
     if reference is None:
         return [f"{head}: {line}"]
     return [*resolution_lines(scene, head, reference, exclude), f"{role}: {line}"]
@@ -202,17 +200,17 @@ def resolution_lines(scene: Scene, head: str, reference: Reference, exclude: int
     measure = reference.measure
     if measure == "distance":
         assert reference.anchor is not None
-        measure_words = f"distance to {tokens.compact_line(scene.objects[reference.anchor])}"
+        measure_words = f"distance to {compact_line(scene.objects[reference.anchor])}"
     else:
         measure_words = measure
     candidates = set(reference.candidates(scene, exclude))
     lines = [f"{head}, by {measure_words}, {reference.direction}:"]
     values = []
-    for index in tokens.compact_order(scene):
+    for index in compact_order(scene):
         if index in candidates:
             value = reference.value(scene, index)
             values.append(value)
-            lines.append(f"{tokens.compact_line(scene.objects[index])} {measure} {value}")
+            lines.append(f"{compact_line(scene.objects[index])} {measure} {value}")
     best = min(values) if reference.direction == "min" else max(values)
     lines.append(f"{reference.direction} {best}")
     return lines

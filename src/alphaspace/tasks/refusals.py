@@ -156,7 +156,10 @@ def _build(rng: random.Random, scene: Scene, task: Task, reason: str, held_out: 
         source_words = bad
     elif target_words is not None and bad:
         target_words = bad
-    phrasing = language.compose(kind, source_words, target_words, point, rng, held_out)
+    further = {role: _name(rng, scene, index, held_out) for role, index in task.roles}
+    phrasing = language.compose(
+        kind, source_words, target_words, point, rng, held_out, further=further, points=task.points
+    )
     text = phrasing.text
     source = task.source if role == "target" else None
     source_phrase = _phrase_in(text, source_words) if source is not None else ""

@@ -1,0 +1,41 @@
+"""Scene lines: an object, and a point of the table, as the compact prompt lists them and the
+reasoning quotes them (``<|shape|><|color|><|r-c|><|local-i-j|> height``, a turned object's
+``<|yaw-k|>`` after its colour; ``[x, y] <|r-c|><|local-i-j|> 0``), and the order the prompt lists
+objects in. Below both the prompts (``tokens``) and the task kinds' reasoning (``tasks``): it knows
+only ``world``.
+"""
+
+from __future__ import annotations
+
+from alphaspace.world import COARSE_SIZE, GRID_SIZE, LOCAL_SIZE, Scene, SceneObject
+
+CELL_PREFIX = [[f"<|{r}-{c}|>" for c in range(COARSE_SIZE)] for r in range(COARSE_SIZE)]
+COARSE_OF = [[CELL_PREFIX[x // LOCAL_SIZE][y // LOCAL_SIZE] for y in range(GRID_SIZE)] for x in range(GRID_SIZE)]
+LOCAL_OF = [[f"<|local-{x % LOCAL_SIZE}-{y % LOCAL_SIZE}|>" for y in range(GRID_SIZE)] for x in range(GRID_SIZE)]
+
+
+def yaw_token(yaw: int) -> str:
+    """An object's yaw as the prompts write it: ``<|yaw-k|>``, or nothing at yaw 0."""
+    return f"<|yaw-{yaw}|>" if yaw else ""
+
+
+def cell_tokens(x: int, y: int) -> str:
+    """A point's cell as semantic tokens: ``<|r-c|><|local-i-j|>``."""
+    return f"{COARSE_OF[x][y]}{LOCAL_OF[x][y]}"
+
+
+def compact_line(obj: SceneObject) -> str:
+    """An object as the compact encoding writes it: ``<|shape|><|color|><|r-c|><|local-i-j|> height``
+    (``<|yaw-k|>`` after the colour where it is turned)."""
+    return f"<|{obj.shape}|><|{obj.color}|>{yaw_token(obj.yaw)}{cell_tokens(obj.x, obj.y)} {obj.height}"
+
+
+def compact_order(scene: Scene) -> list[int]:
+    """Indices of ``scene.objects`` in the compact encoding's order: tallest first, ties in scene order."""
+    return sorted(range(len(scene.objects)), key=lambda i: -scene.objects[i].height)
+
+
+def point_line(x: int, y: int) -> str:
+    """A point of the table as the compact encoding writes it: ``[x, y] <|r-c|><|local-i-j|> 0``, its
+    cells then its height (the table's, 0), so that it reads like an object's line."""
+    return f"[{x}, {y}] {cell_tokens(x, y)} 0"
