@@ -8,6 +8,9 @@
   (requests that cannot be done aside);
 * each committed suite file's SHA-256 and a rebuild's (``build_suite``).
 
+``--as-format-5`` digests today's rows as prompt format 5 wrote them, to compare with a commit from
+before format 6.
+
 Two digests are equal when nothing of these changed: ``cmp a.json b.json``.
 """
 
@@ -28,7 +31,24 @@ def _suites_module():
     return suites
 
 
-def dataset_digests(samples: int) -> dict[str, str]:
+# The compact prompt's first line of format 5, and what format 6 writes instead.
+FORMAT_5_SYSTEM = (
+    "Objects, tallest first, as shape, colour, cell, local cell, height. Answer with <think></think> and 7 steps."
+)
+
+
+def as_format_5(row: dict) -> dict:
+    """A format-6 row as format 5 wrote it: its compact prompt's first line put back (the only thing
+    format 6 changed in a row of place, stack or move)."""
+    from alphaspace import tokens
+
+    text = json.dumps(row, sort_keys=True, default=str).replace(
+        json.dumps(tokens.COMPACT_SYSTEM)[1:-1], json.dumps(FORMAT_5_SYSTEM)[1:-1]
+    )
+    return json.loads(text)
+
+
+def dataset_digests(samples: int, format_5: bool = False) -> dict[str, str]:
     from alphaspace.dataset import GenerateConfig, kind_schedule, make_sample
 
     digests = {}
@@ -39,7 +59,9 @@ def dataset_digests(samples: int) -> dict[str, str]:
             )
             text = hashlib.sha256()
             for index, kind in enumerate(kind_schedule(config)):
-                text.update(json.dumps(make_sample(config, index, kind), sort_keys=True, default=str).encode())
+                row = make_sample(config, index, kind)
+                row = as_format_5(row) if format_5 else row
+                text.update(json.dumps(row, sort_keys=True, default=str).encode())
             digests[f"seed {seed} {encoding}"] = text.hexdigest()
     return digests
 
@@ -79,8 +101,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--samples", type=int, default=3000, help="rows per seed and encoding")
+    parser.add_argument(
+        "--as-format-5", action="store_true", help="digest format-6 rows as format 5 wrote them (``as_format_5``)"
+    )
     args = parser.parse_args()
-    digest = {"dataset": dataset_digests(args.samples), "suites": suite_digests()}
+    digest = {"dataset": dataset_digests(args.samples, args.as_format_5), "suites": suite_digests()}
     args.out.write_text(json.dumps(digest, indent=1, sort_keys=True) + "\n")
     print(json.dumps(digest, indent=1, sort_keys=True))
 

@@ -146,6 +146,25 @@ def test_a_stack_dropped_from_too_high_topples_kinematically():
     assert not episode.outcome().success
 
 
+def test_the_observed_scene_keeps_each_objects_identity_through_the_compact_prompt():
+    """A toppled cube, now the shortest, moves down the compact prompt's tallest-first lines; the
+    observed scene keeps the original order, and ``compact_order`` of it names which object each
+    prompt line is."""
+    from alphaspace import tokens
+
+    scene = Scene((SceneObject("red", "cube", 30, 30, 12), SceneObject("green", "cylinder", 60, 60, 8)))
+    task = Task("stack", 0, 1)
+    oracle = plan(scene, task).actions
+    episode = KinematicEpisode(scene, task)
+    for action in (*oracle[:5], Action(60, 60, oracle[-1].z + 6, 0, 60, 90, 0), Action(60, 60, 40, 0, 60, 90, 1)):
+        episode.step(action)
+    observed = episode.observe().scene
+    assert tokens.compact_order(scene) == [0, 1] and tokens.compact_order(observed) == [1, 0]
+    prompt_lines, _ = tokens.decode_compact(tokens.encode_compact(observed, "x"))
+    for line, index in zip(prompt_lines.objects, tokens.compact_order(observed), strict=True):
+        assert (line.color, line.shape) == (scene.objects[index].color, scene.objects[index].shape)
+
+
 def _statuses(scene: Scene, steps: list[list[int]]) -> list[str]:
     episode = KinematicEpisode(scene, Task("move", 0, target_cell=(10, 10)))
     return [episode.step(step).status for step in steps]

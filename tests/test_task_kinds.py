@@ -405,6 +405,7 @@ def test_a_kind_says_what_it_lacks(tour):
     """A role the kind lacks, a missing one, a wrong number of points, a plan longer than the kind
     allows and a yaw out of range: each error names the kind (or the object) and the limit."""
     scene, task = _tour_episode()
+    assert Task("move", 0, points=[(3, 4)]) == Task("move", 0, target_cell=(3, 4))  # a move's one point
     with pytest.raises(TaskError, match=r"the place kind has no role 'via' \(its other roles: none besides"):
         Task("place", task.source, task.target, roles={"via": 0}).check(scene)
     with pytest.raises(TaskError, match=r"the tour kind has no role 'over' \(its other roles: via\)"):

@@ -155,6 +155,11 @@ def test_an_older_prompt_format_is_refused(dataset, trained, tmp_path):
     (old_model / "alphaspace.json").write_text(json.dumps({**metadata, "format_version": 1}))
     with pytest.raises(CheckpointError, match="trained on prompt format 1"):
         ModelPolicy(old_model)
+    # A format-5 checkpoint also lacks the yaw tokens: the format is what its error names.
+    bare = tiny_checkpoint(tmp_path / "format-5", with_semantic_tokens=False)
+    (bare / "alphaspace.json").write_text(json.dumps({**metadata, "format_version": 5}))
+    with pytest.raises(CheckpointError, match="trained on prompt format 5; this version writes format 6"):
+        ModelPolicy(bare)
 
 
 def test_checkpoint_without_the_semantic_tokens_is_refused(dataset, tmp_path):

@@ -59,17 +59,18 @@ class ModelPolicy:
         if threads:
             torch.set_num_threads(threads)
         self.name = f"model:{path.name}"
+        metadata = read_metadata(path)
+        # An older format first: its checkpoints also lack the newer semantic tokens (format 5's, the yaw).
+        mismatch = tokens.format_mismatch(metadata.get("format_version"))
+        if mismatch:
+            raise CheckpointError(f"{path} was trained on {mismatch}: retrain it on a new dataset")
         self.tokenizer = load_tokenizer(path)
         check_semantic_tokens(self.tokenizer, f"checkpoint {path}")
-        metadata = read_metadata(path)
         self.encoding = encoding or metadata.get("encoding") or ""
         if self.encoding not in tokens.ENCODINGS:
             raise CheckpointError(
                 f"{path} records no prompt encoding; pass encoding= one of {', '.join(tokens.ENCODINGS)}"
             )
-        mismatch = tokens.format_mismatch(metadata.get("format_version"))
-        if mismatch:
-            raise CheckpointError(f"{path} was trained on {mismatch}: retrain it on a new dataset")
         if metadata.get("encoding") and encoding and encoding != metadata["encoding"]:
             raise CheckpointError(f"{path} was trained on the {metadata['encoding']!r} encoding, not {encoding!r}")
         self.model = AutoModelForCausalLM.from_pretrained(path).to(device).eval()

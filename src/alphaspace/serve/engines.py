@@ -105,12 +105,12 @@ class VLLMEngine:
         from alphaspace.train.tokenizer import load_tokenizer
 
         path = Path(checkpoint)
-        self.tokenizer = load_tokenizer(path)
-        check_semantic_tokens(self.tokenizer, f"checkpoint {path}")
         metadata = read_metadata(path)
         mismatch = tokens.format_mismatch(metadata.get("format_version"))
         if mismatch:
             raise CheckpointError(f"{path} was trained on {mismatch}: retrain it on a new dataset")
+        self.tokenizer = load_tokenizer(path)
+        check_semantic_tokens(self.tokenizer, f"checkpoint {path}")
         self.encoding = metadata.get("encoding") or "compact"
         self.model = model or path.resolve().name
         self.max_new_tokens = max_new_tokens

@@ -49,7 +49,7 @@ class Task:
     A kind whose plan schema names more roles than the source and the target (``tasks.schema``)
     gives them in ``roles`` ((name, object index) pairs; a mapping is taken too), and ``points`` is
     the task's ordered list of points of the table, fine (x, y) each: a sweep's waypoints, a move's
-    one point (its ``target_cell``, which fills ``points`` when only it is given)."""
+    one point (its ``target_cell``; either fills the other when only it is given)."""
 
     kind: str
     source: int
@@ -63,7 +63,9 @@ class Task:
     points: tuple[tuple[int, int], ...] = ()
 
     def __post_init__(self) -> None:
-        get_kind(self.kind)  # TaskError for a kind nobody registered
+        kind = get_kind(self.kind)  # TaskError for a kind nobody registered
+        if self.target_cell is None and self.points and kind.target == "point":
+            object.__setattr__(self, "target_cell", self.points[0])  # a move given as its one point
         if self.target_cell is not None:
             object.__setattr__(self, "target_cell", tuple(self.target_cell))
         pairs = self.roles.items() if isinstance(self.roles, Mapping) else self.roles
