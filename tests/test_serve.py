@@ -14,6 +14,7 @@ import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import pytest
 
@@ -459,3 +460,49 @@ def test_sigterm_drains_the_requests_in_flight(checkpoint):
         if server.poll() is None:
             server.kill()
             server.wait()
+
+
+EB_REQUESTS = json.loads((Path(__file__).parent / "fixtures" / "eb_requests" / "requests.json").read_text())
+
+
+@pytest.mark.parametrize("case", EB_REQUESTS, ids=[case["name"] for case in EB_REQUESTS])
+def test_ebs_own_requests_are_read_as_its_planner_builds_them(case):
+    """EB-Manipulation's requests as its planner builds them (tests/fixtures/eb_requests: n_shots 0
+    and 4, with images, a second turn with chat_history off and on): the query's instruction and
+    objects, never a worked example's; a second turn's executed steps and the turn its coordinates
+    come from; images said to be unread. What cannot be read into a scene is a reason, not an error."""
+    from alphaspace.serve.app import read_conversation
+
+    expect = case["expect"]
+    conversation = read_conversation(case["messages"], "compact")
+    if conversation.eb_error:  # EB's shape sorter stands 37 bins high: taller than our scenes
+        assert expect["family"] == "place" and "over 30" in conversation.eb_error
+        return
+    observation = conversation.observation
+    assert observation.instruction == expect["instruction"]
+    cells = sorted((o.x, o.y) for o in observation.scene.objects)
+    assert cells == sorted((x, y) for x, y, _ in expect["objects"].values())  # the query's, not an example's
+    assert (observation.turn, observation.turns) == (expect["turn"], expect.get("turns", 1))
+    assert observation.steps == expect.get("steps", 0)
+    assert any("not read: this model reads the text alone" in w for w in observation.warnings) == bool(expect["images"])
+    if observation.turns > 1:
+        assert any("turn 2 gives no coordinates: the scene is the one turn 1 gave" in w for w in observation.warnings)
+    answer = json.loads(eb.eb_answer(observation, None, "no model here"))
+    if observation.steps:
+        assert (
+            f"Replanned after {observation.steps} executed step from the coordinates of turn 1"
+            in (answer["reasoning_and_reflection"])
+        )
+
+
+def test_ebs_own_requests_are_answered_200_with_ebs_json(oracle):
+    """Every request form of every family is answered 200 with EB's JSON (EB ends its whole run on an
+    HTTP error); one that cannot be planned has an empty executable plan and the reason."""
+    server, _ = oracle
+    for case in EB_REQUESTS:
+        status, reply = server.request("POST", "/v1/chat/completions", {"model": "tiny", "messages": case["messages"]})
+        assert status == 200, (case["name"], reply)
+        answer = json.loads(reply["choices"][0]["message"]["content"])
+        assert isinstance(answer["executable_plan"], list) and answer["reasoning_and_reflection"], case["name"]
+        if case["expect"]["family"] == "place":
+            assert answer["executable_plan"] == [] and "over 30" in answer["reasoning_and_reflection"]

@@ -66,9 +66,10 @@ class Conversation:
     text the observation (the reply is then EB's JSON)."""
 
     prompt: str
-    scene: Scene
+    scene: Scene | None
     instruction: str
     observation: eb.Observation | None = None
+    eb_error: str = ""  # why EB-Manipulation's text could not be planned from (answered in EB's JSON)
 
 
 def read_conversation(messages: Any, encoding: str) -> Conversation:
@@ -80,7 +81,13 @@ def read_conversation(messages: Any, encoding: str) -> Conversation:
     for index, message in enumerate(messages):
         if not isinstance(message, dict) or not isinstance(message.get("role"), str):
             raise RequestError(400, f"messages[{index}] must be a mapping with a 'role' and a 'content'")
-        read.append({"role": message["role"], "content": _text(message.get("content"), index)})
+        content = message.get("content")
+        images = (
+            sum(1 for part in content if isinstance(part, dict) and part.get("type") == "image_url")
+            if isinstance(content, list)
+            else 0
+        )
+        read.append({"role": message["role"], "content": _text(content, index), "images": images})
     users = [m["content"] for m in read if m["role"] == "user"]
     if not users:
         raise RequestError(400, "the messages hold no user message")
@@ -89,7 +96,10 @@ def read_conversation(messages: Any, encoding: str) -> Conversation:
         scene, instruction, written = ours
         prompt = users[-1] if written == encoding else tokens.encode_prompt(scene, instruction, encoding)
         return Conversation(prompt, scene, instruction)
-    observation = eb.read_eb_messages(read)
+    try:
+        observation = eb.read_eb_messages(read)
+    except RequestError as error:  # EB's content: EB ends its whole run on a 4xx, so the reason goes in its JSON
+        return Conversation("", None, "", eb_error=str(error))
     if observation is None:
         raise RequestError(
             400,
@@ -238,7 +248,10 @@ def create_app(policy: Any, settings: ServeSettings = ServeSettings(), engine: A
         stop, options = _stop(body), sampling(body)
         conversation = read_conversation(body.get("messages"), engine.encoding)
         asked = conversation
-        completion = await engine.complete(asked.prompt, asked.scene, asked.instruction, **options)
+        if conversation.eb_error:
+            completion = Completion(eb.eb_answer(None, None, conversation.eb_error), 0, 0, "stop")
+        else:
+            completion = await engine.complete(asked.prompt, asked.scene, asked.instruction, **options)
         content = completion.text
         if conversation.observation is not None:
             content = await asyncio.to_thread(_eb_reply, conversation.observation, completion.text)

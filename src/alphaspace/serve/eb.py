@@ -15,6 +15,18 @@ The coordinate transform (EB's 1-cm bins against our grid):
   EB's own bins (our convention is EB's: degrees = bin * 3 - 180) and the gripper is 1 open, 0 closed
   (EB: above 0.5 is open), both passed through.
 
+What EB sends (its ``planner/manip_planner.py``, ``read_eb_messages``; tests/fixtures/eb_requests
+holds every form as its code builds it): one user message with EB's system prompt, ``n_shots`` worked
+examples (each with its own ``Human Instruction`` and ``Input``: never the scene) and then the query,
+``Human Instruction: ...``, ``Input: {'object 1': [x, y, z], ...}``, ``Output gripper actions: ``. On
+a later turn it rebuilds that message with the new ``Input`` and the executed steps appended as
+``[[action], 'feedback'], `` (``chat_history`` off), or adds a user turn with the instruction and the
+step history but no coordinates (``chat_history`` on), when the scene is the last turn's that had
+them, and the reply says which. Images (``language_only`` off) are not read, and the reply says so.
+A request whose scene cannot be read (EB's shape sorter stands at z 37, taller than our scenes) is
+still answered 200 with EB's JSON, an empty ``executable_plan`` and the reason: EB ends its whole
+evaluation run on an HTTP error.
+
 What EB's text lacks: its objects are anonymous (``'object 1'``). Our tokens need a colour and a
 shape, and nothing in the coordinates tells a cube from a container. So a key's words are read when
 it has them (``'red star'``, ``'red-star'``, ``'object 2 (red star)'``, ``'container'``): a missing
@@ -25,6 +37,7 @@ objects in the keys for real use.
 
 from __future__ import annotations
 
+import ast
 import json
 import re
 from dataclasses import dataclass
@@ -55,18 +68,33 @@ _ENTRY = re.compile(
     r"""(['"])(?P<name>[^'"]{1,80})\1\s*:\s*\[\s*(?P<x>-?\d+(?:\.\d+)?)\s*,\s*(?P<y>-?\d+(?:\.\d+)?)\s*,"""
     r"""\s*(?P<z>-?\d+(?:\.\d+)?)\s*\]"""
 )
+# EB's planner (``planner/manip_planner.py``): the query after the worked examples, its executed steps
+# appended as ``[[action], 'feedback'], `` (``chat_history`` off), or a follow-up turn without
+# coordinates (``chat_history`` on).
+_QUERY = "## Now you are supposed to follow"
+_HUMAN = re.compile(r"Human Instruction:[ \t]*(?P<instruction>[^\n]*)")
+_INPUT = re.compile(r"Input:\s*(?P<objects>\{[^{}]*\})")
+_ACTIONS = "Output gripper actions:"
+_CHAT = re.compile(r"The human instruction is:[ \t]*(?P<instruction>[^\n]*)")
+_CHAT_STEP = re.compile(r"^\s*Step \d+, the output action \*\*.*?\*\*, env feedback: (?P<feedback>.*)$", re.MULTILINE)
 _FEEDBACK = re.compile(r"task intended to\s+(?P<instruction>.+?)\s*At this moment", re.IGNORECASE | re.DOTALL)
 _LABEL = re.compile(r"^\s*(?:human\s+)?(?:instruction|task)\s*:\s*", re.IGNORECASE)
 
 
 @dataclass(frozen=True)
 class Observation:
-    """A scene read from EB's text or the published JSON, with what had to be guessed."""
+    """A scene read from EB's text or the published JSON, with what had to be guessed. ``turn``: the
+    user turn (from 1) whose coordinates the scene is, of ``turns``; ``steps``: the steps EB says it
+    has executed; ``images``: the images the latest turn carried (this model reads none)."""
 
     scene: Scene
     instruction: str
     warnings: tuple[str, ...] = ()
     feedback: str = ""  # EB's feedback text of a follow-up turn, if any
+    turn: int = 1
+    turns: int = 1
+    steps: int = 0
+    images: int = 0
 
 
 def read_name(key: str) -> tuple[str | None, str | None]:
@@ -111,7 +139,9 @@ def build_scene(entries: list[tuple[str, float, float, float]], z_mode: str = "e
             shape = UNKNOWN_SHAPE
             warnings.append(f"'{key}' names no shape: taken for a {UNKNOWN_SHAPE}")
         if color is None:
-            color = next(c for c in COLORS if (c, shape) not in taken)
+            color = next((c for c in COLORS if (c, shape) not in taken), None)
+            if color is None:
+                raise RequestError(400, f"'{key}': every colour of a {shape} is taken ({len(COLORS)} colours)")
             warnings.append(f"'{key}' names no colour: taken for {color}")
         if (color, shape) in {(o.color, o.shape) for o in objects}:
             raise RequestError(400, f"two objects are both the {color} {shape} ('{key}' is the second)")
@@ -124,23 +154,71 @@ def build_scene(entries: list[tuple[str, float, float, float]], z_mode: str = "e
     return Scene(tuple(objects)), warnings
 
 
-def read_eb_messages(messages: list[dict[str, Any]]) -> Observation | None:
-    """The observation in an EB-Manipulation conversation: the latest user message holding
-    ``{'object 1': [x, y, z], ...}``, the instruction (from a follow-up's feedback text, else the text
-    before the objects: its ``Instruction:`` line, else its first line), and the latest feedback.
-    None when no user message holds objects."""
-    users = [str(m.get("content") or "") for m in messages if m.get("role") == "user"]
-    holding = [text for text in users if _ENTRY.search(text)]
-    if not holding:
+def _query(text: str) -> tuple[str, str, list[Any]] | None:
+    """(instruction, objects text, executed steps) of the query EB's planner writes after its worked
+    examples (the last one in ``text``: never an example's), or None where ``text`` holds none."""
+    at = text.rfind(_QUERY)
+    human = _HUMAN.search(text, at) if at >= 0 else None
+    given = _INPUT.search(text, at) if at >= 0 else None
+    if human is None or given is None:
         return None
-    text = holding[-1]
-    entries = [(m["name"].strip(), float(m["x"]), float(m["y"]), float(m["z"])) for m in _ENTRY.finditer(text)]
-    scene, warnings = build_scene(entries)
-    feedback = next((u for u in reversed(users) if _FEEDBACK.search(u)), "")
-    instruction = _instruction(users, text)
+    tail = text[given.end() :].split(_ACTIONS, 1)[-1].strip() if _ACTIONS in text[given.end() :] else ""
+    try:
+        steps = ast.literal_eval(f"[{tail.rstrip(', ')}]") if tail else []
+    except (ValueError, SyntaxError):
+        steps = []
+    steps = [step for step in steps if isinstance(step, list) and len(step) == 2]
+    return human["instruction"].strip().rstrip("."), given["objects"], steps
+
+
+def _entries(text: str) -> list[tuple[str, float, float, float]]:
+    return [(m["name"].strip(), float(m["x"]), float(m["y"]), float(m["z"])) for m in _ENTRY.finditer(text)]
+
+
+def read_eb_messages(messages: list[dict[str, Any]]) -> Observation | None:
+    """The observation in an EB-Manipulation conversation, or None when no user message holds objects
+    (``{'object 1': [x, y, z], ...}``). Read in the latest user message:
+
+    * EB's planner's request: the query after the worked examples (its ``Human Instruction`` and
+      ``Input``; the examples' objects are never the scene), and the steps it appends as executed
+      (``chat_history`` off), the last one's feedback;
+    * a follow-up turn with ``chat_history`` on: its instruction and step history; it gives no
+      coordinates, so the scene is the latest earlier turn's that did, and a warning says which;
+    * else the latest user message with objects, its instruction (from a follow-up's feedback text,
+      else the text before the objects: its ``Instruction:`` line, else its first line).
+
+    ``images`` in a message (its count of image parts, as the server reads it) are not read."""
+    users = [m for m in messages if m.get("role") == "user"]
+    texts = [str(m.get("content") or "") for m in users]
+    if not texts or not any(_ENTRY.search(text) for text in texts):
+        return None
+    latest, images = texts[-1], int(users[-1].get("images") or 0)
+    warnings = (
+        [f"{images} image{'s' if images > 1 else ''} not read: this model reads the text alone"] if images else []
+    )
+    query, chat = _query(latest), _CHAT.search(latest)
+    turn, feedback, steps = len(texts), "", 0
+    if query is not None:
+        instruction, objects, executed = query
+        entries = _entries(objects)
+        steps, feedback = len(executed), str(executed[-1][1]) if executed else ""
+    elif chat is not None and not _ENTRY.search(latest):
+        instruction = chat["instruction"].strip().rstrip(".")
+        said = _CHAT_STEP.findall(latest)
+        steps, feedback = len(said), said[-1].strip() if said else ""
+        turn = next(k for k in range(len(texts) - 1, 0, -1) if _ENTRY.search(texts[k - 1]))
+        earlier = _query(texts[turn - 1])
+        entries = _entries(earlier[1] if earlier is not None else texts[turn - 1])
+        warnings.append(f"turn {len(texts)} gives no coordinates: the scene is the one turn {turn} gave")
+    else:
+        turn = max(k for k in range(1, len(texts) + 1) if _ENTRY.search(texts[k - 1]))
+        entries = _entries(texts[turn - 1])
+        feedback = next((u for u in reversed(texts) if _FEEDBACK.search(u)), "")
+        instruction = _instruction(texts, texts[turn - 1])
+    scene, guessed = build_scene(entries)
     if not instruction:
         raise RequestError(400, "no instruction: expected it before the objects, or EB's feedback text")
-    return Observation(scene, instruction, tuple(warnings), feedback)
+    return Observation(scene, instruction, (*warnings, *guessed), feedback, turn, len(texts), steps, images)
 
 
 def _instruction(users: list[str], text: str) -> str:
@@ -209,14 +287,24 @@ def step_words(plan: Plan) -> list[str]:
     return words
 
 
-def eb_answer(observation: Observation, plan: Plan | None, error: str = "", refusal: str = "") -> str:
+def eb_answer(observation: Observation | None, plan: Plan | None, error: str = "", refusal: str = "") -> str:
     """EB-Manipulation's answer JSON for ``plan`` (None: no plan, with ``error``, or the model's
     ``refusal`` in words): the reasoning, a language plan of one line per step and the executable
-    plan in EB's bins. Without a plan the executable plan is empty, which ends only that episode."""
+    plan in EB's bins. Without a plan the executable plan is empty, which ends only that episode;
+    without an ``observation`` (EB's text could not be read into a scene) ``error`` says why."""
+    if observation is None:
+        reason = f"No plan: EB's request could not be read into a scene: {error}"
+        empty = {"visual_state_description": "", "reasoning_and_reflection": reason, "language_plan": ""}
+        return json.dumps(empty | {"executable_plan": []})
     objects = "; ".join(f"the {o.name} at [{o.x}, {o.y}], {o.height} tall" for o in observation.scene.objects)
     notes = [f"Warning: {w}." for w in observation.warnings]
-    if observation.feedback:
-        notes.append("Replanned from the latest observation after the feedback.")
+    if observation.feedback or observation.steps:
+        done = (
+            f" after {observation.steps} executed step{'s' if observation.steps != 1 else ''}"
+            if observation.steps
+            else ""
+        )
+        notes.append(f"Replanned{done} from the coordinates of turn {observation.turn} of {observation.turns}.")
     if plan is None:
         answer = {
             "visual_state_description": objects,
