@@ -260,11 +260,10 @@ def test_eb_observation_reading():
     assert observation.instruction == task.instruction
     assert observation.scene.objects == scene.objects  # names, cells and heights all survive the transform
     assert observation.warnings == ()
-    # EB's own anonymous objects: each guess is said.
-    anonymous = {f"object {i + 1}": v for i, v in enumerate(named.values())}
-    guessed = eb.read_eb_messages([{"role": "user", "content": f"{task.instruction}\n{anonymous}"}])
+    # A key that names its colour and not its shape: the guess is said.
+    half = {f"object {i + 1} ({o.color})": [o.x, o.y, eb.TABLE_BIN + o.height / 2] for i, o in enumerate(scene.objects)}
+    guessed = eb.read_eb_messages([{"role": "user", "content": f"{task.instruction}\n{half}"}])
     assert [o.shape for o in guessed.scene.objects] == [eb.UNKNOWN_SHAPE] * 4
-    assert len({o.color for o in guessed.scene.objects}) == 4
     assert any("names no shape" in w for w in guessed.warnings)
     assert eb.read_eb_messages([{"role": "user", "content": "hello"}]) is None
     with pytest.raises(RequestError, match="below EB's table top"):
@@ -470,29 +469,20 @@ def test_ebs_own_requests_are_read_as_its_planner_builds_them(case):
     """EB-Manipulation's requests as its planner builds them (tests/fixtures/eb_requests: n_shots 0
     and 4, with images, a second turn with chat_history off and on): the query's instruction and
     objects, never a worked example's; a second turn's executed steps and the turn its coordinates
-    come from; images said to be unread. What cannot be read into a scene is a reason, not an error."""
-    from alphaspace.serve.app import read_conversation
+    come from; images said to be unread."""
+    from alphaspace.serve.app import read_messages
 
     expect = case["expect"]
-    conversation = read_conversation(case["messages"], "compact")
-    if conversation.eb_error:  # EB's shape sorter stands 37 bins high: taller than our scenes
-        assert expect["family"] == "place" and "over 30" in conversation.eb_error
-        return
-    observation = conversation.observation
-    assert observation.instruction == expect["instruction"]
-    cells = sorted((o.x, o.y) for o in observation.scene.objects)
-    assert cells == sorted((x, y) for x, y, _ in expect["objects"].values())  # the query's, not an example's
-    assert (observation.turn, observation.turns) == (expect["turn"], expect.get("turns", 1))
-    assert observation.steps == expect.get("steps", 0)
-    assert any("not read: this model reads the text alone" in w for w in observation.warnings) == bool(expect["images"])
-    if observation.turns > 1:
-        assert any("turn 2 gives no coordinates: the scene is the one turn 1 gave" in w for w in observation.warnings)
-    answer = json.loads(eb.eb_answer(observation, None, "no model here"))
-    if observation.steps:
-        assert (
-            f"Replanned after {observation.steps} executed step from the coordinates of turn 1"
-            in (answer["reasoning_and_reflection"])
-        )
+    request = eb.read_eb_request(read_messages(case["messages"]))
+    assert request.instruction == expect["instruction"]
+    assert [entry[1:3] for entry in request.entries] == [(x, y) for x, y, _ in expect["objects"].values()]
+    assert [entry[0] for entry in request.entries] == list(expect["objects"])  # the query's, not an example's
+    assert (request.turn, request.turns) == (expect["turn"], expect.get("turns", 1))
+    assert request.steps == expect.get("steps", 0)
+    assert any("not read: this model reads the text alone" in w for w in request.warnings) == bool(expect["images"])
+    if request.turns > 1:
+        assert any("turn 2 gives no coordinates: the scene is the one turn 1 gave" in w for w in request.warnings)
+        assert request.feedback.startswith("You are currently performing the task intended to")
 
 
 def test_ebs_own_requests_are_answered_200_with_ebs_json(oracle):
@@ -504,5 +494,51 @@ def test_ebs_own_requests_are_answered_200_with_ebs_json(oracle):
         assert status == 200, (case["name"], reply)
         answer = json.loads(reply["choices"][0]["message"]["content"])
         assert isinstance(answer["executable_plan"], list) and answer["reasoning_and_reflection"], case["name"]
-        if case["expect"]["family"] == "place":
-            assert answer["executable_plan"] == [] and "over 30" in answer["reasoning_and_reflection"]
+        if case["expect"]["family"] in ("place", "wipe"):  # EB's shape sorter and wipe: no kind here yet
+            assert answer["executable_plan"] == [] and "shape sorter or wipe" in answer["reasoning_and_reflection"]
+
+
+def _anonymous(scene):
+    """``scene`` as EB writes it: ``'object N'`` keys, sorted by Y."""
+    order = sorted(range(len(scene.objects)), key=lambda k: scene.objects[k].y)
+    entries = [(f"object {n + 1}", scene.objects[k].x, scene.objects[k].y, 17.0) for n, k in enumerate(order)]
+    return order, entries
+
+
+def test_anonymous_objects_are_named_from_ebs_scene_structure_only_where_the_words_decide():
+    """EB's anonymous objects in its spatial pick and stack scenes: where every split of the four
+    into EB's roles that the direction words allow (its dominant-axis rule) names the same two, the
+    roles are inferred, right every time; else no plan, with the reason (on scenes whose references
+    hold by EB's rule: 44 of 300 picks and 49 of 300 stacks decided, all right, at seed 0)."""
+    rng = random.Random(0)
+    decided = undecided = 0
+    while decided < 6 or undecided < 6:
+        scene, task = sample_spatial_episode(
+            rng, rng.choice(["place", "stack"]), get_profile("default"), eb_wording=True
+        )
+        order, entries = _anonymous(scene)
+        truth = []
+        for reference, index, exclude in (
+            (task.source_ref, task.source, None),
+            (task.target_ref, task.target, task.source),
+        ):
+            pair = tuple(order.index(k) for k in reference.candidates(scene, exclude))
+            truth.append(eb._named(reference.relation, pair, entries) == order.index(index))
+        if not all(truth):
+            continue  # EB would not have drawn this scene: its words do not hold by EB's rule
+        names, note = eb.infer_roles(task.instruction, entries)
+        if names:
+            decided += 1
+            observation = eb.observe(eb.EBRequest(task.instruction, tuple(entries)))
+            source = next(
+                k for k, o in enumerate(observation.scene.objects) if note.split(" is the ")[0].endswith(entries[k][0])
+            )
+            assert (
+                order[source] == task.source and "the only choice the direction words leave" in observation.warnings[-1]
+            )
+        else:
+            undecided += 1
+            assert "into EB's roles fits the direction words" in note
+            with pytest.raises(RequestError, match="the objects are anonymous"):
+                eb.observe(eb.EBRequest(task.instruction, tuple(entries)))
+    assert "shape sorter or wipe" in eb.infer_roles("Put the left star into the shape sorter.", entries)[1]

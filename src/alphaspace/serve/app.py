@@ -72,9 +72,9 @@ class Conversation:
     eb_error: str = ""  # why EB-Manipulation's text could not be planned from (answered in EB's JSON)
 
 
-def read_conversation(messages: Any, encoding: str) -> Conversation:
-    """The prompt, scene and instruction a chat request's messages hold (``RequestError`` 400 when
-    they hold none)."""
+def read_messages(messages: Any) -> list[dict[str, Any]]:
+    """A chat request's messages as ``{"role", "content": their text, "images": how many image
+    parts}`` (``RequestError`` 400 for a malformed list)."""
     if not isinstance(messages, list) or not messages:
         raise RequestError(400, "'messages' must be a non-empty list of {'role': ..., 'content': ...}")
     read = []
@@ -88,6 +88,13 @@ def read_conversation(messages: Any, encoding: str) -> Conversation:
             else 0
         )
         read.append({"role": message["role"], "content": _text(content, index), "images": images})
+    return read
+
+
+def read_conversation(messages: Any, encoding: str) -> Conversation:
+    """The prompt, scene and instruction a chat request's messages hold (``RequestError`` 400 when
+    they hold none)."""
+    read = read_messages(messages)
     users = [m["content"] for m in read if m["role"] == "user"]
     if not users:
         raise RequestError(400, "the messages hold no user message")

@@ -175,8 +175,112 @@ def _entries(text: str) -> list[tuple[str, float, float, float]]:
     return [(m["name"].strip(), float(m["x"]), float(m["y"]), float(m["z"])) for m in _ENTRY.finditer(text)]
 
 
+# EB's spatial templates (REFERENCE §3), and which of a pair each direction word names: front =
+# smaller x, rear = larger x, left = smaller y, right = larger y, where that axis dominates the
+# offset between the two (EB's 45-degree sectors).
+_SHAPE_NAMES = "|".join(sorted(SHAPES, key=len, reverse=True))
+_PICK = re.compile(
+    rf"pick up the (?P<a_rel>left|right|front|rear) (?P<a>object|{_SHAPE_NAMES}) and place it into the "
+    r"(?P<b_rel>left|right|front|rear) container\.?",
+    re.IGNORECASE,
+)
+_STACK = re.compile(
+    rf"stack the (?P<b_rel>left|right|front|rear) (?P<b>{_SHAPE_NAMES}) and the (?P<a_rel>left|right|front|rear) "
+    rf"(?P<a>{_SHAPE_NAMES}) in sequence\.?",
+    re.IGNORECASE,
+)
+_UNSERVED = re.compile(r"\b(?:shape sorter|wipe)\b", re.IGNORECASE)
+_AXIS = {"front": (0, min), "rear": (0, max), "left": (1, min), "right": (1, max)}
+
+
+def _named(relation: str, pair: tuple[int, int], entries: list[tuple[str, float, float, float]]) -> int | None:
+    """Which of ``pair`` the direction word names, by EB's rule (None where its axis does not
+    dominate the offset between them)."""
+    axis, pick = _AXIS[relation]
+    a, b = (entries[k][1:3] for k in pair)
+    if abs(a[axis] - b[axis]) <= abs(a[1 - axis] - b[1 - axis]):
+        return None
+    return pick(pair, key=lambda k: entries[k][1 + axis])
+
+
+def infer_roles(instruction: str, entries: list[tuple[str, float, float, float]]) -> tuple[list[str], str]:
+    """Names for EB's anonymous objects (``'object N'``) from its spatial episodes' fixed structure
+    (REFERENCE §3), and what was inferred; ``([], why)`` where it cannot be decided.
+
+    * pick ("Pick up the left object and place it into the rear container."): two objects of one
+      shape and two containers. Every split of the four into two objects and two containers where
+      both direction words hold (EB's dominant-axis rule) is tried; the roles are decided when every
+      such split names the same object and the same container. The objects' shape, unsaid by
+      "object", is taken for a cube.
+    * stack ("Stack the front cube and the right star in sequence."): two objects of each of the
+      two shapes; every split into two pairs is tried the same way. (Two pairs of one shape, as
+      "the front cube and the right cube", tell nothing apart: the words decide alone.)
+
+    Nothing here reads z: in EB's scenes objects and containers both stand at z 17-19."""
+    keys = [key for key, *_ in entries]
+    if _UNSERVED.search(instruction):
+        return [], "no task kind here does EB's shape sorter or wipe yet"
+    found = _PICK.fullmatch(instruction.strip()) or _STACK.fullmatch(instruction.strip())
+    if found is None or len(entries) != 4:
+        return [], (
+            f"the objects are anonymous and the instruction is not one of EB's spatial sentences over its four "
+            f"objects ({len(entries)} given): their shapes and roles cannot be told"
+        )
+    pick = found.re is _PICK
+    shape_a = "cube" if pick and found["a"].lower() == "object" else found["a"].lower()
+    shape_b = CONTAINER if pick else found["b"].lower()
+    decided: set[tuple[int, int]] = set()
+    splits = []
+    for first in range(4):
+        for second in range(first + 1, 4):
+            group_a = (first, second)
+            group_b = tuple(k for k in range(4) if k not in group_a)
+            source = _named(found["a_rel"].lower(), group_a, entries)
+            target = _named(found["b_rel"].lower(), group_b, entries)  # type: ignore[arg-type]
+            if source is not None and target is not None:
+                decided.add((source, target))
+                splits.append(group_a)
+    if len(decided) != 1:
+        said = "no split" if not decided else f"{len(decided)} different choices"
+        return [], f"the objects are anonymous: {said} of the four into EB's roles fits the direction words"
+    (source, target), group_a = decided.pop(), splits[0]
+    # A split that fits (every one names the same two): the source's pair of one shape, the rest the other.
+    names = [f"{color} {shape_a if k in group_a else shape_b}" for k, color in zip(range(4), COLORS, strict=False)]
+    structure = "two objects and two containers" if pick else "two pairs of shapes"
+    what = "objects" if pick else f"{shape_a}s"
+    target_word = "container" if pick else shape_b
+    note = (
+        f"the objects are anonymous: from EB's {'pick' if pick else 'stack'} scene ({structure}), {keys[source]} "
+        f"is the {found['a_rel'].lower()} of the {what} and {keys[target]} the {found['b_rel'].lower()} "
+        f"{target_word}, the only choice the direction words leave ({len(splits)} split(s) fit)"
+    )
+    return names, note
+
+
+@dataclass(frozen=True)
+class EBRequest:
+    """What an EB-Manipulation conversation asks, before it is read into a scene: the instruction,
+    the objects' ``(key, x, y, z)`` entries, and as in ``Observation``."""
+
+    instruction: str
+    entries: tuple[tuple[str, float, float, float], ...]
+    warnings: tuple[str, ...] = ()
+    feedback: str = ""
+    turn: int = 1
+    turns: int = 1
+    steps: int = 0
+    images: int = 0
+
+
 def read_eb_messages(messages: list[dict[str, Any]]) -> Observation | None:
-    """The observation in an EB-Manipulation conversation, or None when no user message holds objects
+    """The observation in an EB-Manipulation conversation (``read_eb_request``, then ``observe``), or
+    None when no user message holds objects."""
+    request = read_eb_request(messages)
+    return None if request is None else observe(request)
+
+
+def read_eb_request(messages: list[dict[str, Any]]) -> EBRequest | None:
+    """The request in an EB-Manipulation conversation, or None when no user message holds objects
     (``{'object 1': [x, y, z], ...}``). Read in the latest user message:
 
     * EB's planner's request: the query after the worked examples (its ``Human Instruction`` and
@@ -215,10 +319,26 @@ def read_eb_messages(messages: list[dict[str, Any]]) -> Observation | None:
         entries = _entries(texts[turn - 1])
         feedback = next((u for u in reversed(texts) if _FEEDBACK.search(u)), "")
         instruction = _instruction(texts, texts[turn - 1])
-    scene, guessed = build_scene(entries)
     if not instruction:
         raise RequestError(400, "no instruction: expected it before the objects, or EB's feedback text")
-    return Observation(scene, instruction, (*warnings, *guessed), feedback, turn, len(texts), steps, images)
+    return EBRequest(instruction, tuple(entries), tuple(warnings), feedback, turn, len(texts), steps, images)
+
+
+def observe(request: EBRequest) -> Observation:
+    """``request``'s scene: its objects as their keys name them, EB's anonymous ones (``'object N'``)
+    named from its spatial scenes' structure (``infer_roles``); ``RequestError`` with the reason where
+    they cannot be."""
+    entries = list(request.entries)
+    warnings = list(request.warnings)
+    if all(read_name(key) == (None, None) for key, *_ in entries):  # EB's own: 'object 1', ...
+        names, note = infer_roles(request.instruction, entries)
+        if not names:
+            raise RequestError(400, note)
+        entries = [(name, *values) for name, (_, *values) in zip(names, entries, strict=True)]
+        warnings.append(note)
+    scene, guessed = build_scene(entries)
+    fields = (request.feedback, request.turn, request.turns, request.steps, request.images)
+    return Observation(scene, request.instruction, (*warnings, *guessed), *fields)
 
 
 def _instruction(users: list[str], text: str) -> str:
