@@ -265,6 +265,11 @@ def test_eb_observation_reading():
     guessed = eb.read_eb_messages([{"role": "user", "content": f"{task.instruction}\n{half}"}])
     assert [o.shape for o in guessed.scene.objects] == [eb.UNKNOWN_SHAPE] * 4
     assert any("names no shape" in w for w in guessed.warnings)
+    assert [eb.read_name(k) for k in ("first star", "second triangular", "first container")] == [
+        (None, "star"),
+        (None, "triangular prism"),
+        (None, "container"),
+    ]  # EB's own names, where its form_obs_for_input keeps them
     assert eb.read_eb_messages([{"role": "user", "content": "hello"}]) is None
     with pytest.raises(RequestError, match="below EB's table top"):
         eb.read_eb_messages([{"role": "user", "content": "Stack it.\n{'red cube': [10, 10, 12]}"}])

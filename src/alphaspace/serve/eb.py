@@ -61,8 +61,9 @@ TABLE_BIN = 15  # EB's z bin of the table top
 UNKNOWN_SHAPE = "cube"  # what an object whose key names no shape is taken for
 Z_MODES = ("eb", "grid")  # how the published API's z is read: EB's bins, or our heights (and Z) as they are
 
-_SHAPE_WORDS = sorted([*SHAPES, "prism", "box", "bowl"], key=len, reverse=True)
-_SHAPE_OF = {"prism": "triangular prism", "box": CONTAINER, "bowl": CONTAINER}
+# EB's own names, where its ``form_obs_for_input`` keeps them: "first star", "second triangular", ...
+_SHAPE_WORDS = sorted([*SHAPES, "prism", "triangular", "box", "bowl"], key=len, reverse=True)
+_SHAPE_OF = {"prism": "triangular prism", "triangular": "triangular prism", "box": CONTAINER, "bowl": CONTAINER}
 # One entry of EB's object text: 'name': [x, y, z] (quotes either way, numbers possibly decimal).
 _ENTRY = re.compile(
     r"""(['"])(?P<name>[^'"]{1,80})\1\s*:\s*\[\s*(?P<x>-?\d+(?:\.\d+)?)\s*,\s*(?P<y>-?\d+(?:\.\d+)?)\s*,"""
