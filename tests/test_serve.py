@@ -547,3 +547,34 @@ def test_anonymous_objects_are_named_from_ebs_scene_structure_only_where_the_wor
             with pytest.raises(RequestError, match="the objects are anonymous"):
                 eb.observe(eb.EBRequest(task.instruction, tuple(entries)))
     assert "shape sorter or wipe" in eb.infer_roles("Put the left star into the shape sorter.", entries)[1]
+
+
+def test_ebs_demonstrated_grasps_and_releases_come_back_from_our_plan():
+    """One EB bin is one grid unit (x, y and Z; an object's z is its centre): EB's own worked pick
+    and stack examples, their objects named as each example describes them, are planned by the
+    oracle, and the grasp and the release in EB's bins land where EB's demonstrations put them: the
+    grasp within 3 bins in x and y and 2 below to 0 in Z, a stack's release within 4 in x and y and
+    3 in Z; a pick releases within 5 in x and y, lower than EB's drop from above the container (our
+    plan lowers the object inside it)."""
+    import math
+
+    from alphaspace import planner
+    from alphaspace.tasks import parse_instruction
+
+    demonstrations = json.loads(
+        (Path(__file__).parent / "fixtures" / "eb_requests" / "demonstrations.json").read_text()
+    )
+    assert len(demonstrations) == 6
+    for shown in demonstrations:
+        observation = eb.read_eb_messages([{"role": "user", "content": f"{shown['instruction']}\n{shown['objects']}"}])
+        assert observation.warnings == ()  # every object named, "grey" too
+        task = parse_instruction(observation.scene, observation.instruction)
+        ours = [eb.to_eb_action(action.to_list()) for action in planner.plan(observation.scene, task).actions]
+        theirs = shown["plan"]
+        grasp, their_grasp = (next(a for a in plan if a[6] == 0) for plan in (ours, theirs))
+        assert math.dist(grasp[:2], their_grasp[:2]) <= 3 and -2 <= grasp[2] - their_grasp[2] <= 0, shown
+        release, their_release = ours[-1], theirs[-1]
+        if shown["family"] == "stack":
+            assert math.dist(release[:2], their_release[:2]) <= 4 and abs(release[2] - their_release[2]) <= 3, shown
+        else:
+            assert math.dist(release[:2], their_release[:2]) <= 5 and release[2] < their_release[2], shown

@@ -7,7 +7,10 @@ The coordinate transform (EB's 1-cm bins against our grid):
   every direction word (front = smaller x, left = smaller y), so "the left object" names the same one
   in both. Bin 100, the workspace's far edge, has no cell and is refused.
 * **Scale.** One grid unit stands for one EB bin on every axis (x, y and heights alike), so a scene
-  keeps its proportions: a 4-cm cube in EB is 4 units tall here.
+  keeps its proportions: a 4-cm cube in EB is 4 units tall here. Checked against EB's own worked
+  pick and stack examples: planned from their scenes, our grasps land within 3 bins of the
+  demonstrated ones in x and y and 0-2 bins lower, a stack's release within 4 and 3
+  (tests/test_serve.py); a pick's release is lower than EB's, which drops from above the container.
 * **z in.** EB gives an object's z bin at its centre, the table top being bin ``TABLE_BIN`` (15): an
   object at z reads as height ``2 * (z - 15)`` units (z 17 -> 4, z 18 -> 6), at least 1; a z below the
   table, or one giving a height over 30, is refused.
@@ -101,7 +104,7 @@ class Observation:
 def read_name(key: str) -> tuple[str | None, str | None]:
     """(colour, shape) named by an object key: ``red-cube``, ``red cube``, ``object 1 (red cube)``,
     ``triangular_prism``, ``container``; None for what the key does not say."""
-    words = " " + re.sub(r"[-_()/:,]", " ", key.lower()) + " "
+    words = (" " + re.sub(r"[-_()/:,]", " ", key.lower()) + " ").replace(" grey ", " gray ")  # EB writes both
     color = next((c for c in COLORS if f" {c} " in words), None)
     shape = next((s for s in _SHAPE_WORDS if f" {s} " in words), None)
     return color, _SHAPE_OF.get(shape, shape) if shape else None
