@@ -28,6 +28,7 @@ from alphaspace.tasks.language import (
     phrase_marks,
     phrase_roles,
     placements,
+    sequence_roles,
     with_nonce_verbs,
 )
 from alphaspace.tokens import encode_prompt, named_point_line
@@ -233,6 +234,26 @@ def test_a_phrase_after_a_relating_preposition_is_the_source_only_where_nothing_
     }
 
 
+@pytest.mark.parametrize(
+    "text, roles",
+    [
+        ("Stack the red cube and the blue cube in sequence.", {"the red cube": {TARGET}, "the blue cube": {SOURCE}}),
+        ("Stack olive cube and the magenta one in order", {"olive cube": {TARGET}, "the magenta one": {SOURCE}}),
+        ("Glorp the left star and the front moon in sequence", {"the left star": {TARGET}, "the front moon": {SOURCE}}),
+        ("Stack the red cube, the blue cube and the star in sequence.", {}),  # three objects: more than one task
+        ("Stack the red cube on the blue cube in sequence.", {}),
+        ("Stack the red cube and the blue cube.", {}),
+    ],
+)
+def test_a_and_b_in_sequence_put_b_on_a(text, roles):
+    """ "A and B in sequence": A, the first to go, is the base (the target) and B goes on it (the
+    source), as EB-Manipulation's and the published generator's stack sentence say it; where the
+    words are not two joined phrases right before "in sequence", nothing is said."""
+    assert sequence_roles(text) == roles
+    for phrase, role in roles.items():
+        assert phrase_roles(text)[phrase] == role
+
+
 def test_every_frame_places_its_source_once_and_never_after_a_preposition_that_bars_its_role():
     for kind, frames in kind_frames().items():
         for name, frame in frames.items():
@@ -325,8 +346,9 @@ def test_held_out_names_and_natural_frames_never_reach_training_wordings():
 
 def test_eb_manipulations_own_instructions_leave_each_phrase_its_role():
     """The sentences EmbodiedBench's EB-Manipulation writes (tests/fixtures, copied from its code):
-    the object named first may be the source, what follows "into" only the target, a stack's phrases
-    either, and none of them reads as two requests."""
+    the object named first may be the source, what follows "into" only the target, and none of them
+    reads as two requests; but a stack of two "in sequence" names its base (the target) first and
+    then the source, and one of three leaves each phrase either role."""
     from pathlib import Path
 
     path = Path(__file__).parent / "fixtures" / "eb_manipulation_instructions.txt"
@@ -335,6 +357,9 @@ def test_eb_manipulations_own_instructions_leave_each_phrase_its_role():
     for line in lines:
         roles = phrase_roles(line)
         phrases = list(roles)
+        if line.startswith("Stack") and len(phrases) == 2:
+            assert [roles[p] for p in phrases] == [{TARGET}, {SOURCE}], line
+            continue
         assert phrases and SOURCE in roles[phrases[0]], line
         assert placements(line) == (0 if line.startswith(("Stack", "Wipe")) else 1), line
         for phrase in phrases:

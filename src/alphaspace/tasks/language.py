@@ -851,7 +851,8 @@ def phrase_roles(instruction: str) -> dict[str, frozenset[str]]:
     (``phrase_marks``): after a placing one it may be the target only ("into the box"); after a
     relating one never the target, and the source only where no phrase without a preposition could
     be ("wave at the cube", "look at the star. Drop it in ..."; not "the cylinder" of "move the moon
-    near the cylinder"); without one, either."""
+    near the cylinder"); without one, either, but for the two of "A and B in sequence"
+    (``sequence_roles``)."""
     marks = phrase_marks(instruction)
     free = any(mark is None for mark in marks.values())
     roles = {}
@@ -862,7 +863,35 @@ def phrase_roles(instruction: str) -> dict[str, frozenset[str]]:
             roles[phrase] = frozenset() if free else frozenset({SOURCE})
         else:
             roles[phrase] = BOTH_ROLES
-    return roles
+    return roles | sequence_roles(instruction)
+
+
+_IN_SEQUENCE = re.compile(r"\s+in\s+(?:sequence|order)\b", re.IGNORECASE)
+
+
+def sequence_roles(instruction: str) -> dict[str, frozenset[str]]:
+    """The roles "A and B in sequence" (or "in order") gives its two phrases, the objects in the
+    order they go: A first, the base (the target), then B on it (the source). EB-Manipulation's stack
+    sentence and the published generator's say it so ("Stack the red cube and the blue cube in
+    sequence": the blue cube goes on the red one). The two phrases come right before the words,
+    joined by "and", neither after a preposition, and say different things, and no third one is
+    listed before them ("A, B and C in sequence"); else nothing."""
+    found = _IN_SEQUENCE.search(instruction)
+    if found is None:
+        return {}
+    spans = marked_spans(instruction)
+    before = [(phrase, start) for phrase, start, mark in spans if start + len(phrase) <= found.start()]
+    if len(before) < 2:
+        return {}
+    (first, first_at), (second, second_at) = before[-2:]
+    if len(before) > 2 and instruction[before[-3][1] + len(before[-3][0]) : first_at].strip() == ",":
+        return {}  # "A, B and C in sequence": three objects, more than one task
+    marks = {phrase: mark for phrase, _, mark in spans}
+    joined = instruction[first_at + len(first) : second_at].strip().lower() == "and"
+    closing = instruction[second_at + len(second) : found.start()].strip() == ""
+    if not (joined and closing) or first == second or marks[first] is not None or marks[second] is not None:
+        return {}
+    return {first: frozenset({TARGET}), second: frozenset({SOURCE})}
 
 
 def _bare_direction(phrase: str) -> bool:
