@@ -123,14 +123,12 @@ COMPACT_SYSTEM = (
 
 
 # Lookup tables by fine coordinate: encoding a desk is the generator's hot loop.
-_CELL_PREFIX = CELL_PREFIX
-_EMPTY_CELLS = [[f"{prefix}{EMPTY_TOKEN}" for prefix in row] for row in _CELL_PREFIX]
+_EMPTY_CELLS = [[f"{prefix}{EMPTY_TOKEN}" for prefix in row] for row in CELL_PREFIX]
 _EMPTY_ROWS = ["".join(row) for row in _EMPTY_CELLS]
-_COARSE_OF, _LOCAL_OF = COARSE_OF, LOCAL_OF
 
 
 def _object_tokens(obj: SceneObject) -> str:
-    return f"{_LOCAL_OF[obj.x][obj.y]}<|{obj.color}|><|{obj.shape}|>{yaw_token(obj.yaw)}"
+    return f"{LOCAL_OF[obj.x][obj.y]}<|{obj.color}|><|{obj.shape}|>{yaw_token(obj.yaw)}"
 
 
 def encode_desk(scene: Scene, instruction: str) -> str:
@@ -138,7 +136,7 @@ def encode_desk(scene: Scene, instruction: str) -> str:
     for obj in scene.objects:
         r, c = obj.x // LOCAL_SIZE, obj.y // LOCAL_SIZE
         cells = occupied.setdefault(r, list(_EMPTY_CELLS[r]))
-        cells[c] = (cells[c] if cells[c] != _EMPTY_CELLS[r][c] else _CELL_PREFIX[r][c]) + _object_tokens(obj)
+        cells[c] = (cells[c] if cells[c] != _EMPTY_CELLS[r][c] else CELL_PREFIX[r][c]) + _object_tokens(obj)
     rows = list(_EMPTY_ROWS)
     for r, cells in occupied.items():
         rows[r] = "".join(cells)
@@ -283,7 +281,7 @@ def _line_object(match: re.Match[str], line: int) -> SceneObject:
 def encode_step(action: Action) -> str:
     x, y = action.x, action.y
     return (
-        f'["{_COARSE_OF[x][y]}", "{_LOCAL_OF[x][y]}", '
+        f'["{COARSE_OF[x][y]}", "{LOCAL_OF[x][y]}", '
         f"{action.z}, {action.roll}, {action.pitch}, {action.yaw}, {action.gripper}]"
     )
 

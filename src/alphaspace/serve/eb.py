@@ -249,7 +249,7 @@ def infer_roles(instruction: str, entries: list[tuple[str, float, float, float]]
         return [], f"the objects are anonymous: {said} of the four into EB's roles fits the direction words"
     (source, target), group_a = decided.pop(), splits[0]
     # A split that fits (every one names the same two): the source's pair of one shape, the rest the other.
-    names = [f"{color} {shape_a if k in group_a else shape_b}" for k, color in zip(range(4), COLORS, strict=False)]
+    names = [f"{color} {shape_a if k in group_a else shape_b}" for k, color in enumerate(list(COLORS)[:4])]
     structure = "two objects and two containers" if pick else "two pairs of shapes"
     what = "objects" if pick else f"{shape_a}s"
     target_word = "container" if pick else shape_b

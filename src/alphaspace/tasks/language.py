@@ -836,8 +836,12 @@ def phrase_marks(instruction: str) -> dict[str, str | None]:
     """Each noun phrase of ``instruction`` (``name_phrases``) with what the prepositions before it say
     of its role (``marked_spans``): ``PLACING`` or ``RELATING`` where every time it is written
     it follows one of that kind, else None."""
+    return _marks_of(marked_spans(instruction))
+
+
+def _marks_of(spans: list[tuple[str, int, str | None]]) -> dict[str, str | None]:
     marks: dict[str, set[str | None]] = {}
-    for phrase, _, mark in marked_spans(instruction):
+    for phrase, _, mark in spans:
         marks.setdefault(phrase, set()).add(mark)
     return {phrase: next(iter(found)) if len(found) == 1 else None for phrase, found in marks.items()}
 
@@ -853,7 +857,8 @@ def phrase_roles(instruction: str) -> dict[str, frozenset[str]]:
     be ("wave at the cube", "look at the star. Drop it in ..."; not "the cylinder" of "move the moon
     near the cylinder"); without one, either, but for the two of "A and B in sequence"
     (``sequence_roles``)."""
-    marks = phrase_marks(instruction)
+    spans = marked_spans(instruction)
+    marks = _marks_of(spans)
     free = any(mark is None for mark in marks.values())
     roles = {}
     for phrase, mark in marks.items():
@@ -863,13 +868,15 @@ def phrase_roles(instruction: str) -> dict[str, frozenset[str]]:
             roles[phrase] = frozenset() if free else frozenset({SOURCE})
         else:
             roles[phrase] = BOTH_ROLES
-    return roles | sequence_roles(instruction)
+    return roles | sequence_roles(instruction, spans)
 
 
 _IN_SEQUENCE = re.compile(r"\s+in\s+(?:sequence|order)\b", re.IGNORECASE)
 
 
-def sequence_roles(instruction: str) -> dict[str, frozenset[str]]:
+def sequence_roles(
+    instruction: str, spans: list[tuple[str, int, str | None]] | None = None
+) -> dict[str, frozenset[str]]:
     """The roles "A and B in sequence" (or "in order") gives its two phrases, the objects in the
     order they go: A first, the base (the target), then B on it (the source). EB-Manipulation's stack
     sentence and the published generator's say it so ("Stack the red cube and the blue cube in
@@ -879,7 +886,7 @@ def sequence_roles(instruction: str) -> dict[str, frozenset[str]]:
     found = _IN_SEQUENCE.search(instruction)
     if found is None:
         return {}
-    spans = marked_spans(instruction)
+    spans = marked_spans(instruction) if spans is None else spans  # ``phrase_roles`` passes its own
     before = [(phrase, start) for phrase, start, mark in spans if start + len(phrase) <= found.start()]
     if len(before) < 2:
         return {}
