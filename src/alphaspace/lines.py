@@ -2,14 +2,28 @@
 reasoning quotes them (``<|shape|><|color|><|r-c|><|local-i-j|> height``, a turned object's
 ``<|yaw-k|>`` after its colour; ``[x, y] <|r-c|><|local-i-j|> 0``), the lines of a shape sorter's
 holes after its own (``<|star hole|><|color|><|yaw-k|><|r-c|><|local-i-j|> height``: the sorter's
-colour and height, the hole's yaw and the cell the gripper goes to), and the order the prompt lists
+colour and height, the hole's yaw and the cell the gripper goes to), the lines of an area's two ends
+after its own (``<|area end|><|color|><|yaw-k|><|r-c|><|local-i-j|> height``: the area's colour,
+yaw and height, the end's cell; ``world.area_ends``), and the order the prompt lists
 objects in. Below both the prompts (``tokens``) and the task kinds' reasoning (``tasks``): it knows
 only ``world``.
 """
 
 from __future__ import annotations
 
-from alphaspace.world import COARSE_SIZE, GRID_SIZE, LOCAL_SIZE, SORTER, Hole, Scene, SceneObject, sorter_holes
+from alphaspace.world import (
+    AREA_END,
+    AREAS,
+    COARSE_SIZE,
+    GRID_SIZE,
+    LOCAL_SIZE,
+    SORTER,
+    Hole,
+    Scene,
+    SceneObject,
+    area_ends,
+    sorter_holes,
+)
 
 CELL_PREFIX = [[f"<|{r}-{c}|>" for c in range(COARSE_SIZE)] for r in range(COARSE_SIZE)]
 COARSE_OF = [[CELL_PREFIX[x // LOCAL_SIZE][y // LOCAL_SIZE] for y in range(GRID_SIZE)] for x in range(GRID_SIZE)]
@@ -40,10 +54,19 @@ def hole_line(sorter: SceneObject, hole: Hole) -> str:
     return f"<|{hole.shape}{HOLE}|><|{sorter.color}|>{yaw_token(hole.yaw)}{cell_tokens(hole.x, hole.y)} {sorter.height}"
 
 
+def end_line(area: SceneObject, end: tuple[int, int]) -> str:
+    """An end of ``area`` as the compact prompt lists it after the area's own line."""
+    return f"<|{AREA_END}|><|{area.color}|>{yaw_token(area.yaw)}{cell_tokens(*end)} {area.height}"
+
+
 def feature_lines(obj: SceneObject) -> list[str]:
-    """The lines the compact prompt writes after ``obj``'s own: a shape sorter's holes (none for
-    any other object)."""
-    return [hole_line(obj, hole) for hole in sorter_holes(obj)] if obj.shape == SORTER else []
+    """The lines the compact prompt writes after ``obj``'s own: a shape sorter's holes, an area's
+    two ends (none for any other object)."""
+    if obj.shape == SORTER:
+        return [hole_line(obj, hole) for hole in sorter_holes(obj)]
+    if obj.shape in AREAS:
+        return [end_line(obj, end) for end in area_ends(obj)]
+    return []
 
 
 def scene_lines(scene: Scene) -> list[str]:

@@ -8,6 +8,11 @@ its body origin (``sortable_outline``), a hole as that outline grown by ``world.
 set at the hole's pose (``hole_outline``), whether an object at a pose drops through it
 (``fits_through``; how far off each shape may be, ``hole_outline`` says), and the lid less its holes
 as the convex pieces the simulator extrudes (``lid_pieces``).
+
+The wipe's geometry, in grid units: an area's outline (``area_outline``), its dirt spots
+(``dirt_spots``: ``world.DIRT_SPOTS`` points drawn evenly inside it, the same for the same area),
+and the spots a sponge's underside covers at a pose (``wiped``). Both judges track the spots so,
+geometrically, at every sample of the sponge's path (see ``docs/sim.md``).
 """
 
 from __future__ import annotations
@@ -18,12 +23,17 @@ from collections.abc import Sequence
 
 from alphaspace.errors import SceneError
 from alphaspace.world import (
+    AREA_SIZES,
+    AREAS,
+    CONTACT_TOLERANCE,
+    DIRT_SPOTS,
     HOLE_CLEARANCE,
     SHAPE_GEOMETRY,
     SORTABLE_SHAPES,
     SORTER,
     SORTER_LAYOUT,
     SORTER_WALL,
+    SPONGE_SIZE,
     UNIT_METRES,
     YAW_DEGREES,
     Hole,
@@ -279,3 +289,74 @@ def _pieces_around(
         )
         pieces.append([first, exit_point(first), *between, exit_point(last), last])
     return pieces
+
+
+# ---------------------------------------------------------------------------------------------
+# The wipe's areas and dirt, in grid units
+
+ROUND_SIDES = 48
+
+
+@functools.cache
+def area_outline(shape: str) -> tuple[Point, ...]:
+    """The outline of an area of ``shape`` (``world.AREAS``) at yaw 0 about its centre, counter-
+    clockwise: ``world.AREA_SIZES``' rectangle (long side along x), disc (a ``ROUND_SIDES``-gon),
+    star (a point toward +x) or triangle (a corner toward +x), the last two about their circumcentre."""
+    if shape not in AREAS:
+        raise SceneError(f"no area is a {shape}; areas are {', '.join(AREAS)}")
+    size = AREA_SIZES[shape]
+    if shape == "rectangle area":
+        hx, hy = size[0] / 2, size[1] / 2
+        return ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy))
+    if shape == "round area":
+        turns = [2 * math.pi * k / ROUND_SIDES for k in range(ROUND_SIDES)]
+        return tuple((size[0] * math.cos(a), size[0] * math.sin(a)) for a in turns)
+    if shape == "star area":
+        outer, inner = size[0], size[0] * 0.382
+        points = []
+        for k in range(10):
+            radius = outer if k % 2 == 0 else inner
+            angle = math.radians(36 * k)
+            points.append((radius * math.cos(angle), radius * math.sin(angle)))
+        return tuple(points)
+    radius = size[0] / math.sqrt(3)
+    return tuple((radius * math.cos(math.radians(a)), radius * math.sin(math.radians(a))) for a in (0, 120, 240))
+
+
+def area_polygon(area: SceneObject) -> list[Point]:
+    """``area``'s outline on the table: turned by its yaw about its cell."""
+    return turned(area_outline(area.shape), area.degrees, area.x, area.y)
+
+
+def dirt_spots(area: SceneObject) -> tuple[Point, ...]:
+    """``world.DIRT_SPOTS`` points drawn uniformly inside ``area``'s outline (rejection sampling in
+    its bounding square), from a stream seeded by the area's pose: the same area always holds the
+    same spots, in both judges and in the pictures."""
+    import random
+
+    polygon = area_polygon(area)
+    reach = max(math.hypot(px, py) for px, py in area_outline(area.shape))
+    rng = random.Random(f"dirt {area.shape} {area.x} {area.y} {area.yaw}")
+    spots: list[Point] = []
+    while len(spots) < DIRT_SPOTS:
+        point = (area.x + rng.uniform(-reach, reach), area.y + rng.uniform(-reach, reach))
+        if _inside(point, polygon):
+            spots.append(point)
+    return tuple(spots)
+
+
+def wiped(spots: Sequence[Point], x: float, y: float, degrees: float, bottom: float) -> set[int]:
+    """The indices of ``spots`` under a sponge whose underside's centre is at (x, y), turned by
+    ``degrees`` (0: its ``SPONGE_SIZE[0]`` side along table x), and ``bottom`` units above the table:
+    every spot inside its footprint while the underside is within ``CONTACT_TOLERANCE`` of the table,
+    none above that."""
+    if bottom > CONTACT_TOLERANCE:
+        return set()
+    cos, sin = math.cos(math.radians(degrees)), math.sin(math.radians(degrees))
+    half_u, half_v = SPONGE_SIZE[0] / 2, SPONGE_SIZE[1] / 2
+    found = set()
+    for k, (px, py) in enumerate(spots):
+        dx, dy = px - x, py - y
+        if abs(cos * dx + sin * dy) <= half_u and abs(-sin * dx + cos * dy) <= half_v:
+            found.add(k)
+    return found

@@ -46,6 +46,7 @@ from alphaspace.tasks.kinds import get_kind, task_kinds
 from alphaspace.tasks.language import find_point
 from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
 from alphaspace.world import (
+    AREA_END,
     COARSE_SIZE,
     COLORS,
     FIXTURES,
@@ -55,6 +56,7 @@ from alphaspace.world import (
     REFUSAL_REASONS,
     SHAPES,
     SORTABLE_SHAPES,
+    WIPE_SHAPES,
     YAW_BINS,
     Action,
     Cell,
@@ -65,7 +67,9 @@ from alphaspace.world import (
 )
 
 ENCODINGS = ("desk", "compact")
-# Version of the prompt and answer text, recorded in datasets and checkpoints. 7: shape sorters and
+# Version of the prompt and answer text, recorded in datasets and checkpoints. 8: the wipe's sponge
+# and areas, and the lines of an area's two ends (new tokens; scenes without them read as in 7);
+# 7: shape sorters and
 # the lines of their holes (new tokens; scenes without one read as in 6); 6: a turned object
 # carries a yaw token, and the compact prompt's first line names no step count (a kind's plan has
 # its own, ``tasks.schema``); 5: "Stack the A and
@@ -75,7 +79,7 @@ ENCODINGS = ("desk", "compact")
 # names (a move's target) is in the compact prompt as cell tokens too (2: coordinates only); 2:
 # compact lines put the shape before the colour (1: colour first). A model only plans well with the
 # version it learned.
-FORMAT_VERSION = 7
+FORMAT_VERSION = 8
 
 
 def format_mismatch(recorded: object) -> str | None:
@@ -85,7 +89,7 @@ def format_mismatch(recorded: object) -> str | None:
         return None
     return (
         f"prompt format {recorded}; this version writes format {FORMAT_VERSION} "
-        "(shape sorters and their holes, yaw tokens and no fixed step count in the compact prompt, "
+        "(sponges, areas and their ends, shape sorters and their holes, yaw tokens and no fixed step count in the compact prompt, "
         "stacks 'in sequence' base first, relative references resolved in the reasoning, "
         "reasoning from the tallest object, move targets "
         "as cells, scene lines shape first)"
@@ -100,6 +104,7 @@ COLOR_TOKENS = [f"<|{color}|>" for color in COLORS]
 SHAPE_TOKENS = [f"<|{shape}|>" for shape in SHAPES]
 YAW_TOKENS = [f"<|yaw-{k}|>" for k in range(1, YAW_BINS)]
 FIXTURE_TOKENS = [f"<|{shape}|>" for shape in FIXTURES] + [f"<|{shape} hole|>" for shape in SORTABLE_SHAPES]
+WIPE_TOKENS = [f"<|{shape}|>" for shape in (*WIPE_SHAPES, AREA_END)]
 EMPTY_TOKEN = "<|empty|>"
 MARKUP_TOKENS = ["<desk>", "</desk>", "<scene>", "</scene>", "<think>", "</think>"]
 # The whole semantic vocabulary, in a fixed order (tokenizers add these as normal tokens; the newest
@@ -113,6 +118,7 @@ SEMANTIC_TOKENS = [
     *MARKUP_TOKENS,
     *YAW_TOKENS,
     *FIXTURE_TOKENS,
+    *WIPE_TOKENS,
 ]
 
 DESK_SYSTEM = (
@@ -140,8 +146,8 @@ def _object_tokens(obj: SceneObject) -> str:
 
 
 def encode_desk(scene: Scene, instruction: str) -> str:
-    if any(obj.shape in FIXTURES for obj in scene.objects):
-        fixture = next(obj for obj in scene.objects if obj.shape in FIXTURES)
+    if any(obj.shape in (*FIXTURES, *WIPE_SHAPES) for obj in scene.objects):
+        fixture = next(obj for obj in scene.objects if obj.shape in (*FIXTURES, *WIPE_SHAPES))
         raise SceneError(
             f"the desk prompt (the published format) cannot write the {fixture.name}'s holes; "
             "use the compact prompt for this scene"
@@ -212,14 +218,14 @@ def encode_prompt(scene: Scene, instruction: str, encoding: str = "compact") -> 
 
 
 _COLOR_ALT = "|".join(COLORS)
-_SHAPE_ALT = "|".join(sorted((*SHAPES, *FIXTURES), key=len, reverse=True))
+_SHAPE_ALT = "|".join(sorted((*SHAPES, *FIXTURES, *WIPE_SHAPES), key=len, reverse=True))
 _YAW = r"(?:<\|yaw-(\d+)\|>)?"
 _OBJECT_RE = re.compile(rf"<\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAPE_ALT})\|>{_YAW}")
 _COMPACT_LINE_RE = re.compile(
     rf"<\|({_SHAPE_ALT})\|><\|({_COLOR_ALT})\|>{_YAW}<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s+(\d+)"
 )
 _HOLE_LINE_RE = re.compile(
-    rf"<\|(?:{'|'.join(SORTABLE_SHAPES)}) hole\|><\|({_COLOR_ALT})\|>{_YAW}<\|\d+-\d+\|><\|local-\d+-\d+\|>\s+\d+"
+    rf"<\|(?:(?:{'|'.join(SORTABLE_SHAPES)}) hole|{AREA_END})\|><\|({_COLOR_ALT})\|>{_YAW}<\|\d+-\d+\|><\|local-\d+-\d+\|>\s+\d+"
 )
 _DESK_CELL_RE = re.compile(r"<\|(\d+)-(\d+)\|>((?:(?!<\|\d+-\d+\|>).)*)")
 
@@ -241,7 +247,7 @@ def decode_compact(prompt: str, profile: str = "default") -> tuple[Scene, str]:
         match = _COMPACT_LINE_RE.fullmatch(line.strip())
         if match is None:
             if _HOLE_LINE_RE.fullmatch(line.strip()):
-                continue  # a sorter's hole: its sorter's line says where it is
+                continue  # a sorter's hole or an area's end: its object's line says where it is
             raise ParseError("malformed scene line", number, line)
         objects.append(_line_object(match, number))
     return Scene(tuple(objects), profile), instruction

@@ -69,9 +69,18 @@ SHAPES = (*GRASPABLE_SHAPES, CONTAINER)  # the paper's shapes: what ordinary sce
 SORTER = "shape sorter"
 SORTABLE_SHAPES = ("cube", "cylinder", "triangular prism", "star")
 FIXTURES = (SORTER,)
-KNOWN_SHAPES = (*SHAPES, *FIXTURES)
-# What no kind grasps: containers, sorters, and a sorter's holes as its lines name them.
-UNGRASPABLE = frozenset({CONTAINER, SORTER, *(f"{shape} hole" for shape in SORTABLE_SHAPES)})
+# EB-Manipulation's wipe: a sponge and flat areas of one outline (``AREA_OUTLINES``), the wipe kind's
+# scenes only. An area is a patch on the table, nothing stands on it and nothing collides with it;
+# the compact prompt writes its two ends after its own line (``area_ends``).
+SPONGE = "sponge"
+AREA_OUTLINES = ("rectangle", "round", "star", "triangle")
+AREAS = tuple(f"{outline} area" for outline in AREA_OUTLINES)
+AREA_END = "area end"  # the shape an area's end lines name: ``<|area end|>``
+WIPE_SHAPES = (SPONGE, *AREAS)
+KNOWN_SHAPES = (*SHAPES, *FIXTURES, *WIPE_SHAPES)
+# What no kind grasps: containers, sorters, areas, and the feature lines' shapes (a sorter's holes,
+# an area's ends).
+UNGRASPABLE = frozenset({CONTAINER, SORTER, *AREAS, AREA_END, *(f"{shape} hole" for shape in SORTABLE_SHAPES)})
 # How many yaw bins turn a shape's outline onto itself (a cube repeats every 90 degrees, a prism
 # every 120, a star every 72, about their centroids; a cylinder at any turn): an object's yaw is kept
 # within half of it either side of 0 (``canonical_yaw``: bins 0-14 or 105-119 for a cube), so that
@@ -84,6 +93,11 @@ YAW_PERIODS = {
     "moon": 120,
     CONTAINER: 30,
     SORTER: 120,
+    SPONGE: 60,
+    "rectangle area": 60,
+    "round area": 1,
+    "star area": 24,
+    "triangle area": 40,
 }
 
 
@@ -107,7 +121,26 @@ SHAPE_GEOMETRY: dict[str, ShapeGeometry] = {
     "moon": ShapeGeometry(width=7.7, radius=5.1),  # crescent, 2 cm outer radius, centred on its centroid
     CONTAINER: ShapeGeometry(width=24.0, radius=16.97),  # 12 cm square box
     SORTER: ShapeGeometry(width=28.0, radius=19.8),  # 14 cm square box, its lid holed (``SORTER_LAYOUT``)
+    SPONGE: ShapeGeometry(width=8.0, radius=7.22),  # 4 x 6 x 2 cm block, its long side across the fingers
+    # flat areas (``AREA_SIZES``): the radius bounds the outline
+    "rectangle area": ShapeGeometry(width=30.0, radius=16.16),
+    "round area": ShapeGeometry(width=18.0, radius=9.0),
+    "star area": ShapeGeometry(width=16.0, radius=8.0),
+    "triangle area": ShapeGeometry(width=20.0, radius=11.55),
 }
+# The sponge, in units: ``SPONGE_SIZE[0]`` along the fingers' closing axis (table x at yaw 0),
+# ``[1]`` across it, ``[2]`` tall. Its underside is its wiping patch.
+SPONGE_SIZE = (8.0, 12.0, 4)
+# The areas' outlines at yaw 0, in units: a 30 x 12 rectangle (its long side along x), a disc 18
+# across, a five-pointed star of outer radius 8 (a point toward +x), an equilateral triangle of side
+# 20 (a corner toward +x). Each is centred on its object's cell (the star and the triangle on their
+# circumcentre) and 1 unit tall in the prompt; physically a patch flush with the table.
+AREA_SIZES = {"rectangle area": (30.0, 12.0), "round area": (9.0,), "star area": (8.0,), "triangle area": (20.0,)}
+AREA_HEIGHT = 1
+DIRT_SPOTS = 50  # EB-Manipulation's: the target area's spots; a wipe succeeds with at most half left
+DIRT_LEFT = 25
+# A spot is wiped when the sponge's underside is at most this far above the table over it (units).
+CONTACT_TOLERANCE = 1.0
 CONTAINER_WALL = 1.0  # 5 mm walls
 CONTAINER_FLOOR = 1  # the floor's top, in units above the table
 GRIPPER_OPENING = 16.0  # open Panda fingers: 8 cm between the pads
@@ -178,6 +211,36 @@ def hole_for(sorter: SceneObject, shape: str) -> Hole:
         if hole.shape == shape:
             return hole
     raise SceneError(f"the {sorter.name} has no hole for a {shape}; its holes take {', '.join(SORTABLE_SHAPES)}")
+
+
+def area_ends(area: SceneObject) -> tuple[tuple[int, int], tuple[int, int]]:
+    """The two ends of ``area`` along its axis (its yaw's direction): the fine cells of the outline's
+    farthest points ahead and behind its centre (a rectangle's short sides, a disc's rim, a star's
+    point and the notch opposite, a triangle's corner and the side opposite), each rounded to the
+    cell it lies in. A sweep from one to the other passes through the centre."""
+    if area.shape not in AREAS:
+        raise SceneError(f"the {area.name} is no area: it has no ends")
+    ahead, behind = area_reach(area.shape)
+    angle = math.radians(area.degrees)
+    ends = []
+    for along in (ahead, -behind):
+        x = min(GRID_SIZE - 1, max(0, round(area.x + math.cos(angle) * along)))
+        y = min(GRID_SIZE - 1, max(0, round(area.y + math.sin(angle) * along)))
+        ends.append((x, y))
+    return ends[0], ends[1]
+
+
+def area_reach(shape: str) -> tuple[float, float]:
+    """How far an area's outline reaches ahead of its centre along its axis and behind it (units)."""
+    size = AREA_SIZES[shape]
+    if shape == "rectangle area":
+        return size[0] / 2, size[0] / 2
+    if shape == "round area":
+        return size[0], size[0]
+    if shape == "star area":
+        return size[0], size[0] * math.cos(math.radians(36))
+    side = size[0]
+    return side / math.sqrt(3), side / (2 * math.sqrt(3))
 
 
 def canonical_yaw(shape: str, yaw: int) -> int:
@@ -508,6 +571,10 @@ class SceneProfile:
     def height_range(self, shape: str) -> tuple[int, int]:
         if shape == SORTER:
             return SORTER_HEIGHT, SORTER_HEIGHT
+        if shape == SPONGE:
+            return SPONGE_SIZE[2], SPONGE_SIZE[2]
+        if shape in AREAS:
+            return AREA_HEIGHT, AREA_HEIGHT
         return self.container_heights if shape == CONTAINER else self.object_heights
 
     def required_distance(self, shape_a: str, shape_b: str) -> float:

@@ -122,7 +122,7 @@ def read_phrase(phrase: str, kinds: Sequence[tuple[str, str]], roles: frozenset[
     description = describe(phrase)
 
     def matching(said: Description | None) -> frozenset[int] | None:
-        if said is None or not (said.color or said.shape or said.graspable):
+        if said is None or not (said.color or said.shape or said.graspable or said.area):
             return None
         return frozenset(k for k, (shape, color) in enumerate(kinds) if said.fits(shape, color))
 
@@ -327,6 +327,8 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
             return HeaderContext(2, k, None, name, tallest)
         return HeaderContext(3, source, None, name, tallest, k)
 
+    if stage == 1 and header.schema.tool is not None:
+        return tool_options(header, context)
     if block is None:
         head = symbols(role)
         options = []
@@ -384,6 +386,18 @@ def header_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[
     return tuple(options)
 
 
+def tool_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[str, ...], Any], ...]:
+    """The source's line where the schema's source is its tool (``PlanSchema.tool``, a wipe's
+    sponge) and the instruction names none: ``Source: <line>`` of each line of the tool's shape,
+    copying no phrase; without one, only ``Request: unsupported``."""
+    tool = header.schema.tool
+    found = [k for k in range(len(header.lines)) if header.kinds and header.kinds[k][0] == tool]
+    return tuple(
+        (symbols(f"Source: {''.join(header.lines[k])}\n"), HeaderContext(2, k, None, -1, context.tallest))
+        for k in found
+    ) or (_refusal(header, "Request: unsupported", "unsupported"),)
+
+
 def further_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple[str, ...], Any], ...]:
     """A further role's line (``Via: <line>``: any line the source, the target and the roles before
     it did not take; the instruction's words are not read for it), or a point's (``Point k: <point
@@ -409,15 +423,16 @@ def further_options(header: Header, context: HeaderContext) -> tuple[tuple[tuple
 
 def facts_of(line: str) -> Facts:
     """What a compact scene line says of its object (``line_values``, and its yaw)."""
-    (x, y, height), (shape, _) = line_values(line)
+    (x, y, height), (shape, color) = line_values(line)
     found = _LINE_YAW.search(line)
-    return Facts(x, y, height, shape, int(found[1]) if found else 0)
+    return Facts(x, y, height, shape, int(found[1]) if found else 0, color)
 
 
 def line_facts(header: Header, k: int) -> Facts:
     """What line ``k`` says of its object, as a kind's value lines read it."""
     x, y, height = header.values[k]
-    return Facts(x, y, height, header.kinds[k][0] if header.kinds else None, header.yaws[k] if header.yaws else 0)
+    shape, color = header.kinds[k] if header.kinds else (None, None)
+    return Facts(x, y, height, shape, header.yaws[k] if header.yaws else 0, color)
 
 
 def chosen_facts(header: Header, context: HeaderContext) -> dict[str, Facts | None]:

@@ -7,6 +7,8 @@ Each kind is one module registered in ``alphaspace.tasks.kinds`` (``task_kinds()
   the B in sequence" (EB-Manipulation's wording, and the published generator's) names the base first:
   B goes on top of A.
 * move (``tasks.move``): put a graspable object down at a free fine cell [x, y].
+* sort (``tasks.sort``): put a graspable object into a shape sorter through the hole of its shape.
+* wipe (``tasks.wipe``): wipe an area of the table with the sponge (its own scenes: ``Wipe.sample``).
 
 Instructions are language over a task (``alphaspace.tasks.language``): many frames, request forms and
 coordinate formats, objects named directly or by relative references (``alphaspace.tasks.references``).
@@ -21,7 +23,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from alphaspace.errors import ConstraintError, TaskError
-from alphaspace.tasks import language, move, place, sort, stack  # noqa: F401  (the built-in kinds register)
+from alphaspace.tasks import language, move, place, sort, stack, wipe  # noqa: F401  (the built-in kinds register)
 from alphaspace.tasks.kinds import get_kind, task_kinds
 from alphaspace.tasks.references import Reference
 from alphaspace.world import (
@@ -338,7 +340,11 @@ def natural_phrase(
     those choices where the task allows them."""
     names: list[str | None] = []
     styles = []
+    tool = get_kind(task.kind).tool is not None  # its frames name no source (a wipe's sponge)
     for index, reference in ((task.source, task.source_ref), (task.target, task.target_ref)):
+        if index == task.source and tool:
+            names.append(language.reference_words(scene, index, None, rng))
+            continue
         if index is None:
             names.append(None)
             continue
@@ -439,6 +445,8 @@ def sample_episode(
     clear one); ``held_out``: the instruction comes from a held-out family.
     """
     point = get_kind(kind).target == "point"
+    if hasattr(get_kind(kind), "sample"):  # a kind that lays out its own scenes (a wipe's)
+        return _own_episode(rng, kind, profile, references=references, held_out=held_out)
     for _ in range(attempts):
         identities = _identities(rng, kind, profile, unique)
         order = list(range(len(identities)))
@@ -488,6 +496,8 @@ def sample_spatial_episode(
     """
     eb_rule = eb_rule or eb_wording
     task_kind = get_kind(kind)
+    if hasattr(task_kind, "sample"):  # a kind that lays out its own scenes (a wipe's)
+        return _own_episode(rng, kind, profile, spatial=True, eb_wording=eb_wording, eb_rule=eb_rule)
     for _ in range(attempts):
         first, second, *others = rng.sample(list(GRASPABLE_SHAPES), len(GRASPABLE_SHAPES))
         shapes, slots = task_kind.spatial_shapes(rng, first, second, others)
@@ -539,6 +549,46 @@ def sample_spatial_episode(
         frame = task_kind.eb_frame if eb_wording else None
         return scene, task.with_instruction(phrase(scene, task, rng, frame=frame, request="plain" if frame else None))
     raise ConstraintError(f"no spatial {kind} episode with clear references in {attempts} attempts")
+
+
+def _own_episode(
+    rng: random.Random,
+    kind: str,
+    profile: SceneProfile,
+    spatial: bool = False,
+    eb_wording: bool = False,
+    eb_rule: bool = False,
+    references: float = 0.0,
+    held_out: bool = False,
+    attempts: int = 50,
+) -> tuple[Scene, Task]:
+    """An episode of a kind that lays out its own scenes (``sample``: the scene, its source and its
+    target): ``spatial``, its target named only by where it is, among the targets of its shape or
+    (EB's words, ``TaskKind.eb_source_group``) of its group, by EB's rule with ``eb_rule``; else by
+    a relative reference with chance ``references``, or directly."""
+    task_kind = get_kind(kind)
+    for _ in range(attempts):
+        drawn = task_kind.sample(rng, profile, spatial=spatial)  # type: ignore[attr-defined]
+        if drawn is None:
+            break
+        scene, source, target = drawn
+        task = Task(kind, source, target)
+        if spatial:
+            group = task_kind.eb_source_group if eb_wording and task_kind.eb_source_group else None
+            group = group or str(task_kind.spatial_source_group(rng, scene.objects[target].shape))
+            target_ref = _pair_reference(rng, scene, target, group, source, eb_rule=eb_rule)
+            if target_ref is None:
+                continue
+            task = replace(task, target_ref=target_ref)
+            frame = task_kind.eb_frame if eb_wording else None
+            return scene, task.with_instruction(
+                phrase(scene, task, rng, frame=frame, request="plain" if frame else None)
+            )
+        if references and rng.random() < references:
+            target_ref = language.pick_reference(rng, language.clear_references(scene, target, exclude=source))
+            task = replace(task, target_ref=target_ref)
+        return scene, task.with_instruction(phrase(scene, task, rng, held_out))
+    raise ConstraintError(f"no {kind} episode fits under profile {profile.name!r} in {attempts} attempts")
 
 
 def _source_group(rng: random.Random, task_kind: Any, shape: str, eb_wording: bool) -> str:

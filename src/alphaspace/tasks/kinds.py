@@ -84,6 +84,9 @@ class TaskKind:
     # The shape of the fixture the kind works with and no other kind does (a shape sorter), where it
     # has one: an instruction that names it asks for this kind (``tasks.kind_named_by``).
     fixture: ClassVar[str | None] = None
+    # The shape of the object the kind's frames that name no source take as their source (a wipe's
+    # sponge: "wipe the left area"), where it has one: the scene's one object of that shape.
+    tool: ClassVar[str | None] = None
     # The fewest objects the kind's scenes may hold where fewer than the profile's (EB's sorter
     # scenes: the sorter and two objects); None: the profile's.
     fewest_objects: ClassVar[int | None] = None

@@ -38,7 +38,21 @@ from alphaspace.tasks.references import (
     clear_references_in_group,
     direct_name,
 )
-from alphaspace.world import COLORS, CONTAINER, FIXTURES, GRID_SIZE, KNOWN_SHAPES, SHAPES, SORTER, UNGRASPABLE, Scene
+from alphaspace.world import (
+    AREA_OUTLINES,
+    AREAS,
+    COLORS,
+    CONTAINER,
+    FIXTURES,
+    GRID_SIZE,
+    KNOWN_SHAPES,
+    SHAPES,
+    SORTER,
+    SPONGE,
+    UNGRASPABLE,
+    WIPE_SHAPES,
+    Scene,
+)
 
 
 def kind_frames() -> dict[str, dict[str, str]]:
@@ -341,8 +355,8 @@ def _known_words(kinds: tuple[str, ...]) -> frozenset[str]:
     frames = [t for name in kinds for t in get_kind(name).frames.values()]
     texts = [*frames, *REQUESTS.values(), *COORDINATES.values()]
     words = {w.lower() for text in texts for w in _WORD.findall(text)}
-    words |= {w for name in (*COLORS, *SHAPES, *FIXTURES) for w in name.split()}
-    words |= set(SHAPE_WORDS) | GRASPABLE_WORDS | _STOP_WORDS | {"the", "one", "nearest"}
+    words |= {w for name in (*COLORS, *SHAPES, *FIXTURES, *WIPE_SHAPES) for w in name.split()}
+    words |= set(SHAPE_WORDS) | GRASPABLE_WORDS | AREA_WORDS | set(OUTLINE_WORDS) | _STOP_WORDS | {"the", "one", "nearest"}
     words |= {part for word in (*RELATION_WORDS, *COLOR_WORDS) for part in word.split("-")}
     words |= {part for preposition in POST_PREPOSITIONS.values() for part in preposition.split()} | _DETERMINERS
     return frozenset(words)
@@ -421,8 +435,8 @@ def off_table(point: tuple[int, int]) -> bool:
 
 
 _COLOR = "|".join(COLORS)
-_SHAPE = "|".join(sorted((*SHAPES, *FIXTURES), key=len, reverse=True))
-_GROUP = rf"object|{_SHAPE}"
+_SHAPE = "|".join(sorted((*SHAPES, *FIXTURES, *WIPE_SHAPES), key=len, reverse=True))
+_GROUP = rf"object|area|{_SHAPE}"
 _DIRECT = re.compile(rf"the (?:(?P<color>{_COLOR}) )?(?P<shape>{_SHAPE})|the (?P<alone>{_COLOR}) (?:one|object)")
 _RELATIVE = re.compile(rf"the (?P<relation>{'|'.join(r for r in RELATIONS if r != 'nearest')}) (?P<group>{_GROUP})")
 _NEAREST = re.compile(rf"the (?P<group>{_GROUP}) nearest to (?P<anchor>.+)")
@@ -516,7 +530,10 @@ def parse_instruction(scene: Scene, instruction: str) -> tuple[str, int, int | N
             if match is None:
                 continue
             try:
-                source, _ = read_name(scene, match["source"])
+                if "source" in pattern.groupindex:
+                    source, _ = read_name(scene, match["source"])
+                else:  # a frame that names no source: the kind's tool ("wipe the left area": the sponge)
+                    source = tool_of(scene, kind)
                 if get_kind(kind).target == "point":
                     point = find_point(match["point"])
                     if point is None:
@@ -538,6 +555,17 @@ def parse_instruction(scene: Scene, instruction: str) -> tuple[str, int, int | N
     if not problems:
         raise TaskError(f"instruction not understood: {instruction!r} matches none of our phrasings")
     raise TaskError(f"instruction not understood: {instruction!r}; " + "; ".join(dict.fromkeys(problems)))
+
+
+def tool_of(scene: Scene, kind: str) -> int:
+    """The object a kind's frames that name no source take as the source: the scene's one object
+    of the kind's ``tool`` shape (a wipe's sponge); ``TaskError`` where there is none or several."""
+    tool = get_kind(kind).tool
+    found = [k for k, obj in enumerate(scene.objects) if obj.shape == tool]
+    if tool is None or len(found) != 1:
+        what = "no" if not found else f"{len(found)}"
+        raise TaskError(f"a {kind} needs one {tool or 'source'} in the scene, it has {what}")
+    return found[0]
 
 
 def _in_our_words(text: str) -> str:
@@ -562,7 +590,7 @@ def mentioned_objects(scene: Scene, text: str) -> set[int] | None:
     named = False
     for phrase in name_phrases(text):  # "the object nearest to the cube" may mean any graspable one
         said = describe(phrase)
-        if said.color or said.shape or said.graspable:
+        if said.color or said.shape or said.graspable or said.area:
             named = True
             found |= {i for i, o in enumerate(scene.objects) if said.fits(o.shape, o.color)}
     for match in re.finditer(rf"\b(?:({_COLOR}) )?({_SHAPE}|object|one)\b", lowered):
@@ -672,8 +700,20 @@ SHAPE_WORDS: dict[str, str] = {
     "bin": CONTAINER,
     "basket": CONTAINER,
     "sorter": SORTER,  # "the shape sorter", "the sorter"
+    "sponge": SPONGE,
 }
 GRASPABLE_WORDS = frozenset({"object", "item", "thing", "piece"})  # "the left object": not a container
+# The words that name one of the wipe's areas ("the left area", "the round patch"), and the outline
+# words that may come before one (``describe``: "the star area" is an area, not a star).
+AREA_WORDS = frozenset({"area", "patch", "region", "zone"})
+OUTLINE_WORDS: dict[str, str] = {
+    **{outline: outline for outline in AREA_OUTLINES},
+    "rectangular": "rectangle",
+    "circular": "round",
+    "circle": "round",
+    "triangular": "triangle",
+    "starry": "star",
+}
 COLOR_WORDS: dict[str, str] = {**{color: color for color in COLORS}, "grey": "gray", "pink": "rose"}
 # Direction and size words, ours and their synonyms (a hyphenated word is one word here); each says
 # the relation it means.
@@ -737,10 +777,14 @@ _SHAPE_SYNONYMS = {word: shape for word, shape in SHAPE_WORDS.items() if word no
 # shape's own, not a synonym.
 _SHAPE_PREFIXES = frozenset(shape.split()[0] for shape in (*SHAPES, *FIXTURES) if " " in shape)
 # Words that end a noun phrase's head: a shape, "object", "one" ("the red one").
-_HEAD_WORDS = frozenset(w for w in SHAPE_WORDS) | GRASPABLE_WORDS | {"one"}
+_HEAD_WORDS = frozenset(w for w in SHAPE_WORDS) | GRASPABLE_WORDS | AREA_WORDS | {"one"}
 # Words a noun phrase without a determiner may open with ("place green star into yellow container").
 _OPENING_WORDS = (
-    frozenset(COLOR_WORDS) | _HEAD_WORDS | {"triangular"} | (frozenset(RELATION_WORDS) - {"nearest", "closest"})
+    frozenset(COLOR_WORDS)
+    | _HEAD_WORDS
+    | {"triangular"}
+    | set(OUTLINE_WORDS)
+    | (frozenset(RELATION_WORDS) - {"nearest", "closest"})
 )
 _COMPOUND = re.compile(r"[A-Za-z']+(?:-[A-Za-z']+)*")
 _POST_DIRECTION = re.compile(
@@ -940,7 +984,9 @@ def _bare_direction(phrase: str) -> bool:
     noun): it names no object, so no place."""
     said = describe(phrase)
     head = _WORD.findall(phrase.lower())[-1:]
-    return said.relation is not None and not (said.color or said.shape or said.graspable or head == ["one"])
+    return said.relation is not None and not (
+        said.color or said.shape or said.graspable or said.area or head == ["one"]
+    )
 
 
 def placements(instruction: str) -> int:
@@ -976,7 +1022,7 @@ def _phrase_end(text: str, start: re.Match[str]) -> int | None:
     first = start[0].lower()
     end = None if first in _DETERMINERS else start.end()
     position, count, previous, chaining = start.end(), 1, first, False
-    if first in _HEAD_WORDS and not _chain_follows(text, position):
+    if first in _HEAD_WORDS and not _head_continues(text, position):
         return end
     while count < PHRASE_WORDS and text[position : position + 1] == " ":
         word = _COMPOUND.match(text, position + 1)
@@ -992,9 +1038,16 @@ def _phrase_end(text: str, start: re.Match[str]) -> int | None:
             end = position
         if text[position : position + 1] != " ":
             break  # punctuation ends it
-        if lowered in _HEAD_WORDS and not _chain_follows(text, position):
+        if lowered in _HEAD_WORDS and not _head_continues(text, position):
             break  # the head noun ends it
     return end
+
+
+def _head_continues(text: str, position: int) -> bool:
+    """Whether the phrase runs on past a head word: into a "nearest to", or from an outline word
+    that is a shape too into an area word ("the star area")."""
+    word = _COMPOUND.match(text, position + 1) if text[position : position + 1] == " " else None
+    return word is not None and (word[0].lower() in _CHAIN_WORDS or word[0].lower() in AREA_WORDS)
 
 
 def _chain_follows(text: str, position: int) -> bool:
@@ -1043,7 +1096,7 @@ def canonical_name(phrase: str) -> str:
 @dataclass(frozen=True)
 class Description:
     """What a noun phrase says of the object it names: a colour, a shape, that it is graspable
-    ("object"), a relation ("left", "tallest", "nearest") and for "nearest to" the anchor's own
+    ("object") or one of the wipe's areas ("area", ``AREA_WORDS``), a relation ("left", "tallest", "nearest") and for "nearest to" the anchor's own
     description. Words it does not know say nothing; ``read_whole``: it holds no such word (so
     what it says is all it says)."""
 
@@ -1053,10 +1106,12 @@ class Description:
     relation: str | None = None
     anchor: Description | None = None
     read_whole: bool = False
+    area: bool = False
 
     @property
     def says_something(self) -> bool:
-        return self.color is not None or self.shape is not None or self.graspable or self.relation is not None
+        named = self.color is not None or self.shape is not None or self.graspable or self.area
+        return named or self.relation is not None
 
     def fits(self, shape: str, color: str) -> bool:
         """Whether an object of ``shape`` and ``color`` is one the phrase may name (for a relative
@@ -1066,6 +1121,8 @@ class Description:
         if self.color is not None and color != self.color:
             return False
         if self.shape is not None and shape != self.shape:
+            return False
+        if self.area and shape not in AREAS:
             return False
         return not (self.graspable and shape in UNGRASPABLE)
 
@@ -1079,20 +1136,28 @@ def describe(phrase: str) -> Description:
             rest = words[k + 1 :]
             anchor = describe(" ".join(rest[1:] if rest[:1] == ["to"] else rest)) if rest else None
             head = describe(" ".join(words[:k]))
-            return Description(head.color, head.shape, head.graspable, "nearest", anchor, False)
+            return Description(head.color, head.shape, head.graspable, "nearest", anchor, False, head.area)
     color = next((COLOR_WORDS[w] for w in words if w in COLOR_WORDS), None)
-    shape = next((SHAPE_WORDS[w] for w in words if w in SHAPE_WORDS), None)
+    area = next((k for k, w in enumerate(words) if w in AREA_WORDS), None)
+    if area is not None:  # "the star area": an area of the star outline; "the left area": any area
+        outline = OUTLINE_WORDS.get(words[area - 1]) if area else None
+        shape = f"{outline} area" if outline else None
+    else:
+        shape = next((SHAPE_WORDS[w] for w in words if w in SHAPE_WORDS), None)
     compounds = _COMPOUND.findall(phrase.lower())
     relation = next((RELATION_WORDS[w] for w in compounds if w in RELATION_WORDS), None)
     if relation is None:
         relation = next((RELATION_WORDS[w] for w in words if w in RELATION_WORDS), None)
     whole = all(w in _READ_WORDS for w in words)
-    return Description(color, shape, any(w in GRASPABLE_WORDS for w in words), relation, None, whole)
+    graspable = area is None and any(w in GRASPABLE_WORDS for w in words)
+    return Description(color, shape, graspable, relation, None, whole, area is not None)
 
 
 # The words a phrase may hold that ``describe`` reads (the rest of a direction said after the noun too).
 _READ_WORDS = frozenset(
     {*_DETERMINERS, *COLOR_WORDS, *SHAPE_WORDS, *GRASPABLE_WORDS, *RELATION_WORDS, "one", "triangular"}
+    | AREA_WORDS
+    | set(OUTLINE_WORDS)
     | {"side", "end", "edge", "hand", "most", "far"}
     | {"on", "in", "at", "to", "towards", "toward", "over", "off", "way", "out"}
 )
@@ -1106,9 +1171,14 @@ def clear_references(scene: Scene, index: int, group: str | None = None, exclude
     """Every relative reference that names object ``index`` with the generator's margin; ``group``
     limits them to one group (default: ``object`` or ``container``, and the object's shape)."""
     obj = scene.objects[index]
-    if obj.shape in FIXTURES:
-        return []  # a scene's one sorter is named by its shape
-    groups = [group] if group else ([CONTAINER] if obj.is_container else ["object", obj.shape])
+    if obj.shape in FIXTURES or obj.shape == SPONGE:
+        return []  # a scene's one sorter, or its one sponge, is named by its shape
+    if group:
+        groups = [group]
+    elif obj.shape in AREAS:
+        groups = ["area", obj.shape]
+    else:
+        groups = [CONTAINER] if obj.is_container else ["object", obj.shape]
     found = []
     for name in dict.fromkeys(groups):
         found += clear_references_in_group(scene, index, name, exclude)

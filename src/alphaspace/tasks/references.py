@@ -9,7 +9,8 @@ A ``Reference`` picks one object out of a group of candidates by a measure:
 * tallest / shortest: the largest / smallest height;
 * nearest: the smallest distance to an anchor object, ``|dx| + |dy|`` in grid units.
 
-The group is ``object`` (every graspable object), ``container``, or one shape. A target's candidates
+The group is ``object`` (every object but containers and the wipe's flat areas), ``container``,
+``area`` (the wipe's areas, of any outline), or one shape. A target's candidates
 never include the task's source (an object is not stacked on itself).
 
 The generator only writes references that hold with a margin (``MARGINS``): the chosen candidate is
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from alphaspace.errors import TaskError
-from alphaspace.world import CONTAINER, SHAPES, Scene
+from alphaspace.world import AREAS, CONTAINER, SHAPES, WIPE_SHAPES, Scene
 
 # relation word -> (measure, direction)
 RELATIONS: dict[str, tuple[str, str]] = {
@@ -45,7 +46,9 @@ MEASURES = ("x", "y", "height", "distance")
 # The least lead of the chosen candidate over every other, in grid units (5 mm): 7.5 cm along the
 # table, 2.5 cm of height.
 MARGINS = {"x": 15, "y": 15, "height": 5, "distance": 15}
-GROUPS = ("object", CONTAINER, *(s for s in SHAPES if s != CONTAINER))
+AREA = "area"  # the group of the wipe's areas: "the left area"
+GROUPS = ("object", CONTAINER, *(s for s in SHAPES if s != CONTAINER), AREA, *WIPE_SHAPES)
+_NOT_OBJECTS = frozenset({CONTAINER, *AREAS})
 
 
 @dataclass(frozen=True)
@@ -76,7 +79,9 @@ class Reference:
     def in_group(self, scene: Scene, index: int) -> bool:
         obj = scene.objects[index]
         if self.group == "object":
-            return not obj.is_container
+            return obj.shape not in _NOT_OBJECTS
+        if self.group == AREA:
+            return obj.shape in AREAS
         return obj.shape == self.group
 
     def candidates(self, scene: Scene, exclude: int | None = None) -> list[int]:
@@ -84,7 +89,9 @@ class Reference:
         # ``in_group`` written out: the generator asks this of every reference it tries.
         group, anchor = self.group, self.anchor
         if group == "object":
-            return [i for i, obj in enumerate(scene.objects) if obj.shape != CONTAINER and i != exclude and i != anchor]
+            return [i for i, obj in enumerate(scene.objects) if obj.shape not in _NOT_OBJECTS and i != exclude and i != anchor]
+        if group == AREA:
+            return [i for i, obj in enumerate(scene.objects) if obj.shape in AREAS and i != exclude and i != anchor]
         return [i for i, obj in enumerate(scene.objects) if obj.shape == group and i != exclude and i != anchor]
 
     def value(self, scene: Scene, index: int) -> int:
@@ -223,7 +230,9 @@ def clear_references_in_group(scene: Scene, index: int, group: str, exclude: int
         raise TaskError(f"unknown reference group {group!r}; allowed: {', '.join(GROUPS)}")
     objects = scene.objects
     if group == "object":
-        members = [k for k, obj in enumerate(objects) if obj.shape != CONTAINER and k != exclude]
+        members = [k for k, obj in enumerate(objects) if obj.shape not in _NOT_OBJECTS and k != exclude]
+    elif group == AREA:
+        members = [k for k, obj in enumerate(objects) if obj.shape in AREAS and k != exclude]
     else:
         members = [k for k, obj in enumerate(objects) if obj.shape == group and k != exclude]
     if index not in members:

@@ -22,13 +22,15 @@ from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN
 
 class Facts(NamedTuple):
     """What a reasoning line quotes of an object, as a kind's value lines read it: its fine cell, its
-    height, its shape and its yaw; a point of the table has height 0 and no shape."""
+    height, its shape, its yaw and its colour; a point of the table has height 0, no shape and no
+    colour."""
 
     x: int
     y: int
     height: int
     shape: str | None = None
     yaw: int = 0
+    color: str | None = None
 
 
 # A kind's value lines from the lines its reasoning quoted: (lines, values), the values in the order
@@ -71,6 +73,9 @@ class PlanSchema:
     features: tuple[str, ...] = ()
     # Which lines each further role may quote (None: any line no role before it quoted).
     picks: LinePicks | None = None
+    # The shape of the object the source role quotes where the instruction names no source (a
+    # wipe's sponge): the header's ``Source:`` line then quotes a line of that shape, copying no phrase.
+    tool: str | None = None
 
     def __post_init__(self) -> None:
         if not self.steps:
