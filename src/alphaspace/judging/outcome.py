@@ -46,9 +46,13 @@ class StepFeedback:
     action: tuple[Any, ...]
     status: str
     message: str
+    # The target area's dirt spots (indices of ``shapes.dirt_spots``) this step's sponge wiped first
+    # (a wipe's steps; empty for every other step).
+    wiped: tuple[int, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        return {"step": self.index, "action": list(self.action), "status": self.status, "message": self.message}
+        data = {"step": self.index, "action": list(self.action), "status": self.status, "message": self.message}
+        return data | {"wiped": list(self.wiped)} if self.wiped else data
 
 
 @dataclass(frozen=True)
