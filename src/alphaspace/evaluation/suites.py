@@ -28,6 +28,12 @@ episode ever shares a seed with a training sample.
   objects of one shape and the sorter) in EB's own sentence ("Put the left star into the shape
   sorter."), EB-like scenes worded from held-out families, and ordinary scenes with distractors
   worded from held-out families; EB's direction rule in its scenes.
+* ``wipe-300``: 300 wipe episodes (``tasks.wipe``), a third each as ``sort-300``'s: EB-like scenes
+  (the sponge and two areas of one outline) in EB's own sentence ("Wipe the left area."), EB-like
+  scenes worded from held-out families, and ordinary scenes with distractors worded from held-out
+  families; EB's direction rule in its scenes.
+* ``eb-spatial-48``: EB-Manipulation's four spatial families, 12 each, as EB builds and words them:
+  pick and place, stack, shape sorter and wipe, every reference by EB's direction rule.
 * ``refuse-300``: 50 requests of each refusal reason (``world.REFUSAL_REASONS``: an absent or
   ambiguous object, a container to move, an unsupported request, a point off the table, a point
   another object stands on) in ordinary scenes, worded from held-out families only
@@ -90,6 +96,8 @@ SUITES: dict[str, dict[str, int]] = {
     "natural-900": {"place": 300, "stack": 300, "move": 300},
     "refuse-300": {reason: 50 for reason in REFUSAL_REASONS},
     "sort-300": {"sort": 300},
+    "wipe-300": {"wipe": 300},
+    "eb-spatial-48": {"place": 12, "stack": 12, "sort": 12, "wipe": 12},
     "disturbed-300": {"place": 100, "stack": 100, "move": 100},
 }
 # The disturbances a suite's episodes carry (its lines' ``disturbances`` field); others have none.
@@ -232,14 +240,14 @@ def _natural_episode(rng: random.Random, kind: str, index: int) -> tuple[Scene, 
     raise ConstraintError(f"no natural {kind} wording of form {frames} in 100 draws")
 
 
-def _sort_episode(rng: random.Random, index: int) -> tuple[Scene, Task]:
-    """``sort-300``'s episode ``index``: EB's scene and sentence, EB's scene in held-out words, or an
-    ordinary scene in held-out words, in turn."""
+def _fixture_episode(rng: random.Random, kind: str, index: int) -> tuple[Scene, Task]:
+    """``sort-300``'s and ``wipe-300``'s episode ``index``: EB's scene and sentence, EB's scene in
+    held-out words, or an ordinary scene in held-out words, in turn."""
     profile = get_profile("default")
     form = index % 3
     if form == 2:
-        return sample_episode(rng, "sort", profile, held_out=True)
-    scene, task = sample_spatial_episode(rng, "sort", profile, eb_wording=True)
+        return sample_episode(rng, kind, profile, held_out=True, references=0.5 if kind == "wipe" else 0.0)
+    scene, task = sample_spatial_episode(rng, kind, profile, eb_wording=True)
     if form == 1:
         task = task.with_instruction(phrase(scene, task, rng, held_out=True))
     return scene, task
@@ -257,14 +265,14 @@ def build_suite(name: str) -> list[Episode]:
             rng = random.Random(seed)
             if name == "hard":
                 scene, task = _hard_scene(rng, kind)
-            elif name == "eb-spatial-24":
+            elif name in ("eb-spatial-24", "eb-spatial-48"):
                 scene, task = sample_spatial_episode(rng, kind, get_profile("default"), eb_wording=True)
             elif name == "spatial-600":
                 scene, task = _relative_episode(rng, kind, spatial=index % 2 == 0)
             elif name == "natural-900":
                 scene, task = _natural_episode(rng, kind, index)
-            elif name == "sort-300":
-                scene, task = _sort_episode(rng, index)
+            elif name in ("sort-300", "wipe-300"):
+                scene, task = _fixture_episode(rng, kind, index)
             elif name in REFUSAL_SUITES:
                 scene, task = sample_impossible(rng, get_profile("default"), kind, held_out=True, kinds=REFUSAL_KINDS)
             elif name == "paraphrase-900":

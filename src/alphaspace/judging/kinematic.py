@@ -31,6 +31,15 @@ hole); else it jams and rests on the lid, at any drop, and the step's feedback s
 own hole's yaw and cell it was (in the terms a scene writes: ``world.canonical_pose``). The drop
 itself is not modelled: an object that fits falls straight, never catching an edge.
 
+A wipe's areas (``world.AREAS``) are patches flush with the table: nothing collides with them and
+nothing lands on them (a dropped object falls through to the table), and they never move. The
+sponge is grasped like any object (its footprint a circle too, its underside on the table at the
+grasp height, so a drag at that height does not enter the table). In a wipe, at every sample of a
+move that carries the sponge, its underside (centred on the tip, turned with the hand: 0 degrees at
+the default yaw, ``bottom`` above the table) wipes the target area's dirt spots it covers
+(``shapes.wiped``: none above ``world.CONTACT_TOLERANCE``); the step's feedback lists the spots it
+wiped first (``StepFeedback.wiped``) and its message says how many.
+
 ``KinematicEpisode`` runs a plan a step at a time (``judging.outcome.SteppedEpisode``; between a
 closed loop's plans ``withdraw`` lifts the tip as the physics judge withdraws its tool) and
 ``kinematic_execute`` runs it whole; its ``slip`` and ``move_object`` are the hooks
@@ -57,11 +66,12 @@ from alphaspace.judging.outcome import (
     skipped,
     step_values,
 )
-from alphaspace.shapes import fits_through
+from alphaspace.shapes import Point, dirt_spots, fits_through, wiped
 from alphaspace.tasks import Task
 from alphaspace.tasks.conditions import ROBOT, TABLE, ObjectPose
 from alphaspace.tasks.kinds import judge
 from alphaspace.world import (
+    AREAS,
     CLOSED,
     CONTAINER,
     CONTAINER_FLOOR,
@@ -75,6 +85,7 @@ from alphaspace.world import (
     SORTABLE_SHAPES,
     SORTER,
     SORTER_LID,
+    SPONGE,
     START_POSE,
     YAW_DEGREES,
     YAW_PERIODS,
@@ -171,11 +182,15 @@ def _boxes_overlap(a: Box, b: Box) -> bool:
 
 class KinematicWorld:
     """The bodies and the hand of one kinematic episode. ``turn`` is the hand's yaw from the default
-    grasp (degrees, counter-clockwise)."""
+    grasp (degrees, counter-clockwise). ``spots`` are the dirt spots a held sponge wipes (a wipe's
+    target area's; none otherwise), ``wiped`` the indices of those wiped so far."""
 
-    def __init__(self, scene: Scene) -> None:
+    def __init__(self, scene: Scene, spots: tuple[Point, ...] = ()) -> None:
         self.scene = scene
         self.bodies = [_Body(o.shape, o.height, float(o.x), float(o.y), 0.0, float(o.degrees)) for o in scene.objects]
+        self.solid = [index for index, obj in enumerate(scene.objects) if obj.shape not in AREAS]  # areas are flush
+        self.spots = spots
+        self.wiped: set[int] = set()
         self.tip = [float(START_POSE[0]), float(START_POSE[1]), float(START_POSE[2])]
         self.turn = 0.0
         self.open = True
@@ -201,7 +216,8 @@ class KinematicWorld:
             near, far = sorted((u + sign * inner, u + sign * outer))
             fingers.append((cos, sin, near, far, v - FINGER_HALF_WIDTH, v + FINGER_HALF_WIDTH))
         hand = (cos, sin, u - HAND_HALF_LENGTH, u + HAND_HALF_LENGTH, v - HAND_HALF_WIDTH, v + HAND_HALF_WIDTH)
-        for index, body in enumerate(self.bodies):
+        for index in self.solid:
+            body = self.bodies[index]
             if index == held or lowest >= body.top:
                 continue  # everything that moves is above this body
             parts = _solid_parts(body)
@@ -246,6 +262,8 @@ class KinematicWorld:
                 body = self.bodies[self.held]
                 body.x, body.y, body.bottom = point[0], point[1], point[2] - self.hang
                 body.yaw = self.held_yaw + turned
+                if self.spots and body.shape == SPONGE:
+                    self.wiped |= wiped(self.spots, body.x, body.y, body.yaw, body.bottom)
         return None
 
     def close(self) -> str:
@@ -289,8 +307,8 @@ class KinematicWorld:
                 break
         rest, support = floor, base
         for other_index, other in enumerate(self.bodies):
-            if other_index == index or other.shape == SORTER:
-                continue
+            if other_index == index or other.shape == SORTER or other.shape in AREAS:
+                continue  # an area is flush with the table: the object falls through it
             if other.shape == CONTAINER:
                 inner = SHAPE_GEOMETRY[other.shape].width / 2 - CONTAINER_WALL
                 u, v = _into(_rotation(other.yaw), body.x - other.x, body.y - other.y)
@@ -418,7 +436,8 @@ class KinematicEpisode:
     def __init__(self, scene: Scene, task: Task) -> None:
         task.check(scene)
         self.scene, self.task = scene, task
-        self.world = KinematicWorld(scene)
+        spots = dirt_spots(scene.objects[task.target]) if task.kind == "wipe" and task.target is not None else ()
+        self.world = KinematicWorld(scene, spots)
         self.steps: list[StepFeedback] = []
         self.slipped: int | None = None  # the object ``slip`` let fall, until a step reports it
 
@@ -438,12 +457,16 @@ class KinematicEpisode:
             message = "Could not find a path (only top-down grasps are modelled)."
             return StepFeedback(number, values, UNREACHABLE, message)
         world = self.world
+        before = set(world.wiped)
         hit = world.move(action.x, action.y, action.z, (action.yaw - UNTURNED_YAW) * ACTION_DEGREES_PER_BIN)
         if hit is None:
             status, message = "reached", f"Reached [{action.x}, {action.y}, {action.z}]."
         else:
             name = "the table" if hit == TABLE else f"the {self.scene.objects[hit].name}"  # type: ignore[index]
             status, message = COLLIDED, f"Collided with {name}."
+        fresh = tuple(sorted(world.wiped - before))
+        if fresh:
+            message += f" Wiped {len(fresh)} dirt spot{'' if len(fresh) == 1 else 's'}."
         if action.gripper == CLOSED and world.open:
             message += world.close()
         elif action.gripper != CLOSED and not world.open:
@@ -451,7 +474,7 @@ class KinematicEpisode:
         slipped, self.slipped = self.slipped, None
         if slipped is not None and action.gripper == CLOSED:  # as the physics judge finds a load gone
             status, message = DROPPED, f"{message} Dropped the {self.scene.objects[slipped].name}."
-        return StepFeedback(number, values, status, message)
+        return StepFeedback(number, values, status, message, fresh)
 
     def observe(self) -> Observation:
         return self.world.observe()

@@ -374,10 +374,15 @@ def profile_violations(scene: Scene, kind: str, profile: SceneProfile) -> list[s
 
 
 def kind_named_by(instruction: str) -> str | None:
-    """The kind an instruction asks for by the fixture it names ("... into the shape sorter": sort),
-    whatever its wording; None where it names none (``TaskKind.fixture``)."""
-    shapes = {language.describe(phrase).shape for phrase in language.name_phrases(instruction)}
-    return next((name for name in task_kinds() if get_kind(name).fixture in shapes), None)
+    """The kind an instruction asks for by the fixture it names ("... into the shape sorter": sort)
+    or by an area it names ("... the left area": wipe), whatever its wording; None where it names
+    neither (``TaskKind.fixture``)."""
+    said = [language.describe(phrase) for phrase in language.name_phrases(instruction)]
+    shapes = {description.shape for description in said} - {None}
+    fixture = next((name for name in task_kinds() if get_kind(name).fixture in shapes), None)
+    if fixture is None and any(description.area for description in said):  # "wipe the left area"
+        return next((name for name in task_kinds() if get_kind(name).target == "area"), None)
+    return fixture
 
 
 def parse_instruction(scene: Scene, instruction: str) -> Task:
