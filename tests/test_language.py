@@ -8,6 +8,7 @@ import pytest
 from alphaspace import planner, tokens
 from alphaspace.evaluation.suites import SUITES, build_suite
 from alphaspace.tasks import Impossible, parse_instruction, sample_episode
+from alphaspace.tasks.kinds import get_kind
 from alphaspace.tasks.language import (
     COORDINATES,
     FRAME_STRUCTURE_WORDS,
@@ -259,6 +260,9 @@ def test_every_frame_places_its_source_once_and_never_after_a_preposition_that_b
         for name, frame in frames.items():
             text = frame.format(source="the red cube", target="the blue container", point="[40, 40]")
             roles = phrase_roles(text)
+            if "{source}" not in frame:  # a kind whose tool is its source ("wipe {target}": the sponge)
+                assert get_kind(kind).tool is not None and "the red cube" not in roles, (kind, name)
+                continue
             assert SOURCE in roles["the red cube"], (kind, name)
             assert "the blue container" not in roles or TARGET in roles["the blue container"], (kind, name)
             assert placements(text) <= 1, (kind, name)  # "stack A and B in sequence": none said

@@ -15,6 +15,7 @@ from alphaspace.evaluation.suites import (
 )
 from alphaspace.planner import plan, refuse
 from alphaspace.tasks import profile_violations
+from alphaspace.tasks.kinds import get_kind
 from alphaspace.tasks.pick_place import plan_violations
 from alphaspace.world import get_profile
 
@@ -35,7 +36,9 @@ def test_committed_suite_matches_its_seeds(name):
             assert refuse(episode.scene, episode.task).reason == episode.task.reason
             continue
         counts[episode.task.kind] = counts.get(episode.task.kind, 0) + 1
-        assert plan_violations(episode.scene, episode.task, plan(episode.scene, episode.task)) == []
+        # the pick and place's rules, and a wipe's own (its plan is no pick and place)
+        check = get_kind("wipe").violations if episode.task.kind == "wipe" else plan_violations
+        assert check(episode.scene, episode.task, plan(episode.scene, episode.task)) == []
     assert counts == SUITES[name]
 
 

@@ -64,7 +64,7 @@ def _capped(plan, top):
 
 
 def test_a_registered_kind_is_listed_checked_planned_and_judged(lift):
-    assert task_kinds() == ("place", "stack", "move", "sort", "lift") and get_kind("lift") is lift
+    assert task_kinds() == ("place", "stack", "move", "sort", "wipe", "lift") and get_kind("lift") is lift
     scene, task = sample_episode(random.Random(3), "lift", get_profile("default"))
     assert task.kind == "lift" and task.target is None and task.target_cell is not None
     assert task.family.split("/")[:2] == ["lift", "lift-to"] and " high and set it down at " in task.instruction
@@ -104,7 +104,7 @@ def test_a_registered_kind_reaches_the_dataset_and_the_report(lift, tmp_path):
     families = {f for f, k in zip(rows["family"], rows["task_kind"], strict=True) if k == "lift"}
     assert families and all(f.split("/")[1] == "lift-to" for f in families)  # "raise" is held out
     table = markdown_table([EvalResult("toy", "oracle", "kinematic", [])])
-    assert " | move | sort | lift | " in table.splitlines()[0]
+    assert " | move | sort | wipe | lift | " in table.splitlines()[0]
 
 
 class Hover(Lift):

@@ -158,7 +158,9 @@ def test_parser_step_count_can_be_relaxed():
 
 
 def test_vocabulary():
-    assert len(tokens.SEMANTIC_TOKENS) == len(set(tokens.SEMANTIC_TOKENS)) == 625 + 16 + 19 + 6 + 1 + 6 + 119 + 1 + 4 + 6
+    assert (
+        len(tokens.SEMANTIC_TOKENS) == len(set(tokens.SEMANTIC_TOKENS)) == 625 + 16 + 19 + 6 + 1 + 6 + 119 + 1 + 4 + 6
+    )
     assert "<|triangular prism|>" in tokens.SEMANTIC_TOKENS and "<|24-24|>" in tokens.SEMANTIC_TOKENS
 
 

@@ -56,7 +56,9 @@ def test_every_outlines_spots_lie_inside_it_and_one_sweep_through_the_centre_tak
             t = k / 100
             gone |= wiped(spots, x0 + (x1 - x0) * t, y0 + (y1 - y0) * t, area.degrees, 0.0)
         assert len(gone) >= 36, (shape, yaw, len(gone))  # at most 14 left; success is at most 25
-        held = set().union(*(wiped(spots, x0 + (x1 - x0) * k / 100, y0 + (y1 - y0) * k / 100, 0, 1.5) for k in range(101)))
+        held = set().union(
+            *(wiped(spots, x0 + (x1 - x0) * k / 100, y0 + (y1 - y0) * k / 100, 0, 1.5) for k in range(101))
+        )
         assert not held  # held above contact, nothing is wiped
 
 
@@ -79,6 +81,7 @@ def test_the_compact_prompt_writes_an_areas_ends_after_it_and_reads_back():
     assert lines[at + 1 : at + 3] == [end_line(area, end) for end in area_ends(area)]
     assert "<|yaw-7|>" in lines[at + 1]
     read, instruction = tokens.decode_compact(prompt)
+    assert instruction == "Wipe the blue rectangle area."
     assert sorted(o.name for o in read.objects) == sorted(o.name for o in scene.objects)
     with pytest.raises(ValueError, match="desk prompt"):
         tokens.encode_desk(scene, "wipe it")

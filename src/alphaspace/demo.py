@@ -1,10 +1,11 @@
 """``alphaspace demo``: the main job on a CPU, end to end.
 
-1. generate a compact dataset of place, stack, move and sort (5% recovery conversations, validated
+1. generate a compact dataset of place, stack, move, sort and wipe (5% recovery conversations, validated
    row by row) and draw a few of its scenes;
 2. train the ``tiny`` model on it (``configs/cpu-tiny.yaml``: a fixed number of steps, 2,100);
-3. evaluate the trained model on ``eb-spatial-24`` and ``eb-subset-24`` in the physics simulator, on
-   ``standard-900``, ``spatial-600``, ``refuse-300`` and ``sort-300`` with the kinematic judge, and
+3. evaluate the trained model on ``eb-spatial-24``, ``eb-spatial-48`` (EB's four spatial families)
+   and ``eb-subset-24`` in the physics simulator, on ``standard-900``, ``spatial-600``,
+   ``refuse-300``, ``sort-300`` and ``wipe-300`` with the kinematic judge, and
    on ``disturbed-300`` in the closed loop (kinematic; ``DemoSettings.suites`` and
    ``closed_loop_suites``), and the oracle and random policies on ``eb-spatial-24`` in physics;
 4. write the table (``report.md``), every episode (``results.json``), a bar chart beside the published
@@ -45,8 +46,8 @@ class DemoSettings:
     samples: int = 84_000
     # Equal shares, as in standard-900: the paper's mix gives moves 15% of the samples, and moves are
     # what the tiny model learns last (with the paper's mix: place 300/300, stack 297/300, move 89/300).
-    # The shape sorter (``sort``) is a fourth share.
-    mix: tuple[tuple[str, int], ...] = (("place", 1), ("stack", 1), ("move", 1), ("sort", 1))
+    # The shape sorter (``sort``) and the wipe are a fourth and a fifth share.
+    mix: tuple[tuple[str, int], ...] = (("place", 1), ("stack", 1), ("move", 1), ("sort", 1), ("wipe", 1))
     # None: the config's step budget (deterministic); steps: another step budget; minutes: a
     # wall-clock budget instead.
     train_steps: int | None = None
@@ -55,11 +56,13 @@ class DemoSettings:
     # (suite, judge): physics for the 24-episode suites, the kinematic judge for the large ones.
     suites: tuple[tuple[str, str], ...] = (
         ("eb-spatial-24", "physics"),
+        ("eb-spatial-48", "physics"),
         ("standard-900", "kinematic"),
         ("spatial-600", "kinematic"),
         ("eb-subset-24", "physics"),
         ("refuse-300", "kinematic"),  # requests it should refuse (no motion is judged)
         ("sort-300", "kinematic"),
+        ("wipe-300", "kinematic"),
     )
     baseline_suite: str = "eb-spatial-24"
     episode_limit: int = 0  # 0: every episode of each suite (tests use a few)

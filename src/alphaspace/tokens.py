@@ -89,7 +89,8 @@ def format_mismatch(recorded: object) -> str | None:
         return None
     return (
         f"prompt format {recorded}; this version writes format {FORMAT_VERSION} "
-        "(sponges, areas and their ends, shape sorters and their holes, yaw tokens and no fixed step count in the compact prompt, "
+        "(sponges, areas and their ends, shape sorters and their holes, "
+        "yaw tokens and no fixed step count in the compact prompt, "
         "stacks 'in sequence' base first, relative references resolved in the reasoning, "
         "reasoning from the tallest object, move targets "
         "as cells, scene lines shape first)"
@@ -224,8 +225,9 @@ _OBJECT_RE = re.compile(rf"<\|local-(\d+)-(\d+)\|><\|({_COLOR_ALT})\|><\|({_SHAP
 _COMPACT_LINE_RE = re.compile(
     rf"<\|({_SHAPE_ALT})\|><\|({_COLOR_ALT})\|>{_YAW}<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s+(\d+)"
 )
+_FEATURE_SHAPE = rf"(?:(?:{'|'.join(SORTABLE_SHAPES)}) hole|{AREA_END})"  # a sorter's hole, an area's end
 _HOLE_LINE_RE = re.compile(
-    rf"<\|(?:(?:{'|'.join(SORTABLE_SHAPES)}) hole|{AREA_END})\|><\|({_COLOR_ALT})\|>{_YAW}<\|\d+-\d+\|><\|local-\d+-\d+\|>\s+\d+"
+    rf"<\|{_FEATURE_SHAPE}\|><\|({_COLOR_ALT})\|>{_YAW}<\|\d+-\d+\|><\|local-\d+-\d+\|>\s+\d+"
 )
 _DESK_CELL_RE = re.compile(r"<\|(\d+)-(\d+)\|>((?:(?!<\|\d+-\d+\|>).)*)")
 

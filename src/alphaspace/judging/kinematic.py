@@ -32,13 +32,14 @@ own hole's yaw and cell it was (in the terms a scene writes: ``world.canonical_p
 itself is not modelled: an object that fits falls straight, never catching an edge.
 
 A wipe's areas (``world.AREAS``) are patches flush with the table: nothing collides with them and
-nothing lands on them (a dropped object falls through to the table), and they never move. The
-sponge is grasped like any object (its footprint a circle too, its underside on the table at the
-grasp height, so a drag at that height does not enter the table). In a wipe, at every sample of a
-move that carries the sponge, its underside (centred on the tip, turned with the hand: 0 degrees at
-the default yaw, ``bottom`` above the table) wipes the target area's dirt spots it covers
-(``shapes.wiped``: none above ``world.CONTACT_TOLERANCE``); the step's feedback lists the spots it
-wiped first (``StepFeedback.wiped``) and its message says how many.
+nothing lands on them (a dropped object falls through to the table); only a disturbance moves
+one, and the target's dirt spots with it. The sponge is grasped like any object (its footprint a
+circle too; held at the grasp height its underside is on the table, and a drag there does not enter
+the table). In a wipe, at every sample of a move that carries the sponge, its underside (centred on
+the tip, turned with the hand: 0 degrees at the default yaw) wipes the target area's dirt spots it
+covers (``shapes.wiped``: none while it is more than ``world.CONTACT_TOLERANCE`` above the table);
+the step's feedback lists the spots it wiped first (``StepFeedback.wiped``) and its message says
+how many ("Wiped 23 dirt spots.", as the physics judge says it).
 
 ``KinematicEpisode`` runs a plan a step at a time (``judging.outcome.SteppedEpisode``; between a
 closed loop's plans ``withdraw`` lifts the tip as the physics judge withdraws its tool) and
@@ -182,14 +183,15 @@ def _boxes_overlap(a: Box, b: Box) -> bool:
 
 class KinematicWorld:
     """The bodies and the hand of one kinematic episode. ``turn`` is the hand's yaw from the default
-    grasp (degrees, counter-clockwise). ``spots`` are the dirt spots a held sponge wipes (a wipe's
-    target area's; none otherwise), ``wiped`` the indices of those wiped so far."""
+    grasp (degrees, counter-clockwise). ``dirt_area``: the index of a wipe's target area, whose dirt
+    spots (``spots``) a held sponge wipes; ``wiped`` holds the indices of those gone."""
 
-    def __init__(self, scene: Scene, spots: tuple[Point, ...] = ()) -> None:
+    def __init__(self, scene: Scene, dirt_area: int | None = None) -> None:
         self.scene = scene
         self.bodies = [_Body(o.shape, o.height, float(o.x), float(o.y), 0.0, float(o.degrees)) for o in scene.objects]
         self.solid = [index for index, obj in enumerate(scene.objects) if obj.shape not in AREAS]  # areas are flush
-        self.spots = spots
+        self.dirt_area = dirt_area
+        self.spots: list[Point] = [] if dirt_area is None else list(dirt_spots(scene.objects[dirt_area]))
         self.wiped: set[int] = set()
         self.tip = [float(START_POSE[0]), float(START_POSE[1]), float(START_POSE[2])]
         self.turn = 0.0
@@ -436,8 +438,7 @@ class KinematicEpisode:
     def __init__(self, scene: Scene, task: Task) -> None:
         task.check(scene)
         self.scene, self.task = scene, task
-        spots = dirt_spots(scene.objects[task.target]) if task.kind == "wipe" and task.target is not None else ()
-        self.world = KinematicWorld(scene, spots)
+        self.world = KinematicWorld(scene, task.target if task.kind == "wipe" else None)
         self.steps: list[StepFeedback] = []
         self.slipped: int | None = None  # the object ``slip`` let fall, until a step reports it
 
@@ -492,9 +493,13 @@ class KinematicEpisode:
         return True
 
     def move_object(self, index: int, dx: float, dy: float) -> None:
-        """A disturbance: object ``index`` moves (``dx``, ``dy``) units on the table, as it stands."""
-        body = self.world.bodies[index]
+        """A disturbance: object ``index`` moves (``dx``, ``dy``) units on the table, as it stands; an
+        area moves its dirt spots with it."""
+        world = self.world
+        body = world.bodies[index]
         body.x, body.y = body.x + dx, body.y + dy
+        if index == world.dirt_area:
+            world.spots = [(x + dx, y + dy) for x, y in world.spots]
 
     def finish(self) -> None:
         """Nothing to do: the kinematic world has no motion to settle (and the verdict is the plan's

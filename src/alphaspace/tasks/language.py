@@ -356,7 +356,9 @@ def _known_words(kinds: tuple[str, ...]) -> frozenset[str]:
     texts = [*frames, *REQUESTS.values(), *COORDINATES.values()]
     words = {w.lower() for text in texts for w in _WORD.findall(text)}
     words |= {w for name in (*COLORS, *SHAPES, *FIXTURES, *WIPE_SHAPES) for w in name.split()}
-    words |= set(SHAPE_WORDS) | GRASPABLE_WORDS | AREA_WORDS | set(OUTLINE_WORDS) | _STOP_WORDS | {"the", "one", "nearest"}
+    words |= (
+        set(SHAPE_WORDS) | GRASPABLE_WORDS | AREA_WORDS | set(OUTLINE_WORDS) | _STOP_WORDS | {"the", "one", "nearest"}
+    )
     words |= {part for word in (*RELATION_WORDS, *COLOR_WORDS) for part in word.split("-")}
     words |= {part for preposition in POST_PREPOSITIONS.values() for part in preposition.split()} | _DETERMINERS
     return frozenset(words)
@@ -1096,9 +1098,9 @@ def canonical_name(phrase: str) -> str:
 @dataclass(frozen=True)
 class Description:
     """What a noun phrase says of the object it names: a colour, a shape, that it is graspable
-    ("object") or one of the wipe's areas ("area", ``AREA_WORDS``), a relation ("left", "tallest", "nearest") and for "nearest to" the anchor's own
-    description. Words it does not know say nothing; ``read_whole``: it holds no such word (so
-    what it says is all it says)."""
+    ("object") or one of the wipe's areas ("area", ``AREA_WORDS``), a relation ("left",
+    "tallest", "nearest") and for "nearest to" the anchor's own description. Words it does not
+    know say nothing; ``read_whole``: it holds no such word (so what it says is all it says)."""
 
     color: str | None = None
     shape: str | None = None

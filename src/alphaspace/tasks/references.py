@@ -89,7 +89,11 @@ class Reference:
         # ``in_group`` written out: the generator asks this of every reference it tries.
         group, anchor = self.group, self.anchor
         if group == "object":
-            return [i for i, obj in enumerate(scene.objects) if obj.shape not in _NOT_OBJECTS and i != exclude and i != anchor]
+            return [
+                i
+                for i, obj in enumerate(scene.objects)
+                if obj.shape not in _NOT_OBJECTS and i != exclude and i != anchor
+            ]
         if group == AREA:
             return [i for i, obj in enumerate(scene.objects) if obj.shape in AREAS and i != exclude and i != anchor]
         return [i for i, obj in enumerate(scene.objects) if obj.shape == group and i != exclude and i != anchor]

@@ -201,6 +201,42 @@ class Wipe(TaskKind):
         )
         return Plan(actions, "\n".join(lines))
 
+    def violations(self, scene: Scene, task: Task, plan: Any) -> list[tuple[str, str]]:
+        """The wipe's physical rules, as ``validate`` reports them: the step count and gripper
+        values (``TaskKind.violations``); steps 1-4 at the sponge (``wrong-object``), grasped
+        where the fingers hold it (``grasp-height``) and carried clear of every object but the
+        areas (``transport-height``); steps 5-7 from one end of the area to the other
+        (``wrong-sweep``), lowered there to the grasp height and dragged at it (``sweep-height``:
+        held above it, the sponge wipes nothing), turned to the sweep yaw (``sweep-yaw``)."""
+        problems = super().violations(scene, task, plan)
+        if problems and problems[0][0] == "steps":
+            return problems
+        assert task.target is not None
+        actions = plan.actions
+        sponge, area = scene.objects[task.source], scene.objects[task.target]
+        if any((a.x, a.y) != (sponge.x, sponge.y) for a in actions[:4]):
+            problems.append(("wrong-object", f"steps 1-4 must be at the {sponge.name} [{sponge.x}, {sponge.y}]"))
+        grasp_z = actions[2].z
+        if not min(1, sponge.height - 1) <= grasp_z <= sponge.height - 1 or actions[1].z != grasp_z:
+            problems.append(("grasp-height", f"grasp Z {grasp_z} must be in [1, {sponge.height - 1}]"))
+        tallest = max(
+            (o.height for i, o in enumerate(scene.objects) if i != task.source and o.shape not in AREAS), default=0
+        )
+        if min(actions[3].z, actions[4].z) - grasp_z <= tallest:
+            problems.append(("transport-height", f"the sponge's carry does not clear the tallest object {tallest}"))
+        ends = area_ends(area)
+        sweep = ((actions[5].x, actions[5].y), (actions[6].x, actions[6].y))
+        if sweep not in (ends, ends[::-1]) or (actions[4].x, actions[4].y) != sweep[0]:
+            problems.append(
+                ("wrong-sweep", f"steps 5-7 must go from one end of the {area.name} {list(ends)} to the other")
+            )
+        if actions[5].z != grasp_z or actions[6].z != grasp_z:
+            problems.append(("sweep-height", f"the sweep must be at the grasp Z {grasp_z}, where the sponge touches"))
+        _, yaw = sweep_line(area.yaw)
+        if any(a.yaw != yaw for a in actions[4:]):
+            problems.append(("sweep-yaw", f"steps 5-7 must turn the sponge across the {area.name}: yaw {yaw}"))
+        return problems
+
     def success(self, scene: Scene, task: Task, poses: Sequence[Any], trajectory: Sequence[Any] = ()) -> Any:
         """At most ``DIRT_LEFT`` of the area's ``DIRT_SPOTS`` remain: the spots the steps' feedback
         says the sponge wiped (``StepFeedback.wiped``) are gone."""
