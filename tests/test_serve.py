@@ -470,8 +470,9 @@ def test_ebs_own_requests_are_answered_200_with_ebs_json(oracle):
         assert status == 200, (case["name"], reply)
         answer = json.loads(reply["choices"][0]["message"]["content"])
         assert isinstance(answer["executable_plan"], list) and answer["reasoning_and_reflection"], case["name"]
-        if case["expect"]["family"] == "wipe":  # EB's wipe: no kind here yet
-            assert answer["executable_plan"] == [] and "wipe" in answer["reasoning_and_reflection"]
+        if case["expect"]["family"] == "wipe":  # EB's wipe: the sponge by z, the left area by the word
+            assert len(answer["executable_plan"]) == 7, case["name"]
+            assert "is the sponge" in answer["reasoning_and_reflection"]
         if case["expect"]["family"] == "place":  # EB's base sorter scene, three stars: the word names no one
             assert answer["executable_plan"] == []
             assert "2 different objects of the 3 beside the sorter" in answer["reasoning_and_reflection"]
@@ -524,7 +525,12 @@ def test_anonymous_objects_are_named_from_ebs_scene_structure_only_where_the_wor
             assert "into EB's roles fits the direction words" in note
             with pytest.raises(RequestError, match="the objects are anonymous"):
                 eb.observe(eb.EBRequest(task.instruction, tuple(entries)))
-    assert "no task kind here does EB's wipe" in eb.infer_roles("Wipe the left area.", entries)[1]
+    wipe = [("object 1", 35.0, 35.0, 19.0), ("object 2", 54.0, 37.0, 15.0), ("object 3", 61.0, 67.0, 15.0)]
+    names, note = eb.infer_roles("Wipe the left area.", wipe)
+    assert names == ["red sponge", "maroon rectangle area", "lime rectangle area"]
+    assert "object 2 the left area" in note and "object 1 is the sponge" in note
+    assert "does not hold between the two areas" in eb.infer_roles("Wipe the front area.", wipe)[1]
+    assert "this one 2 and 1" in eb.infer_roles("Wipe the left area.", [*wipe[:2], ("object 3", 61.0, 67.0, 19.0)])[1]
 
 
 def test_ebs_anonymous_sorter_scenes_are_read_by_z_and_planned_over_ebs_sorter(oracle):
@@ -580,8 +586,9 @@ def test_ebs_demonstrated_grasps_and_releases_come_back_from_our_plan():
     demonstrations = json.loads(
         (Path(__file__).parent / "fixtures" / "eb_requests" / "demonstrations.json").read_text()
     )
-    assert [shown["family"] for shown in demonstrations] == ["pick"] * 2 + ["stack"] * 4 + ["place"] * 4
-    for shown in demonstrations:
+    families = [shown["family"] for shown in demonstrations]
+    assert families == ["pick"] * 2 + ["stack"] * 4 + ["place"] * 4 + ["wipe"] * 8
+    for shown in (shown for shown in demonstrations if shown["family"] != "wipe"):
         observation = eb.read_eb_messages([{"role": "user", "content": f"{shown['instruction']}\n{shown['objects']}"}])
         sorter = shown["family"] == "place"
         # every object named, "grey" too; a sorter's colour and yaw, and the objects' yaws, unsaid
@@ -599,3 +606,45 @@ def test_ebs_demonstrated_grasps_and_releases_come_back_from_our_plan():
             assert math.dist(release[:2], their_release[:2]) <= 4 and abs(release[2] - their_release[2]) <= 3, shown
         else:
             assert math.dist(release[:2], their_release[:2]) <= 5 and release[2] < their_release[2], shown
+
+
+def test_ebs_demonstrated_wipes_come_back_from_our_plan():
+    """EB's eight worked wipes (its direction variant: "Wipe the horizontal area."), their objects
+    named as each example describes them and the area its reasoning names as the target, its axis
+    word as the area's yaw: the oracle's grasp of the sponge lands within 6.5 bins of EB's in x and
+    y (EB's own grasps lie up to 6.3 bins from the sponge's listed centre) and 1 in Z, its sweep
+    runs at EB's height within 2 bins (EB sweeps at 17-18 whatever the sponge's z), and over a
+    rectangle its two ends lie within 5.5 bins of the ends of EB's drag (EB drags its triangles off
+    their centres: there only the heights are compared). One EB bin is one grid unit here too."""
+    import dataclasses
+    import math
+
+    from alphaspace import planner
+    from alphaspace.tasks import Task
+    from alphaspace.world import canonical_yaw
+
+    demonstrations = json.loads(
+        (Path(__file__).parent / "fixtures" / "eb_requests" / "demonstrations.json").read_text()
+    )
+    wipes = [shown for shown in demonstrations if shown["family"] == "wipe"]
+    assert len(wipes) == 8
+    for shown in wipes:
+        entries = [(name, *map(float, xyz)) for name, xyz in shown["objects"].items()]
+        scene, _, raised = eb.build_scene(entries)
+        target = next(k for k, xyz in enumerate(shown["objects"].values()) if xyz == shown["target"])
+        sponge = next(k for k, o in enumerate(scene.objects) if o.shape == "sponge")
+        turn = 30 if shown["axis"] == "horizontal" else 0  # along EB's y (90 degrees), or its x
+        area = dataclasses.replace(scene.objects[target], yaw=canonical_yaw(scene.objects[target].shape, turn))
+        scene = dataclasses.replace(
+            scene, objects=tuple(area if k == target else o for k, o in enumerate(scene.objects))
+        )
+        plan = planner.plan(scene, Task("wipe", sponge, target))
+        ours = [eb.eb_step(scene, raised, action.to_list()) for action in plan.actions]
+        theirs = shown["plan"]
+        grasp, their_grasp = ours[2], theirs[1]
+        assert math.dist(grasp[:2], their_grasp[:2]) <= 6.5 and abs(grasp[2] - their_grasp[2]) <= 1, shown
+        assert abs(ours[-1][2] - theirs[-1][2]) <= 2 and abs(ours[-2][2] - theirs[-2][2]) <= 2, shown
+        if area.shape == "rectangle area":
+            (a, b), (c, d) = (o[:2] for o in ours[-2:]), (t[:2] for t in theirs[-2:])
+            apart = min(max(math.dist(a, c), math.dist(b, d)), max(math.dist(a, d), math.dist(b, c)))
+            assert apart <= 5.5, (ours[-2:], theirs[-2:])

@@ -39,6 +39,13 @@ known here, so ours are sent); the other steps go out as they are. EB's text giv
 sorter or of an object: both are taken at yaw 0 and a warning says so (EB's star hole is the
 sorter's centre, so its cell holds at any turn of the sorter; the turn the insertion needs does not).
 
+**The wipe.** EB's sponge reads z 18-19 and its areas 15, the table's bin: an entry at
+``SPONGE_Z`` or above in a wipe's scene is the sponge, the others areas (z alone decides it). EB's
+text gives neither an area's outline nor its yaw: an anonymous area is taken for a rectangle
+(``EB_AREA``) at yaw 0, so the sweep runs along x through its centre, and a warning says so; a key
+that names its outline (``'red round area'``) is read. The sweep's height is EB's: our grasp Z on a
+sponge as tall as EB's z says, 17-18 in EB's bins as its worked plans.
+
 What EB's text lacks: its objects are anonymous (``'object 1'``). Our tokens need a colour and a
 shape, and nothing in the coordinates tells a cube from a container. So a key's words are read when
 it has them (``'red star'``, ``'red-star'``, ``'object 2 (red star)'``, ``'container'``): a missing
@@ -58,6 +65,9 @@ from typing import Any
 
 from alphaspace.errors import RequestError
 from alphaspace.world import (
+    AREA_HEIGHT,
+    AREA_OUTLINES,
+    AREAS,
     COLORS,
     CONTAINER,
     DEFAULT_ORIENTATION,
@@ -69,6 +79,7 @@ from alphaspace.world import (
     SORTABLE_SHAPES,
     SORTER,
     SORTER_HEIGHT,
+    SPONGE,
     Plan,
     Scene,
     SceneObject,
@@ -80,16 +91,22 @@ UNKNOWN_SHAPE = "cube"  # what an object whose key names no shape is taken for
 # EB's z bin from which an entry is its shape sorter: EB's sorters read about 37, its objects 15-20, and
 # the tallest object our heights allow reads 30 (``MAX_HEIGHT`` units, ``height_from_z``).
 SORTER_Z = 33
+# A wipe scene's entry from this z bin up is its sponge (EB's read 18-19), below it an area (15).
+SPONGE_Z = 17
+EB_AREA = "rectangle area"  # what an area whose key names no outline is taken for
 Z_MODES = ("eb", "grid")  # how the published API's z is read: EB's bins, or our heights (and Z) as they are
 
 # EB's own names, where its ``form_obs_for_input`` keeps them: "first star", "second triangular", ...
-_SHAPE_WORDS = sorted([*SHAPES, SORTER, "sorter", "prism", "triangular", "box", "bowl"], key=len, reverse=True)
+_SHAPE_WORDS = sorted(
+    [*SHAPES, SORTER, "sorter", "prism", "triangular", "box", "bowl", SPONGE, *AREAS, "area"], key=len, reverse=True
+)
 _SHAPE_OF = {
     "prism": "triangular prism",
     "triangular": "triangular prism",
     "box": CONTAINER,
     "bowl": CONTAINER,
     "sorter": SORTER,
+    "area": EB_AREA,
 }
 # One entry of EB's object text: 'name': [x, y, z] (quotes either way, numbers possibly decimal).
 _ENTRY = re.compile(
@@ -189,7 +206,16 @@ def build_scene(
         if (color, shape) in {(o.color, o.shape) for o in objects}:
             raise RequestError(400, f"two objects are both the {color} {shape} ('{key}' is the second)")
         taken.add((color, shape))
-        height = round(z) if z_mode == "grid" else height_from_z(z, f"'{key}'") if shape != SORTER else SORTER_HEIGHT
+        if shape == EB_AREA and not any(outline in key.lower() for outline in AREA_OUTLINES):
+            warnings.append(
+                f"'{key}' is an area whose outline and yaw EB's text does not give: taken for a rectangle at yaw 0"
+            )
+        if shape == SORTER and z_mode == "eb":
+            height = SORTER_HEIGHT
+        elif shape in AREAS:
+            height = AREA_HEIGHT  # flush with the table, whatever z says
+        else:
+            height = round(z) if z_mode == "grid" else height_from_z(z, f"'{key}'")
         try:
             objects.append(SceneObject(color, shape, _cell(x, "x", f"'{key}'"), _cell(y, "y", f"'{key}'"), height))
         except ValueError as error:
@@ -239,7 +265,7 @@ _SORT = re.compile(
     r"into the shape sorter\.?",
     re.IGNORECASE,
 )
-_UNSERVED = re.compile(r"\bwipe\b", re.IGNORECASE)
+_WIPE = re.compile(r"wipe the (?P<a_rel>left|right|front|rear) area\.?", re.IGNORECASE)
 _AXIS = {"front": (0, min), "rear": (0, max), "left": (1, min), "right": (1, max)}
 
 
@@ -269,12 +295,15 @@ def infer_roles(instruction: str, entries: list[tuple[str, float, float, float]]
       named shape. z alone decides the sorter (the one entry at ``SORTER_Z`` or above); of the rest,
       every pair where the direction word holds is tried, as above, and every other object is taken
       for one of the named shape.
+    * wipe ("Wipe the left area."): the sponge and two areas. z alone decides the sponge (the one
+      entry at ``SPONGE_Z`` or above); the direction word names one of the areas by EB's rule.
 
-    Apart from the sorter nothing here reads z: in EB's scenes objects and containers both stand at
+    Apart from the sorter and the sponge nothing here reads z: in EB's scenes objects and containers both stand at
     z 17-19."""
     keys = [key for key, *_ in entries]
-    if _UNSERVED.search(instruction):
-        return [], "no task kind here does EB's wipe yet"
+    wipe = _WIPE.fullmatch(instruction.strip())
+    if wipe is not None:
+        return _wipe_roles(wipe, entries)
     sort = _SORT.fullmatch(instruction.strip())
     if sort is not None:
         return _sorter_roles(sort, entries)
@@ -341,6 +370,30 @@ def _sorter_roles(found: re.Match[str], entries: list[tuple[str, float, float, f
         f"the objects are anonymous: from EB's shape-sorter scene, {keys[sorters[0]]} is the sorter (the one entry "
         f"at z {SORTER_Z} or above: z alone decides it), {keys[source]} the {relation} {shape}, the only choice "
         f"the direction word leaves, and the other{'s' if len(others) > 2 else ''} taken for {shape}s too"
+    )
+    return names, note
+
+
+def _wipe_roles(found: re.Match[str], entries: list[tuple[str, float, float, float]]) -> tuple[list[str], str]:
+    """``infer_roles`` for EB's wipe sentence: the sponge by z, the area by the word."""
+    keys = [key for key, *_ in entries]
+    sponges = [k for k, (_, _, _, z) in enumerate(entries) if z >= SPONGE_Z]
+    areas = [k for k in range(len(entries)) if k not in sponges]
+    if len(sponges) != 1 or len(areas) != 2:
+        return [], (
+            f"the objects are anonymous: EB's wipe scene has one entry at z {SPONGE_Z} or above (the sponge) and "
+            f"two below it (the areas), this one {len(sponges)} and {len(areas)}"
+        )
+    relation = found["a_rel"].lower()
+    target = _named(relation, (areas[0], areas[1]), entries)
+    if target is None:
+        return [], f"the objects are anonymous: the direction word '{relation}' does not hold between the two areas"
+    colors = iter(COLORS)
+    names = [f"{next(colors)} {SPONGE if k == sponges[0] else EB_AREA}" for k in range(len(entries))]
+    note = (
+        f"the objects are anonymous: from EB's wipe scene, {keys[sponges[0]]} is the sponge (the one entry at z "
+        f"{SPONGE_Z} or above: z alone decides it) and {keys[target]} the {relation} area, the only choice the "
+        "direction word leaves"
     )
     return names, note
 
