@@ -1,5 +1,6 @@
 """Top-down pictures of scenes (matplotlib, no physics): footprints to scale, labelled with colour,
-shape and height, the robot at the front edge, and the task's source and target marked."""
+shape and height, the robot at the front edge, and the task's source and target marked. A wipe's
+areas lie under everything, the target's dirt spots on it and an arrow along its sweep."""
 
 from __future__ import annotations
 
@@ -18,6 +19,8 @@ from matplotlib import patches
 from alphaspace.shapes import (
     MOON_OUTER_RADIUS,
     STAR_OUTER_RADIUS,
+    area_polygon,
+    dirt_spots,
     hole_outline,
     moon_boundary,
     star_boundary,
@@ -26,15 +29,19 @@ from alphaspace.shapes import (
 )
 from alphaspace.tasks import Task
 from alphaspace.world import (
+    AREAS,
     COLORS,
     CONTAINER_WALL,
     GRID_SIZE,
     LOCAL_SIZE,
     SHAPE_GEOMETRY,
     SORTER,
+    SPONGE,
+    SPONGE_SIZE,
     UNIT_METRES,
     Scene,
     SceneObject,
+    area_ends,
     sorter_holes,
 )
 
@@ -67,6 +74,13 @@ def _patches(obj: SceneObject, u: float, v: float) -> list[patches.Patch]:
         return [patches.Polygon(_outline(_units(star_boundary(STAR_OUTER_RADIUS)), u, v), closed=True, **style)]
     if obj.shape == "moon":
         return [patches.Polygon(_outline(_units(moon_boundary(MOON_OUTER_RADIUS)), u, v), closed=True, **style)]
+    if obj.shape in AREAS:  # the patch as both judges have it (``shapes.area_polygon``), flat
+        outline = [(x - obj.x, y - obj.y) for x, y in area_polygon(obj)]
+        return [patches.Polygon(_outline(outline, u, v), closed=True, **style)]
+    if obj.shape == SPONGE:
+        hx, hy = SPONGE_SIZE[0] / 2, SPONGE_SIZE[1] / 2
+        block = [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)]
+        return [patches.Polygon(_outline(turned(block, obj.degrees), u, v), closed=True, **style)]
     if obj.shape == SORTER:
         # The box turned by its yaw, its lid's holes cut where the simulator cuts them.
         square = [(-half, -half), (half, -half), (half, half), (-half, half)]
@@ -102,8 +116,17 @@ def draw_scene(ax: plt.Axes, scene: Scene, task: Task | None = None, title: str 
         ax.axvline(k - 0.5, color="#d8ccb5", linewidth=0.4, zorder=0.5)
     ax.add_patch(patches.Rectangle((GRID_SIZE / 2 - 6, -8), 12, 5, facecolor="#555555"))
     ax.text(GRID_SIZE / 2, -9.5, "robot", ha="center", va="top", fontsize=7)
+    wipe = task is not None and task.kind == "wipe" and task.target is not None
+    flat = [k for k, obj in enumerate(scene.objects) if obj.shape in AREAS]
+    for index in flat:  # drawn first, under everything
+        for patch in _patches(scene.objects[index], scene.objects[index].y, scene.objects[index].x):
+            ax.add_patch(patch)
+    if wipe:
+        assert task is not None and task.target is not None
+        spots = dirt_spots(scene.objects[task.target])
+        ax.scatter([y for _, y in spots], [x for x, _ in spots], s=2, color="#3b2a12")
     for index, obj in enumerate(scene.objects):
-        for patch in _patches(obj, obj.y, obj.x):
+        for patch in _patches(obj, obj.y, obj.x) if index not in flat else []:
             ax.add_patch(patch)
         role = ""
         if task is not None and index == task.source:
@@ -111,7 +134,8 @@ def draw_scene(ax: plt.Axes, scene: Scene, task: Task | None = None, title: str 
         elif task is not None and index == task.target:
             role = " (target)"
         geometry = SHAPE_GEOMETRY[obj.shape]
-        below = (geometry.radius if obj.shape == SORTER else geometry.width / 2) + 1  # a sorter's corners turn
+        turns = obj.shape == SORTER or obj.shape in AREAS  # their corners turn with them
+        below = (geometry.radius if turns else geometry.width / 2) + 1
         ax.text(
             obj.y,
             obj.x - below,
@@ -120,6 +144,10 @@ def draw_scene(ax: plt.Axes, scene: Scene, task: Task | None = None, title: str 
             va="top",
             fontsize=5.5,
         )
+    if wipe:
+        assert task is not None and task.target is not None
+        (x0, y0), (x1, y1) = area_ends(scene.objects[task.target])  # the sweep, first end to last
+        ax.annotate("", xy=(y1, x1), xytext=(y0, x0), arrowprops={"arrowstyle": "-|>", "color": "red", "lw": 1.2})
     if task is not None and task.target_cell is not None:
         tx, ty = task.target_cell
         ax.plot([ty], [tx], marker="x", color="red", markersize=9, markeredgewidth=2)

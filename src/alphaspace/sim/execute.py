@@ -14,6 +14,14 @@ action has bounded simulated time. After the last action the judge lifts the too
 straight up (the gripper as the plan left it), lets the scene settle for ``SETTLE_TIME`` and runs the
 task kind's success check.
 
+A wipe (``tasks.wipe``) is judged against the target area's dirt spots (``shapes.dirt_spots``):
+while the sponge is held, at every contact check of a move (every 10 ms: under 1 unit of travel at
+the carrying speed's smooth-step peak, 0.45 m/s) and every tick of a wait, the simulator reads the
+sponge's pose, its underside's centre, height above the table and yaw, and removes the spots under it
+(``shapes.wiped``: none while the underside is more than ``CONTACT_TOLERANCE`` above the table).
+EB-Manipulation's sensor removes spots at every simulation step; these are the same spots without
+fifty bodies. A held sponge may touch the table (that is the wipe): it is no collision.
+
 ``PhysicsEpisode`` runs a plan a step at a time (``judging.outcome.SteppedEpisode``), and
 ``Simulation.observe`` reads the scene back from the simulator's state; ``execute`` runs a plan whole.
 """
@@ -43,6 +51,7 @@ from alphaspace.judging.outcome import (
     skipped,
     step_values,
 )
+from alphaspace.shapes import Point, dirt_spots, wiped
 from alphaspace.sim.mapping import action_pose, to_grid
 from alphaspace.sim.robot import (
     ARM_JOINTS,
@@ -55,11 +64,22 @@ from alphaspace.sim.robot import (
     Kinematics,
     SimulationError,
 )
-from alphaspace.sim.scene import build_model, object_body_name
+from alphaspace.sim.scene import build_model, dirt_geom_name, object_body_name
 from alphaspace.tasks import Task
 from alphaspace.tasks.conditions import FLOOR, ROBOT, TABLE, UPRIGHT_DEGREES, ObjectPose
 from alphaspace.tasks.kinds import judge
-from alphaspace.world import CLOSED, DEFAULT_ORIENTATION, OPEN, SORTER, START_POSE, UNIT_METRES, Plan, Scene
+from alphaspace.world import (
+    AREAS,
+    CLOSED,
+    DEFAULT_ORIENTATION,
+    OPEN,
+    SORTER,
+    SPONGE,
+    START_POSE,
+    UNIT_METRES,
+    Plan,
+    Scene,
+)
 
 FREE_SPEED = 0.4  # m/s along a straight line, nothing in the fingers
 CARRY_SPEED = 0.3  # m/s along a straight line while holding an object
@@ -86,6 +106,11 @@ SLIP_TIME = 0.5  # s the arm holds still while a slipping object falls out of th
 HOME_JOINTS = np.array([0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853])  # panda.xml's "home" keyframe
 
 
+def dirt_area(task: Task) -> int | None:
+    """The area whose dirt a simulation of ``task`` tracks: a wipe's target, or None."""
+    return task.target if task.kind == "wipe" else None
+
+
 @functools.lru_cache(maxsize=1)
 def start_joints() -> tuple[float, ...]:
     """Arm joints of the start pose, solved once from the Menagerie's home posture."""
@@ -103,7 +128,8 @@ class Simulation:
     """One episode: a freshly built model of ``scene`` with the Panda at its start pose.
 
     ``on_frame``, when given, is called with the simulation every ``frame_period`` seconds of simulated
-    time (for recording videos).
+    time (for recording videos). ``dirt_area``: the index of a wipe's target area, whose dirt spots
+    the held sponge wipes (``wiped`` holds those gone; a visual model draws the rest).
     """
 
     def __init__(
@@ -112,9 +138,10 @@ class Simulation:
         visual: bool = False,
         on_frame: Callable[[Simulation], None] | None = None,
         frame_period: float = 0.1,
+        dirt_area: int | None = None,
     ) -> None:
         self.scene = scene
-        self.model = build_model(scene, visual)
+        self.model = build_model(scene, visual, dirt_area)
         self.data = mujoco.MjData(self.model)
         self.kinematics = Kinematics(self.model)
         model = self.model
@@ -145,6 +172,11 @@ class Simulation:
         self.on_frame = on_frame
         self.frame_period = frame_period
         self._next_frame = 0.0
+        self.spots: list[Point] = [] if dirt_area is None else list(dirt_spots(scene.objects[dirt_area]))
+        self.dirt_area = dirt_area
+        self.wiped: set[int] = set()
+        dots = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, dirt_geom_name(k)) for k in range(len(self.spots))]
+        self.dirt_geoms = [geom for geom in dots if geom >= 0]
         self.commanded = np.array(start_joints())
         self._reset()
 
@@ -171,7 +203,22 @@ class Simulation:
 
     def _tick(self) -> None:
         mujoco.mj_step(self.model, self.data, nstep=self.steps_per_tick)
+        self._wipe()
         self._maybe_frame()
+
+    def _wipe(self) -> None:
+        """Remove the dirt spots under the held sponge's underside (a wipe's, ``shapes.wiped``)."""
+        if not self.spots or self.held is None or self.scene.objects[self.held].shape != SPONGE:
+            return
+        body = self.object_bodies[self.held]
+        x, y, bottom = to_grid(self.data.xpos[body])  # the body's origin: its underside's centre
+        rotation = self.data.xmat[body].reshape(3, 3)
+        degrees = math.degrees(math.atan2(rotation[1, 0], rotation[0, 0]))
+        fresh = wiped(self.spots, x, y, degrees, bottom) - self.wiped
+        if fresh:
+            self.wiped |= fresh
+            if self.dirt_geoms:  # a visual model: the wiped spots vanish from the pictures
+                self.model.geom_rgba[[self.dirt_geoms[k] for k in fresh], 3] = 0.0
 
     def _maybe_frame(self) -> None:
         if self.on_frame is not None and self.data.time >= self._next_frame:
@@ -193,8 +240,11 @@ class Simulation:
         owners = self.owner[self.data.contact.geom]
         distances = self.data.contact.dist
         held = -1 if self.held is None else self.held
+        wiping = held >= 0 and self.scene.objects[held].shape == SPONGE  # a sponge is made to meet the table
         for (a, b), distance in zip(owners.tolist(), distances.tolist(), strict=True):
             for mover, other in ((a, b), (b, a)):
+                if wiping and mover == held and other == -2:
+                    continue
                 if mover in (-1, held) and other not in (-1, held):
                     depths[mover, other] = max(depths.get((mover, other), 0.0), -distance)
         return depths
@@ -337,6 +387,7 @@ class Simulation:
             self.data.ctrl[self.arm_actuators] = joints
             for check in range(checks):
                 mujoco.mj_step(self.model, self.data, nstep=steps)
+                self._wipe()
                 if check == checks - 1:
                     self._maybe_frame()
                 if not check_collisions:
@@ -399,6 +450,7 @@ class Simulation:
         values = step_values(raw)
         if action is None:
             return StepFeedback(index, values, status, message)
+        before = set(self.wiped)
         position, rotation = action_pose(action.x, action.y, action.z, action.roll, action.pitch, action.yaw)
         status, message = self.move(position, rotation)
         if status == REACHED:
@@ -407,11 +459,14 @@ class Simulation:
             message += self.set_gripper(action.gripper)
         if self.held is None and not self.gripper_open:
             self.held = self._between_fingers()  # an object the closed fingers took hold of since
+        fresh = tuple(sorted(self.wiped - before))
+        if fresh:
+            message += f" Wiped {len(fresh)} dirt spot{'' if len(fresh) == 1 else 's'}."
         if self.held is not None and action.gripper == CLOSED and self._between_fingers() != self.held:
             dropped = self.scene.objects[self.held].name
             self.held = None
-            return StepFeedback(index, values, DROPPED, f"{message} Dropped the {dropped}.".strip())
-        return StepFeedback(index, values, status, message)
+            return StepFeedback(index, values, DROPPED, f"{message} Dropped the {dropped}.".strip(), fresh)
+        return StepFeedback(index, values, status, message, fresh)
 
     def slip(self) -> bool:
         """A disturbance (``judging.disturbances``): the held object falls out of the closed fingers.
@@ -432,9 +487,16 @@ class Simulation:
         return True
 
     def move_object(self, index: int, dx: float, dy: float) -> None:
-        """A disturbance: object ``index`` moves (``dx``, ``dy``) grid units on the table, at rest."""
+        """A disturbance: object ``index`` moves (``dx``, ``dy``) grid units on the table, at rest; an
+        area moves its patch, and its dirt spots with it."""
         if self.scene.objects[index].shape == SORTER:
             raise SimulationError(f"the {self.scene.objects[index].name} is fixed to the table")
+        if self.scene.objects[index].shape in AREAS:  # a fixed patch: its body moves in the model
+            self.model.body_pos[self.object_bodies[index], :2] += (dx * UNIT_METRES, dy * UNIT_METRES)
+            if index == self.dirt_area:
+                self.spots = [(x + dx, y + dy) for x, y in self.spots]
+            mujoco.mj_forward(self.model, self.data)
+            return
         joint = self.model.joint(f"{object_body_name(index)}_free")
         position, velocity = joint.qposadr[0], joint.dofadr[0]
         self.data.qpos[position : position + 2] += (dx * UNIT_METRES, dy * UNIT_METRES)
@@ -463,7 +525,9 @@ class PhysicsEpisode:
     ) -> None:
         task.check(scene)
         self.scene, self.task = scene, task
-        self.simulation = Simulation(scene, visual=visual, on_frame=on_frame, frame_period=frame_period)
+        self.simulation = Simulation(
+            scene, visual=visual, on_frame=on_frame, frame_period=frame_period, dirt_area=dirt_area(task)
+        )
         self.steps: list[StepFeedback] = []
 
     def step(self, raw: Any) -> StepFeedback:

@@ -2,7 +2,12 @@
 
 MuJoCo renders offscreen through ``MUJOCO_GL`` (``egl`` by default here, Mesa's llvmpipe on a CPU;
 ``osmesa`` works too). Cameras: ``front`` looks at the robot and the table from beyond the table's
-far edge; ``top`` looks straight down at the table.
+far edge; ``top`` looks straight down at the table. A wipe's episode draws the target area's dirt
+spots, and each spot vanishes as the sponge wipes it (``Simulation``'s ``dirt_area``).
+
+A GIF's frames share one palette of ``GIF_COLORS`` colours, undithered: what stands still keeps its
+pixels from frame to frame, so each frame stores only what moved (half the bytes of a dithered palette
+per frame).
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ from alphaspace.tasks import Task
 from alphaspace.world import Plan, Scene
 
 CAMERAS = ("front", "top")
+GIF_COLORS = 128
+PALETTE_SAMPLES = 8  # frames the shared palette is drawn from
 
 
 def _use_headless_backend() -> None:
@@ -121,8 +128,6 @@ def render_episode(
     fps: int = 10,
 ) -> Outcome:
     """Execute ``plan`` and write it as an animated GIF (``.gif``) or, with ``.png``, its last frame."""
-    from PIL import Image
-
     path = Path(path)
     if path.suffix.lower() not in (".gif", ".png"):
         raise SimulationError(f"an episode is written as .gif (or its last frame as .png), got {path.name!r}")
@@ -131,6 +136,18 @@ def render_episode(
     if path.suffix.lower() == ".png":
         _save_png(frames[-1], path)
         return outcome
-    images = [Image.fromarray(f) for f in frames]
-    images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0, optimize=True)
+    save_gif(frames, path, fps)
     return outcome
+
+
+def save_gif(frames: list[np.ndarray], path: str | Path, fps: int) -> Path:
+    """Write ``frames`` as an animated GIF at ``fps``, every frame in one shared palette."""
+    from PIL import Image
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    sample = np.concatenate(frames[:: max(1, len(frames) // PALETTE_SAMPLES)], axis=0)
+    palette = Image.fromarray(sample).quantize(GIF_COLORS, Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+    return path

@@ -1,5 +1,5 @@
 """Building a MuJoCo model from a ``Scene``: the table, the Panda beside it and one body per object
-(free, but for a shape sorter, which is fixed to the table).
+(free, but for a shape sorter and a wipe's areas, which are fixed to the table).
 
 Sizes come from ``world.SHAPE_GEOMETRY`` and ``UNIT_METRES`` (1 unit = 5 mm); each body's frame sits at
 the centre of its footprint on its bottom face, so its position is the object's grid cell and height 0,
@@ -31,6 +31,15 @@ the reference pose the shapes below are described in, its axes are the table's).
   still, so the fingers never enter a hole; let go, the object drops through its hole 6.5 cm onto
   the table. A hole passes an object turned a few bins from the hole's yaw or 3 mm off its centre,
   no more (``shapes.hole_outline`` says how far, per shape).
+* sponge (the wipe's tool): a box 4 cm along x (``SPONGE_SIZE``: 8 units, the fingers' closing axis
+  at yaw 0), 6 cm across and 2 cm tall; light (``SPONGE_DENSITY``) and as grippy as the objects. Its
+  frame is its underside's centre, the patch that wipes.
+* area (rectangle, round, star, triangle: ``world.AREAS``): a patch on the table, drawn and nothing
+  else: thin geoms of its colour that collide with nothing (contype and conaffinity 0), its outline
+  ``shapes.area_outline`` turned by its yaw (a box, a cylinder, or thin convex meshes: the star's
+  inner pentagon and five points, the triangle whole). Its body is fixed; a visual model of a wipe
+  also draws the target area's dirt spots (``shapes.dirt_spots``) as small dark discs on it, named
+  ``dirt_geom_name(k)``, which the simulator hides as the sponge wipes them.
 """
 
 from __future__ import annotations
@@ -44,6 +53,8 @@ import numpy as np
 from alphaspace.shapes import (
     MOON_OUTER_RADIUS,
     STAR_OUTER_RADIUS,
+    area_outline,
+    dirt_spots,
     lid_pieces,
     moon_outline,
     star_outline,
@@ -52,6 +63,7 @@ from alphaspace.shapes import (
 from alphaspace.sim.mapping import cell_centre
 from alphaspace.sim.robot import TOOL_OFFSET, SimulationError, panda_spec
 from alphaspace.world import (
+    AREAS,
     CONTAINER,
     CONTAINER_FLOOR,
     CONTAINER_WALL,
@@ -60,6 +72,8 @@ from alphaspace.world import (
     SORTER,
     SORTER_LID,
     SORTER_WALL,
+    SPONGE,
+    SPONGE_SIZE,
     UNIT_METRES,
     Scene,
     SceneObject,
@@ -82,10 +96,25 @@ TIMESTEP = 0.002
 # Friction-only solver passes after the main solve; measured unnecessary with the firm grip below.
 NOSLIP_ITERATIONS = 0
 OBJECT_PREFIX = "object"
+# A dry kitchen sponge: open-cell foam of about 60 kg/m3 (the 4 x 6 x 2 cm block weighs 2.9 g), its
+# friction the objects'. Its weight is nothing to the grip: dragged at the grasp height it rubs on the
+# table with what the arm's tracking presses into it (0.5 N on average, at most 9 N, measured),
+# under what the two pads hold by friction (7.8 N of squeeze each, friction 1: about 16 N).
+SPONGE_DENSITY = 60.0
+AREA_THICKNESS = 0.0004  # m: a patch drawn 0.4 mm above the table top (so that it never flickers)
+DIRT_RADIUS = 0.003  # m: a dirt spot's disc, 3 mm (0.6 units) in radius
+DIRT_THICKNESS = 0.0003  # m above the area's top
+DIRT_RGBA = [0.2, 0.13, 0.05, 1.0]  # dark brown
+# Visual-only geoms: no contacts, no mass (a fixed body's patch weighs nothing).
+VISUAL_ONLY = {"contype": 0, "conaffinity": 0, "density": 0.0, "group": 0}
 
 
 def object_body_name(index: int) -> str:
     return f"{OBJECT_PREFIX}{index}"
+
+
+def dirt_geom_name(spot: int) -> str:
+    return f"dirt{spot}"
 
 
 def rgba(color: tuple[int, int, int]) -> list[float]:
@@ -103,7 +132,7 @@ def _add_object(spec: mujoco.MjSpec, index: int, obj: SceneObject, color: tuple[
     half_turn = math.radians(obj.degrees) / 2
     quaternion = [math.cos(half_turn), 0.0, 0.0, math.sin(half_turn)]
     body = spec.worldbody.add_body(name=object_body_name(index), pos=[x, y, 0.0], quat=quaternion)
-    if obj.shape != SORTER:  # a sorter is fixed to the table: nothing the hand does moves it
+    if obj.shape != SORTER and obj.shape not in AREAS:  # fixtures: nothing the hand does moves them
         body.add_freejoint(name=f"{object_body_name(index)}_free")
     colour = rgba(color)
     geometry = SHAPE_GEOMETRY[obj.shape]
@@ -137,6 +166,11 @@ def _add_object(spec: mujoco.MjSpec, index: int, obj: SceneObject, color: tuple[
             )
     elif obj.shape == SORTER:
         _add_sorter(spec, body, index, obj, common)
+    elif obj.shape == SPONGE:
+        size = [SPONGE_SIZE[0] * UNIT_METRES / 2, SPONGE_SIZE[1] * UNIT_METRES / 2, height / 2]
+        body.add_geom(type=box, size=size, pos=[0, 0, height / 2], **{**common, "density": SPONGE_DENSITY})
+    elif obj.shape in AREAS:
+        _add_area(spec, body, index, obj, colour)
     else:
         if obj.shape == "triangular prism":
             outlines = [triangle_outline(geometry.width * UNIT_METRES)]
@@ -169,6 +203,47 @@ def _add_sorter(spec: mujoco.MjSpec, body: mujoco.MjsBody, index: int, sorter: S
         vertices = [v for x, y in corners for z in (height - lid, height) for v in (x, y, z)]
         spec.add_mesh(name=name, uservert=vertices)
         body.add_geom(type=mesh, meshname=name, **common)
+
+
+def _add_area(spec: mujoco.MjSpec, body: mujoco.MjsBody, index: int, area: SceneObject, colour: list[float]) -> None:
+    """An area's patch (``shapes.area_outline`` in the body's frame, which the yaw turns), visual only."""
+    half = AREA_THICKNESS / 2
+    style = {**VISUAL_ONLY, "rgba": colour}
+    outline = [(x * UNIT_METRES, y * UNIT_METRES) for x, y in area_outline(area.shape)]
+    if area.shape == "rectangle area":
+        body.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_BOX, size=[outline[2][0], outline[2][1], half], pos=[0, 0, half], **style
+        )
+        return
+    if area.shape == "round area":
+        radius = math.hypot(*outline[0])
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[radius, half, 0], pos=[0, 0, half], **style)
+        return
+    if area.shape == "star area":  # the inner pentagon, then one triangle per point (all convex)
+        inner = outline[1::2]
+        pieces = [inner, *([inner[k - 1], outline[2 * k], inner[k]] for k in range(5))]
+    else:
+        pieces = [outline]
+    for piece, corners in enumerate(pieces):
+        name = f"{object_body_name(index)}_patch{piece}"
+        spec.add_mesh(name=name, uservert=_prism(corners, AREA_THICKNESS))
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, **style)
+
+
+def _add_dirt(body: mujoco.MjsBody, area: SceneObject) -> None:
+    """The target area's dirt spots as small dark discs on its patch, in its body's frame."""
+    turn = -math.radians(area.degrees)
+    for spot, (x, y) in enumerate(dirt_spots(area)):
+        dx, dy = x - area.x, y - area.y
+        local = (math.cos(turn) * dx - math.sin(turn) * dy, math.sin(turn) * dx + math.cos(turn) * dy)
+        body.add_geom(
+            name=dirt_geom_name(spot),
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[DIRT_RADIUS, DIRT_THICKNESS / 2, 0],
+            pos=[local[0] * UNIT_METRES, local[1] * UNIT_METRES, AREA_THICKNESS + DIRT_THICKNESS / 2],
+            rgba=DIRT_RGBA,
+            **VISUAL_ONLY,
+        )
 
 
 @functools.lru_cache(maxsize=2)
@@ -246,8 +321,9 @@ def _add_camera(
     spec.worldbody.add_camera(name=name, pos=list(eye), quat=list(quat), fovy=45)
 
 
-def build_spec(scene: Scene, visual: bool = False) -> mujoco.MjSpec:
-    """An editable model of ``scene``: a copy of the robot and table, plus one body per object."""
+def build_spec(scene: Scene, visual: bool = False, dirt_area: int | None = None) -> mujoco.MjSpec:
+    """An editable model of ``scene``: a copy of the robot and table, plus one body per object; with
+    ``visual`` and ``dirt_area`` (a wipe's target), that area's dirt spots drawn on it."""
     if not isinstance(scene, Scene):
         raise SimulationError(f"build_spec needs a Scene, got {type(scene).__name__}")
     from alphaspace.world import COLORS
@@ -255,11 +331,16 @@ def build_spec(scene: Scene, visual: bool = False) -> mujoco.MjSpec:
     spec = _base_spec(visual).copy()
     for index, obj in enumerate(scene.objects):
         _add_object(spec, index, obj, COLORS[obj.color])
+    if visual and dirt_area is not None:
+        area = scene.objects[dirt_area]
+        if area.shape not in AREAS:
+            raise SimulationError(f"dirt lies on an area, not on the {area.name}")
+        _add_dirt(spec.body(object_body_name(dirt_area)), area)
     return spec
 
 
-def build_model(scene: Scene, visual: bool = False) -> mujoco.MjModel:
+def build_model(scene: Scene, visual: bool = False, dirt_area: int | None = None) -> mujoco.MjModel:
     try:
-        return build_spec(scene, visual).compile()
+        return build_spec(scene, visual, dirt_area).compile()
     except ValueError as error:  # MuJoCo reports compile failures as ValueError
         raise SimulationError(f"the scene cannot be built: {error}") from None
