@@ -99,7 +99,7 @@ def test_the_compact_prompt_lists_the_holes_after_their_sorter():
     listed = tuple(scene.objects[k] for k in tokens.compact_order(scene))
     assert tokens.decode_compact(prompt)[0].objects == listed  # the hole lines follow from the sorter's
     assert scene_lines(scene)[:3] == [tokens.compact_line(o) for o in scene.objects]
-    with pytest.raises(SceneError, match=r"desk prompt .* cannot write the blue shape sorter's holes"):
+    with pytest.raises(SceneError, match=r"desk prompt .* cannot write the blue shape sorter \(a sorter's holes"):
         tokens.encode_desk(scene, "x")
 
 

@@ -99,6 +99,14 @@ def test_the_oracle_grasps_the_sponge_and_drags_it_end_to_end_at_contact():
     assert steps[5][:3] == [*start, 1] and steps[6][:3] == [*end, 1]
     assert steps[4][5] == steps[6][5] == 95  # 90 + the area's yaw
     assert "Sweep yaw = 90 + 5 = 95" in plan.reasoning and "Source: <|sponge|>" in plan.reasoning
+    # a turned sponge is grasped across its short side, and swept at the same yaw as ever
+    turned = Scene((SceneObject("red", SPONGE, 20, 20, 4, 110), *scene.objects[1:]))
+    plan = planner.plan(turned, task)
+    assert [a.yaw for a in plan.actions] == [80] * 4 + [95] * 3
+    assert "Grasp yaw = 90 + 110 - 120 = 80" in plan.reasoning
+    assert get_kind("wipe").violations(turned, task, plan) == []
+    unturned = planner.plan(scene, task)  # the plan for the sponge at yaw 0: its grasp misses a turned one
+    assert "grasp-yaw" in {kind for kind, _ in get_kind("wipe").violations(turned, task, unturned)}
 
 
 def test_bad_wipe_tasks_say_what_is_wrong():
@@ -224,3 +232,28 @@ def test_the_wipe_kind_is_registered_with_its_schema():
     kind = get_kind("wipe")
     assert kind.schema is WIPE_SCHEMA and kind.tool == SPONGE and WIPE_SCHEMA.count == 7
     assert WIPE_SCHEMA.features == ("start", "end") and WIPE_SCHEMA.grounds
+
+
+def test_the_gymnasium_env_samples_and_rewards_a_wipe():
+    import dataclasses
+
+    import gymnasium
+    import numpy as np
+
+    import alphaspace.sim  # noqa: F401  (registers the env)
+
+    env = gymnasium.make("alphaspace/Manipulation-v0", kind="wipe")
+    observation, info = env.reset(seed=3)
+    assert "<|sponge|>" in observation["prompt"] and "<|area end|>" in observation["prompt"]
+    scene = Scene.from_dict(info["scene"])
+    task = Task.from_dict(
+        {"kind": "wipe", "source": int(observation["task"][1]), "target": int(observation["task"][2])}
+    )
+    task = dataclasses.replace(task, instruction=info["instruction"])
+    rewards = []
+    for action in planner.plan(scene, task).actions:
+        _, reward, terminated, _, _ = env.step(np.array(action.to_list()))
+        rewards.append(reward)
+        if terminated:
+            break
+    assert rewards[-1] == 1.0 and sum(rewards) == 1.0 and len(rewards) >= 6

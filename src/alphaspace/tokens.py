@@ -150,7 +150,8 @@ def encode_desk(scene: Scene, instruction: str) -> str:
     if any(obj.shape in (*FIXTURES, *WIPE_SHAPES) for obj in scene.objects):
         fixture = next(obj for obj in scene.objects if obj.shape in (*FIXTURES, *WIPE_SHAPES))
         raise SceneError(
-            f"the desk prompt (the published format) cannot write the {fixture.name}'s holes; "
+            f"the desk prompt (the published format) cannot write the {fixture.name} "
+            "(a sorter's holes, a sponge, an area and its ends); "
             "use the compact prompt for this scene"
         )
     occupied: dict[int, list[str]] = {}
@@ -226,9 +227,7 @@ _COMPACT_LINE_RE = re.compile(
     rf"<\|({_SHAPE_ALT})\|><\|({_COLOR_ALT})\|>{_YAW}<\|(\d+)-(\d+)\|><\|local-(\d+)-(\d+)\|>\s+(\d+)"
 )
 _FEATURE_SHAPE = rf"(?:(?:{'|'.join(SORTABLE_SHAPES)}) hole|{AREA_END})"  # a sorter's hole, an area's end
-_HOLE_LINE_RE = re.compile(
-    rf"<\|{_FEATURE_SHAPE}\|><\|({_COLOR_ALT})\|>{_YAW}<\|\d+-\d+\|><\|local-\d+-\d+\|>\s+\d+"
-)
+_HOLE_LINE_RE = re.compile(rf"<\|{_FEATURE_SHAPE}\|><\|({_COLOR_ALT})\|>{_YAW}<\|\d+-\d+\|><\|local-\d+-\d+\|>\s+\d+")
 _DESK_CELL_RE = re.compile(r"<\|(\d+)-(\d+)\|>((?:(?!<\|\d+-\d+\|>).)*)")
 
 

@@ -2,11 +2,13 @@
 
 ``reset(seed)`` samples a scene and a task (``kind`` and ``profile`` fixed at construction or drawn
 per episode); the observation holds the prompt text (the ``desk`` encoding; the ``compact`` one for a
-scene with a shape sorter, whose holes the desk cannot write) and the structured state:
+scene with a shape sorter, a sponge or an area, which the desk cannot write) and the structured state:
 each object's colour, shape, position and height in grid units, and the task. An action is one 7-D
 discrete action ``[x, y, z, roll, pitch, yaw, gripper]``; it runs in the physics simulator and its
 feedback comes back in ``info``. After any step that leaves the gripper open, the task's success check
-runs on a copy of the state (withdraw, settle, check): reward 1 and ``terminated`` on success.
+runs on a copy of the state (withdraw, settle, check): reward 1 and ``terminated`` on success. A kind
+whose gripper never reopens (a wipe, its tool held: ``TaskKind.tool``) is judged after every step
+from the steps so far (the spots its sponge wiped).
 Episodes are truncated after ``max_steps`` (15, EB-Manipulation's limit).
 
 With ``observe_scene=True`` the env speaks the closed loop (``evaluation.closed_loop``): the prompt
@@ -29,10 +31,10 @@ from gymnasium import spaces
 
 from alphaspace.errors import SceneError
 from alphaspace.judging.outcome import MAX_STEPS
-from alphaspace.sim.execute import Simulation
+from alphaspace.sim.execute import Simulation, dirt_area
 from alphaspace.tasks import Task, sample_episode
 from alphaspace.tasks.conditions import ROBOT
-from alphaspace.tasks.kinds import judge, task_kinds
+from alphaspace.tasks.kinds import get_kind, judge, task_kinds
 from alphaspace.world import (
     COLORS,
     FIXTURES,
@@ -41,6 +43,7 @@ from alphaspace.world import (
     MAX_ROTATION,
     MAX_Z,
     PROFILES,
+    WIPE_SHAPES,
     Scene,
     get_profile,
 )
@@ -102,8 +105,9 @@ class ManipulationEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         if self._camera is not None:
             self._camera.close()
             self._camera = None
-        self.simulation = Simulation(self.scene, visual=self.render_mode is not None)
+        self.simulation = Simulation(self.scene, visual=self.render_mode is not None, dirt_area=dirt_area(self.task))
         self.steps = 0
+        self.trajectory: list[Any] = []
         return self._observation(), {"instruction": self.task.instruction, "scene": self.scene.to_dict()}
 
     def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
@@ -111,8 +115,11 @@ class ManipulationEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             raise RuntimeError("call reset() before step()")
         self.steps += 1
         feedback = self.simulation.step(list(np.asarray(action).tolist()), self.steps)
+        self.trajectory.append(feedback)
         success, check, reason = False, "", "the gripper is closed"
-        if self.simulation.gripper_open:
+        if get_kind(self.task.kind).tool is not None:  # its tool stays held: judged by what it did
+            success, check, reason = judge(self.scene, self.task, self.simulation.final_poses(), self.trajectory)
+        elif self.simulation.gripper_open:
             success, check, reason = self._judge_copy()
         truncated = not success and self.steps >= self.max_steps
         info: dict[str, Any] = {
@@ -162,8 +169,8 @@ class ManipulationEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         target = -1 if task.target is None else task.target
         task_vector = np.array([task_kinds().index(task.kind), task.source, target, *cell], dtype=np.int64)
         shown = scene or self.scene
-        # The published desk cannot write a sorter's holes: such scenes are shown compact.
-        fixtures = any(obj.shape in FIXTURES for obj in shown.objects)
+        # The published desk cannot write a sorter's holes, a sponge or an area: such scenes are shown compact.
+        fixtures = any(obj.shape in (*FIXTURES, *WIPE_SHAPES) for obj in shown.objects)
         prompt = (encode_compact if fixtures else encode_desk)(shown, task.instruction)
         return {"prompt": prompt, "objects": objects, "task": task_vector}
 

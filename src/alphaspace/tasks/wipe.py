@@ -1,7 +1,8 @@
 """wipe: wipe an area of the table with a sponge (EB-Manipulation's ``wipe_table``: "Wipe the left
 area.").
 
-The scene holds a sponge (``world.SPONGE``) and one or two flat areas (``world.AREAS``: a rectangle,
+The scene holds a sponge (``world.SPONGE``, at a yaw of its own below its half-turn period) and one
+or two flat areas (``world.AREAS``: a rectangle,
 a disc, a star or a triangle); EB's own scenes hold the sponge and two areas of one outline, told
 apart only by where they are. The instruction names the area alone: the sponge is the kind's tool
 (``TaskKind.tool``), the source the instruction never names. The target area holds
@@ -12,19 +13,22 @@ lists the spots it removed.
 
 The compact prompt writes an area's two ends after its line (``lines.end_line``: the farthest
 points of its outline ahead of its centre along its axis and behind it, ``world.area_ends``). The
-plan has seven steps (``WIPE_SCHEMA``): over the sponge at the safe height, down, close, lift; over
-one end of the area at the sweep yaw, down to contact (the grasp height: the sponge's underside is
-on the table there, as it was when grasped), and drag to the other end at that height; the gripper
-never opens again. The sweep yaw turns the sponge's long side across the area's axis: ``90 + the
-area's yaw`` (less a full turn past 119, as a sort's yaws). One pass through the centre covers the
-whole rectangle (30 x 12, as wide as the sponge is long), and 78% of the disc, 84% of the triangle
-and all but the two side points of the star (the least, the disc, leaves about 11 of the 50 spots),
-so every outline takes one pass and seven steps; EB's own plans also take one drag.
+plan has seven steps (``WIPE_SCHEMA``): over the sponge at the safe height, turned to the grasp
+yaw, down, close, lift; over one end of the area at the sweep yaw, down to contact (the grasp
+height: the sponge's underside is on the table there, as it was when grasped), and drag to the
+other end at that height; the gripper never opens again. The grasp yaw closes the fingers across
+the sponge's short side: ``90 + the sponge's yaw``; the sweep yaw turns its long side across the
+area's axis: ``90 + the area's yaw`` (each less a full turn past 119, as a sort's yaws). The
+sponge turns with the hand, so the sweep yaw does not depend on how the sponge lay. One pass
+through the centre covers the whole rectangle (30 x 12, as wide as the sponge is long), and 78% of
+the disc, 84% of the triangle and all but the two side points of the star (the least, the disc,
+leaves about 11 of the 50 spots, 19 at worst in 600 episodes), so every outline takes one pass and
+seven steps; EB's own plans also take one drag.
 
 The reasoning quotes the tallest object, the sponge (``Source:``), the area (resolved from the
 instruction's phrase like any target), the two ends (``Start:``, ``End:``: the grounded grammar
 lets them quote only the ends of the area it named, one each), then the grasp and safe heights and
-the sweep yaw.
+the grasp and sweep yaws.
 """
 
 from __future__ import annotations
@@ -71,7 +75,7 @@ from alphaspace.world import (
 if TYPE_CHECKING:
     from alphaspace.tasks import Task
 
-SWEEP = "sweep yaw"
+GRASP, SWEEP = "grasp yaw", "sweep yaw"
 FINGER_THICKNESS = 5.3  # a closed finger's outer face beyond the object it holds (the kinematic judge's)
 END_REACH = 24  # the farthest (|dx| + |dy|) an area's end lies from its centre: 15 units turned, rounded up
 
@@ -82,14 +86,21 @@ def sweep_line(area_yaw: int) -> tuple[str, int]:
     return f"Sweep yaw = {total} = {value}", value
 
 
+def grasp_line(sponge_yaw: int) -> tuple[str, int]:
+    """The reasoning's grasp-yaw line and its value, from the sponge's yaw as its line writes it."""
+    total, value = turn(sponge_yaw)
+    return f"Grasp yaw = {total} = {value}", value
+
+
 def wipe_values(chosen: Mapping[str, Facts | None], tallest: Facts) -> tuple[list[str], tuple[int, ...]]:
     """The wipe's value lines from the quoted lines' facts: the grasp and safe heights of the pick
-    and place (from the sponge's height and the tallest's), then the sweep yaw from the area's."""
+    and place (from the sponge's height and the tallest's), then the grasp yaw from the sponge's
+    and the sweep yaw from the area's."""
     sponge, area = chosen["source"], chosen["target"]
     assert sponge is not None and area is not None
     lines, (grasp_z, safe_z, _) = height_lines(sponge.height, tallest.height, "table", 0)
-    sweep, yaw = sweep_line(area.yaw)
-    return [*lines[:2], sweep], (grasp_z, safe_z, yaw)
+    (grasp, grasp_yaw), (sweep, sweep_yaw) = grasp_line(sponge.yaw), sweep_line(area.yaw)
+    return [*lines[:2], grasp, sweep], (grasp_z, safe_z, grasp_yaw, sweep_yaw)
 
 
 def end_picks(role: str, chosen: Mapping[str, Facts | None], line: Facts) -> bool:
@@ -104,15 +115,15 @@ def end_picks(role: str, chosen: Mapping[str, Facts | None], line: Facts) -> boo
 WIPE_SCHEMA = PlanSchema(
     "wipe",
     (
-        StepSpec("source", "safe", OPEN),
-        StepSpec("source", "grasp", OPEN),
-        StepSpec("source", "grasp", CLOSED),
-        StepSpec("source", "safe", CLOSED),
+        StepSpec("source", "safe", OPEN, yaw=GRASP),
+        StepSpec("source", "grasp", OPEN, yaw=GRASP),
+        StepSpec("source", "grasp", CLOSED, yaw=GRASP),
+        StepSpec("source", "safe", CLOSED, yaw=GRASP),
         StepSpec("start", "safe", CLOSED, yaw=SWEEP),
         StepSpec("start", "grasp", CLOSED, yaw=SWEEP),
         StepSpec("end", "grasp", CLOSED, yaw=SWEEP),
     ),
-    ("grasp", "safe", SWEEP),
+    ("grasp", "safe", GRASP, SWEEP),
     roles=("source", "target", "start", "end"),
     values=wipe_values,
     features=("start", "end"),
@@ -170,8 +181,6 @@ class Wipe(TaskKind):
             raise TaskError(f"a {self.name} target must be an area ({', '.join(AREAS)}), got the {area.name}")
         if sponge.shape != SPONGE:
             raise TaskError(f"a {self.name} wipes with the {SPONGE}, not the {sponge.name}")
-        if sponge.yaw:
-            raise TaskError(f"a {self.name}'s {SPONGE} lies at yaw 0 (its long side across the fingers)")
 
     def target_shape(self, rng: random.Random, graspable: list[str]) -> str | None:
         return rng.choice(AREAS)
@@ -187,16 +196,17 @@ class Wipe(TaskKind):
         start, end = area_ends(area)
         tallest = scene.objects[compact_order(scene)[0]]
         heights, (grasp_z, safe_z, _) = height_lines(sponge.height, tallest.height, "table", 0)
-        sweep, sweep_yaw = sweep_line(area.yaw)
+        (grasp, grasp_yaw), (sweep, sweep_yaw) = grasp_line(sponge.yaw), sweep_line(area.yaw)
         lines = [f"Tallest: {compact_line(tallest)}"]
         lines += role_lines(scene, task, "Source", task.source, task.source_ref)
         lines += role_lines(scene, task, "Target", task.target, task.target_ref, exclude=task.source)
-        lines += [f"Start: {end_line(area, start)}", f"End: {end_line(area, end)}", *heights[:2], sweep]
-        roll, pitch, default_yaw = DEFAULT_ORIENTATION
+        lines += [f"Start: {end_line(area, start)}", f"End: {end_line(area, end)}", *heights[:2], grasp, sweep]
+        roll, pitch, _ = DEFAULT_ORIENTATION
         at = {"source": (sponge.x, sponge.y), "start": start, "end": end}
         z = {"grasp": grasp_z, "safe": safe_z}
+        yaw = {GRASP: grasp_yaw, SWEEP: sweep_yaw}
         actions = tuple(
-            Action(*at[step.at], z[step.z], roll, pitch, sweep_yaw if step.yaw else default_yaw, step.gripper)
+            Action(*at[step.at], z[step.z], roll, pitch, yaw[step.yaw or GRASP], step.gripper)
             for step in self.schema.steps
         )
         return Plan(actions, "\n".join(lines))
@@ -205,7 +215,8 @@ class Wipe(TaskKind):
         """The wipe's physical rules, as ``validate`` reports them: the step count and gripper
         values (``TaskKind.violations``); steps 1-4 at the sponge (``wrong-object``), grasped
         where the fingers hold it (``grasp-height``) and carried clear of every object but the
-        areas (``transport-height``); steps 5-7 from one end of the area to the other
+        areas (``transport-height``) at the grasp yaw (``grasp-yaw``); steps 5-7 from one end of the
+        area to the other
         (``wrong-sweep``), lowered there to the grasp height and dragged at it (``sweep-height``:
         held above it, the sponge wipes nothing), turned to the sweep yaw (``sweep-yaw``)."""
         problems = super().violations(scene, task, plan)
@@ -232,6 +243,9 @@ class Wipe(TaskKind):
             )
         if actions[5].z != grasp_z or actions[6].z != grasp_z:
             problems.append(("sweep-height", f"the sweep must be at the grasp Z {grasp_z}, where the sponge touches"))
+        _, grasp_yaw = grasp_line(sponge.yaw)
+        if any(a.yaw != grasp_yaw for a in actions[:4]):
+            problems.append(("grasp-yaw", f"steps 1-4 must close across the {sponge.name}: yaw {grasp_yaw}"))
         _, yaw = sweep_line(area.yaw)
         if any(a.yaw != yaw for a in actions[4:]):
             problems.append(("sweep-yaw", f"steps 5-7 must turn the sponge across the {area.name}: yaw {yaw}"))
@@ -261,9 +275,10 @@ class Wipe(TaskKind):
     ) -> tuple[Scene, int, int] | None:
         """A wipe scene and its (sponge, area) indices: the sponge and two areas of one outline
         (``spatial``: EB's scene, nothing else), or the sponge, one or two areas of any outlines and
-        graspable distractors up to the profile's count. The areas turned by random yaws below
-        their periods, the sponge at yaw 0; drawn again until the sweep of the target area is
-        clear of every object (``sweep_blocked``). None where no scene fits."""
+        graspable distractors up to the profile's count. The sponge and the areas turned by random
+        yaws below their periods; drawn again until the hand, turned to grasp the sponge, strikes
+        nothing (``grasp_blocked``) and the sweep of the target area is clear of every object
+        (``sweep_blocked``). None where no scene fits."""
         for _ in range(attempts):
             if spatial:
                 outline = rng.choice(AREAS)
@@ -287,14 +302,14 @@ class Wipe(TaskKind):
                 continue
             objects = [
                 replace(obj, yaw=canonical_yaw(obj.shape, rng.randrange(YAW_PERIODS[obj.shape])))
-                if obj.shape in AREAS
+                if obj.shape in (SPONGE, *AREAS)
                 else obj
                 for obj in placed.objects
             ]
             scene = Scene(tuple(objects), placed.profile)
             sponge = order.index(0)
             area = order.index(rng.choice([k for k, shape in enumerate(shapes) if shape in AREAS]))
-            if sweep_blocked(scene, sponge, area) is None:
+            if grasp_blocked(scene, sponge) is None and sweep_blocked(scene, sponge, area) is None:
                 return scene, sponge, area
         return None
 
@@ -326,6 +341,25 @@ def sweep_blocked(scene: Scene, sponge: int, area: int) -> SceneObject | None:
             along, across = abs(dx * u[0] + dy * u[1]), abs(dx * v[0] + dy * v[1])
             if any(_box_meets_disc(half_u, half_v, along, across, reach) for half_u, half_v in boxes):
                 return obj
+    return None
+
+
+def grasp_blocked(scene: Scene, sponge: int) -> SceneObject | None:
+    """The first object taller than the hand's underside that the hand, turned to the grasp yaw
+    over the sponge, would meet (``HAND_HALF_LENGTH`` by ``HAND_HALF_WIDTH``, each object a disc
+    of its radius and a unit of margin), or None. The open fingers' reach is the profile's rule at
+    any turn (a disc about the sponge)."""
+    held = scene.objects[sponge]
+    angle = math.radians(held.degrees)
+    u, v = (math.cos(angle), math.sin(angle)), (-math.sin(angle), math.cos(angle))
+    level = grasp_height(held.height) + HAND_LIFT
+    for k, obj in enumerate(scene.objects):
+        if k == sponge or obj.shape in AREAS or obj.height <= level:
+            continue
+        dx, dy = obj.x - held.x, obj.y - held.y
+        along, across = abs(dx * u[0] + dy * u[1]), abs(dx * v[0] + dy * v[1])
+        if _box_meets_disc(HAND_HALF_LENGTH, HAND_HALF_WIDTH, along, across, SHAPE_GEOMETRY[obj.shape].radius + 1.0):
+            return obj
     return None
 
 
