@@ -32,10 +32,11 @@ def test_demo_runs_end_to_end(tmp_path, capsys):
     assert "| eb-spatial-24 | tiny (trained here) | physics |" in printed
     assert "| eb-spatial-24 | oracle | physics | 2/2 (100.0%) |" in printed
     runs = json.loads((out / "results.json").read_text())["runs"]
-    suites = ["eb-spatial-24", "standard-900", "spatial-600", "eb-subset-24", "refuse-300", "sort-300"]
+    suites = ["eb-spatial-24", "eb-spatial-48", "standard-900", "spatial-600", "eb-subset-24", "refuse-300"]
+    suites += ["sort-300", "wipe-300"]
     assert [r["summary"]["suite"] for r in runs] == [*suites, "disturbed-300", "eb-spatial-24", "eb-spatial-24"]
-    assert [r["summary"]["policy"] for r in runs] == ["tiny (trained here)"] * 7 + ["oracle", "random"]
-    assert [r["summary"]["loop"] for r in runs] == ["open"] * 6 + ["closed", "open", "open"]
+    assert [r["summary"]["policy"] for r in runs] == ["tiny (trained here)"] * 9 + ["oracle", "random"]
+    assert [r["summary"]["loop"] for r in runs] == ["open"] * 8 + ["closed", "open", "open"]
     assert "| disturbed-300 | tiny (trained here) | kinematic (closed loop) |" in printed
     assert (
         "| refuse-300 | tiny (trained here) | kinematic |" in printed

@@ -140,11 +140,11 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--samples", type=int, default=62_000, help="compact samples to generate (1%% each go to validation and test)"
     )
-    parser.add_argument("--train-steps", type=int, help="training steps (default: the config's, 1600)")
+    parser.add_argument("--train-steps", type=int, help="training steps (default: the config's, 2100)")
     parser.add_argument(
         "--train-minutes",
         type=float,
-        help="a wall-clock training budget instead of the config's step budget (1,600 steps: 7-10 minutes on 2 cores)",
+        help="a wall-clock training budget instead of the config's step budget (2,100 steps: 10-14 minutes on 2 cores)",
     )
     parser.add_argument("--config", type=Path, help="training config (default: configs/cpu-tiny.yaml)")
     parser.add_argument(

@@ -55,7 +55,10 @@ def refuse(scene: Scene, request: Impossible) -> Refusal:
         if request.role == "target":
             assert request.source is not None
             line = compact_line(scene.objects[request.source])
-            lines.append(f"Source, {copied_name(request.source_phrase)}: {line}")
+            if request.source_phrase:
+                lines.append(f"Source, {copied_name(request.source_phrase)}: {line}")
+            else:  # a kind's tool, which its sentence does not name (a wipe's sponge)
+                lines.append(f"Source: {line}")
         role = request.role.capitalize()
         if request.reason == "off-table":
             lines.append("Target: off-table")

@@ -114,7 +114,8 @@ def _build(rng: random.Random, scene: Scene, task: Task, reason: str, held_out: 
     kind = task.kind
     point = task.target_cell
     graspable = [k for k, o in enumerate(scene.objects) if not o.is_container]
-    role = "source" if task.target is None or rng.random() < 0.5 else "target"
+    tool = get_kind(kind).tool is not None  # its sentences name no source (a wipe's sponge): only the target fails
+    role = "target" if tool else "source" if task.target is None or rng.random() < 0.5 else "target"
     into_container = get_kind(kind).target == "container"
     source_words = _name(rng, scene, task.source, held_out)
     target_words = _name(rng, scene, task.target, held_out) if task.target is not None else None
@@ -162,7 +163,7 @@ def _build(rng: random.Random, scene: Scene, task: Task, reason: str, held_out: 
     )
     text = phrasing.text
     source = task.source if role == "target" else None
-    source_phrase = _phrase_in(text, source_words) if source is not None else ""
+    source_phrase = _phrase_in(text, source_words) if source is not None and not tool else ""
     phrase = _phrase_in(text, bad) if bad else ""
     if phrase is None or source_phrase is None:
         return None  # the reader would not find the phrase as written: draw another
