@@ -138,7 +138,9 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("demo", help="the main job on this CPU: generate, train tiny, evaluate in physics")
     parser.add_argument("--out", type=Path, default=Path("demo-output"), help="run folder (default: demo-output)")
     parser.add_argument(
-        "--samples", type=int, default=62_000, help="compact samples to generate (1%% each go to validation and test)"
+        "--samples",
+        type=int,
+        help="compact samples to generate (default: 84,000; 1%% each go to validation and test)",
     )
     parser.add_argument("--train-steps", type=int, help="training steps (default: the config's, 2100)")
     parser.add_argument(
@@ -157,7 +159,7 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
         from alphaspace.demo import DemoSettings, run_demo
 
         settings = DemoSettings(
-            samples=args.samples,
+            samples=args.samples or DemoSettings.samples,
             train_steps=args.train_steps,
             train_minutes=args.train_minutes,
             config=args.config,
