@@ -120,6 +120,8 @@ def test_bad_wipe_tasks_say_what_is_wrong():
         parse_instruction(no_sponge, "Wipe the blue rectangle area.")
     off = Scene((scene.objects[0], SceneObject("blue", "round area", 2, 50, 1)))
     assert PROFILE.violations(off)  # an area's outline off the table breaks the profile
+    with pytest.raises(TaskError, match="reaches off the table: its outline spans x -7 to 11"):
+        Task("wipe", 0, 1).check(off)
 
 
 def test_episodes_are_sampled_as_eb_draws_them_and_read_back():

@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from alphaspace.errors import ConstraintError, TaskError
 from alphaspace.lines import compact_line, compact_order, end_line
+from alphaspace.shapes import area_polygon
 from alphaspace.tasks.kinds import TaskKind, register
 from alphaspace.tasks.pick_place import height_lines, role_lines
 from alphaspace.tasks.schema import Facts, PlanSchema, StepSpec
@@ -54,6 +55,7 @@ from alphaspace.world import (
     DIRT_LEFT,
     DIRT_SPOTS,
     GRASPABLE_SHAPES,
+    GRID_SIZE,
     HAND_HALF_LENGTH,
     HAND_HALF_WIDTH,
     HAND_LIFT,
@@ -181,6 +183,12 @@ class Wipe(TaskKind):
             raise TaskError(f"a {self.name} target must be an area ({', '.join(AREAS)}), got the {area.name}")
         if sponge.shape != SPONGE:
             raise TaskError(f"a {self.name} wipes with the {SPONGE}, not the {sponge.name}")
+        xs, ys = zip(*area_polygon(area), strict=True)
+        if min(xs) < -0.5 or min(ys) < -0.5 or max(xs) > GRID_SIZE - 0.5 or max(ys) > GRID_SIZE - 0.5:
+            raise TaskError(
+                f"the {area.name} reaches off the table: its outline spans x {min(xs):.0f} to {max(xs):.0f} and "
+                f"y {min(ys):.0f} to {max(ys):.0f}, the table 0 to {GRID_SIZE - 1}"
+            )
 
     def target_shape(self, rng: random.Random, graspable: list[str]) -> str | None:
         return rng.choice(AREAS)
