@@ -146,7 +146,7 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--train-minutes",
         type=float,
-        help="a wall-clock training budget instead of the config's step budget (2,100 steps: 10-14 minutes on 2 cores)",
+        help="a wall-clock training budget instead of the config's step budget (2,100 steps: about 15 min on 2 cores)",
     )
     parser.add_argument("--config", type=Path, help="training config (default: configs/cpu-tiny.yaml)")
     parser.add_argument(

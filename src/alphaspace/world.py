@@ -694,6 +694,18 @@ def get_profile(name: str) -> SceneProfile:
         raise SceneError(f"unknown profile {name!r}; allowed: {', '.join(PROFILES)}") from None
 
 
+def draw_identities(rng: random.Random, shapes: list[str], profile: SceneProfile) -> list[tuple[str, str, int]]:
+    """(colour, shape, height) for each of ``shapes`` in turn: a colour no earlier object of that
+    shape has, a height in ``profile``'s range for the shape."""
+    identities: list[tuple[str, str, int]] = []
+    for shape in shapes:
+        taken = {(color, other) for color, other, _ in identities}
+        color = rng.choice([c for c in COLORS if (c, shape) not in taken])
+        low, high = profile.height_range(shape)
+        identities.append((color, shape, rng.randint(low, high)))
+    return identities
+
+
 def place_objects(
     rng: random.Random,
     identities: list[tuple[str, str, int]],

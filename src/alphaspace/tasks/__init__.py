@@ -35,6 +35,7 @@ from alphaspace.world import (
     SHAPES,
     Scene,
     SceneProfile,
+    draw_identities,
     place_objects,
 )
 
@@ -506,12 +507,7 @@ def sample_spatial_episode(
     for _ in range(attempts):
         first, second, *others = rng.sample(list(GRASPABLE_SHAPES), len(GRASPABLE_SHAPES))
         shapes, slots = task_kind.spatial_shapes(rng, first, second, others)
-        identities: list[tuple[str, str, int]] = []
-        for shape in shapes:
-            taken = {(taken_color, taken_shape) for taken_color, taken_shape, _ in identities}
-            color = rng.choice([c for c in COLORS if (c, shape) not in taken])
-            low, high = profile.height_range(shape)
-            identities.append((color, shape, rng.randint(low, high)))
+        identities = draw_identities(rng, shapes, profile)
         order = list(range(len(shapes)))
         rng.shuffle(order)  # scene order tells nothing (the desk prompt lists heights in it)
         try:

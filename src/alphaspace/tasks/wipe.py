@@ -50,7 +50,6 @@ from alphaspace.world import (
     AREA_END,
     AREAS,
     CLOSED,
-    COLORS,
     DEFAULT_ORIENTATION,
     DIRT_LEFT,
     DIRT_SPOTS,
@@ -70,6 +69,7 @@ from alphaspace.world import (
     SceneObject,
     area_ends,
     canonical_yaw,
+    draw_identities,
     grasp_height,
     place_objects,
 )
@@ -82,16 +82,21 @@ FINGER_THICKNESS = 5.3  # a closed finger's outer face beyond the object it hold
 END_REACH = 24  # the farthest (|dx| + |dy|) an area's end lies from its centre: 15 units turned, rounded up
 
 
+def yaw_line(label: str, yaw: int) -> tuple[str, int]:
+    """A reasoning's yaw line (``Sweep yaw = 90 + 5 = 95``) and its value, from the yaw of the
+    object it turns to as its line writes it (``sort.turn``)."""
+    total, value = turn(yaw)
+    return f"{label} yaw = {total} = {value}", value
+
+
 def sweep_line(area_yaw: int) -> tuple[str, int]:
-    """The reasoning's sweep-yaw line and its value, from the area's yaw as its line writes it."""
-    total, value = turn(area_yaw)
-    return f"Sweep yaw = {total} = {value}", value
+    """The sweep-yaw line and its value, from the area's yaw."""
+    return yaw_line("Sweep", area_yaw)
 
 
 def grasp_line(sponge_yaw: int) -> tuple[str, int]:
-    """The reasoning's grasp-yaw line and its value, from the sponge's yaw as its line writes it."""
-    total, value = turn(sponge_yaw)
-    return f"Grasp yaw = {total} = {value}", value
+    """The grasp-yaw line and its value, from the sponge's yaw."""
+    return yaw_line("Grasp", sponge_yaw)
 
 
 def wipe_values(chosen: Mapping[str, Facts | None], tallest: Facts) -> tuple[list[str], tuple[int, ...]]:
@@ -296,12 +301,7 @@ class Wipe(TaskKind):
                 count = rng.randint(max(profile.min_objects, 3) - 1, profile.max_objects - 2)
                 others = [rng.choice(GRASPABLE_SHAPES) for _ in range(max(0, count - len(areas)))]
                 shapes = [SPONGE, *areas, *others[:3]]
-            identities: list[tuple[str, str, int]] = []
-            for shape in shapes:
-                taken = {(c, s) for c, s, _ in identities}
-                color = rng.choice([c for c in COLORS if (c, shape) not in taken])
-                low, high = profile.height_range(shape)
-                identities.append((color, shape, rng.randint(low, high)))
+            identities = draw_identities(rng, shapes, profile)
             order = list(range(len(shapes)))
             rng.shuffle(order)
             try:
