@@ -130,9 +130,16 @@ def run_demo(out: Path, settings: DemoSettings = DemoSettings()) -> int:
     _stage(4, "writing the report", started)
     path = write_results(results, out)
     chart = success_chart(
-        [(f"{r.policy}\n{r.suite}", 100 * r.summary()["success_rate"]) for r in results],
+        [
+            (
+                f"{r.policy}\n{r.suite}\n({r.judge}{', closed loop' if r.loop == 'closed' else ''})",
+                100 * r.summary()["success_rate"],
+            )
+            for r in results
+        ],
         out / "success.png",
-        "Success in our MuJoCo judge (blue) beside published EB-Manipulation numbers (grey)",
+        "Success in our judges (blue; physics or kinematic, as each bar says) "
+        "beside published EB-Manipulation numbers (grey)",
     )
     gifs = _episode_gifs(results, out)
     table = markdown_table(results)

@@ -35,7 +35,8 @@ def success_chart(measured: Sequence[tuple[str, float]], path: Path, title: str 
     ax.text(
         0.99,
         0.97,
-        "blue: measured here in our MuJoCo judge\ngrey: published on EB-Manipulation (not measured here)",
+        "blue: measured here by our judges (MuJoCo physics or the kinematic checker)\n"
+        "grey: published on EB-Manipulation (not measured here)",
         transform=ax.transAxes,
         ha="right",
         va="top",
