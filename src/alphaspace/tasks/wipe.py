@@ -22,7 +22,7 @@ area's axis: ``90 + the area's yaw`` (each less a full turn past 119, as a sort'
 sponge turns with the hand, so the sweep yaw does not depend on how the sponge lay. One pass
 through the centre covers the whole rectangle (30 x 12, as wide as the sponge is long), and 78% of
 the disc, 84% of the triangle and all but the two side points of the star (the least, the disc,
-leaves about 11 of the 50 spots, 19 at worst in 600 episodes), so every outline takes one pass and
+leaves about 11 of the 50 spots, 20 at worst on ``wipe-300``), so every outline takes one pass and
 seven steps; EB's own plans also take one drag.
 
 The reasoning quotes the tallest object, the sponge (``Source:``), the area (resolved from the
