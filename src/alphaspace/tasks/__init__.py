@@ -451,7 +451,7 @@ def sample_episode(
     clear one); ``held_out``: the instruction comes from a held-out family.
     """
     point = get_kind(kind).target == "point"
-    if hasattr(get_kind(kind), "sample"):  # a kind that lays out its own scenes (a wipe's)
+    if get_kind(kind).own_scenes:  # a kind that lays out its own scenes (a wipe's)
         return _own_episode(rng, kind, profile, references=references, held_out=held_out)
     for _ in range(attempts):
         identities = _identities(rng, kind, profile, unique)
@@ -502,7 +502,7 @@ def sample_spatial_episode(
     """
     eb_rule = eb_rule or eb_wording
     task_kind = get_kind(kind)
-    if hasattr(task_kind, "sample"):  # a kind that lays out its own scenes (a wipe's)
+    if task_kind.own_scenes:
         return _own_episode(rng, kind, profile, spatial=True, eb_wording=eb_wording, eb_rule=eb_rule)
     for _ in range(attempts):
         first, second, *others = rng.sample(list(GRASPABLE_SHAPES), len(GRASPABLE_SHAPES))
@@ -526,10 +526,7 @@ def sample_spatial_episode(
             if source_ref is None:
                 continue
             task = replace(task, source_ref=source_ref)
-            frame = task_kind.eb_frame if eb_wording else None
-            return scene, task.with_instruction(
-                phrase(scene, task, rng, frame=frame, request="plain" if frame else None)
-            )
+            return scene, _spatial_words(rng, scene, task, eb_wording)
         group = _source_group(rng, task_kind, shapes[0], eb_wording)
         source_ref = _pair_reference(rng, scene, source, group, eb_rule=eb_rule)
         if not slots:
@@ -547,9 +544,15 @@ def sample_spatial_episode(
         if completed is None:
             continue
         scene, task = completed
-        frame = task_kind.eb_frame if eb_wording else None
-        return scene, task.with_instruction(phrase(scene, task, rng, frame=frame, request="plain" if frame else None))
+        return scene, _spatial_words(rng, scene, task, eb_wording)
     raise ConstraintError(f"no spatial {kind} episode with clear references in {attempts} attempts")
+
+
+def _spatial_words(rng: random.Random, scene: Scene, task: Task, eb_wording: bool) -> Task:
+    """``task`` worded for an EB-like scene: in EB's own sentence (the kind's ``eb_frame``, plain,
+    with a full stop) with ``eb_wording``, else in any training family."""
+    frame = get_kind(task.kind).eb_frame if eb_wording else None
+    return task.with_instruction(phrase(scene, task, rng, frame=frame, request="plain" if frame else None))
 
 
 def _own_episode(
@@ -569,7 +572,7 @@ def _own_episode(
     a relative reference with chance ``references``, or directly."""
     task_kind = get_kind(kind)
     for _ in range(attempts):
-        drawn = task_kind.sample(rng, profile, spatial=spatial)  # type: ignore[attr-defined]
+        drawn = task_kind.sample(rng, profile, spatial=spatial)
         if drawn is None:
             break
         scene, source, target = drawn
@@ -581,10 +584,7 @@ def _own_episode(
             if target_ref is None:
                 continue
             task = replace(task, target_ref=target_ref)
-            frame = task_kind.eb_frame if eb_wording else None
-            return scene, task.with_instruction(
-                phrase(scene, task, rng, frame=frame, request="plain" if frame else None)
-            )
+            return scene, _spatial_words(rng, scene, task, eb_wording)
         if references and rng.random() < references:
             target_ref = language.pick_reference(rng, language.clear_references(scene, target, exclude=source))
             task = replace(task, target_ref=target_ref)

@@ -140,6 +140,18 @@ class TaskKind:
         ``object`` ("the left object")."""
         return shape
 
+    # Whether the kind lays out its own scenes (``sample``) rather than through the generic samplers,
+    # which draw the source first among graspable shapes and the target by ``target_shape``.
+    own_scenes: ClassVar[bool] = False
+
+    def sample(
+        self, rng: random.Random, profile: Any, spatial: bool = False, attempts: int = 200
+    ) -> tuple[Scene, int, int] | None:
+        """A scene of the kind's own layout and its (source, target) indices, for a kind with
+        ``own_scenes`` (a wipe's: its source is a tool no instruction names); ``spatial``: EB's
+        scene. None where none fits in ``attempts``."""
+        raise TaskError(f"the {self.name} kind draws its scenes through the generic samplers")
+
     def complete(self, rng: random.Random, scene: Scene, task: Task, profile: Any) -> tuple[Scene, Task] | None:
         """A sampled episode made whole for this kind (``sample_episode`` and
         ``sample_spatial_episode`` call it once the source and the target are drawn): a kind with

@@ -144,6 +144,7 @@ class Wipe(TaskKind):
     order = 4
     target = "area"
     tool = SPONGE
+    own_scenes = True  # the sponge, the tool, is no graspable shape the generic samplers draw
     fewest_objects = 3  # EB's scene: the sponge and two areas
     check_name = "area_wiped"
     schema = WIPE_SCHEMA
