@@ -259,3 +259,22 @@ def test_the_gymnasium_env_samples_and_rewards_a_wipe():
         if terminated:
             break
     assert rewards[-1] == 1.0 and sum(rewards) == 1.0 and len(rewards) >= 6
+
+
+def test_held_out_wipe_and_sort_wordings_never_reach_a_dataset(tmp_path):
+    """wipe-300's and sort-300's held-out frames (two thirds of each suite) are never drawn for a
+    dataset of those kinds, and the suites' held-out episodes really are held out."""
+    import pyarrow.parquet as pq
+
+    from alphaspace.dataset import GenerateConfig, generate
+    from alphaspace.evaluation.suites import load_suite
+    from alphaspace.tasks.language import is_held_out
+
+    config = GenerateConfig(samples=600, encoding="compact", shard_size=600, mix={"sort": 1, "wipe": 1}, seed=5)
+    generate(config, tmp_path / "data", workers=1, progress=False)
+    rows = [r for f in sorted((tmp_path / "data" / "data").glob("*.parquet")) for r in pq.read_table(f).to_pylist()]
+    assert {r["task_kind"] for r in rows} >= {"sort", "wipe"}
+    assert not any(is_held_out(r["family"]) for r in rows)
+    for name in ("wipe-300", "sort-300"):
+        families = [e.task.family for e in load_suite(name).episodes]
+        assert sum(is_held_out(f) for f in families) == 200, name  # forms 1 and 2 of each three
