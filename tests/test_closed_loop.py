@@ -36,7 +36,6 @@ from alphaspace.judging.disturbances import (
 from alphaspace.judging.outcome import MAX_STEPS, Observation, StepFeedback
 from alphaspace.planner import plan
 from alphaspace.policies import OraclePolicy
-from alphaspace.policies.oracle import after_grasp
 from alphaspace.tasks import Episode, Task
 from alphaspace.tasks.references import Reference
 from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema, StepSpec
@@ -72,7 +71,7 @@ def test_an_undisturbed_oracle_episode_is_one_plan_as_in_the_open_loop(index):
 
 
 def test_the_oracle_continues_from_the_gripper_by_its_schema():
-    assert after_grasp(PICK_AND_PLACE) == after_grasp(SORT_SCHEMA) == 3
+    assert PICK_AND_PLACE.grasp_steps == SORT_SCHEMA.grasp_steps == 3
     # Grasp, let go and grasp again: the plan goes on after the second closing, whatever the count.
     regrasp = PlanSchema(
         "regrasp",
@@ -86,14 +85,14 @@ def test_the_oracle_continues_from_the_gripper_by_its_schema():
         ),
         ("grasp", "safe", "release"),
     )
-    assert after_grasp(regrasp) == 4
+    assert regrasp.grasp_steps == 4 and regrasp.from_grasp().steps == regrasp.steps[4:]
     for scene, task in EPISODES:
         whole = plan(scene, task)
         episode = KinematicEpisode(scene, task)
         for action in whole.actions[:4]:  # approach, lower, close, lift
             episode.step(action)
         observation = episode.observe()
-        assert observation.held == task.source
+        assert observation.held == observation.scene.held == task.source
         rest = ORACLE.replan(observation, task)
         assert rest.actions == whole.actions[3:]  # lift (again, in place), carry, lower, release
         for action in rest.actions:

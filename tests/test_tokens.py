@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import random
 
@@ -142,7 +143,7 @@ def test_parser_accepts_published_spacing():
         (PUBLISHED.replace(", 60, 90, 1]\nStep 2", ", 60, 1]\nStep 2", 1), "a step has 7 fields"),
         (PUBLISHED.replace("Step 7", "Stop 7"), "line 11: expected a line 'Step k: \\[...\\]'"),
         (PUBLISHED.replace("</think>", ""), "<think> is never closed"),
-        ("\n".join(PUBLISHED.splitlines()[:-1]), "the answer has 6 steps, expected 7"),
+        ("\n".join(PUBLISHED.splitlines()[:-1]), "the answer has 6 steps, expected one of 4, 7"),
         ("<think>\nhmm\n</think>", "the answer has no steps"),
         (PUBLISHED.replace('"<|12-3|>"', '"red cube"', 1), "field 1 must be a coarse cell token"),
     ],
@@ -159,9 +160,39 @@ def test_parser_step_count_can_be_relaxed():
 
 def test_vocabulary():
     assert (
-        len(tokens.SEMANTIC_TOKENS) == len(set(tokens.SEMANTIC_TOKENS)) == 625 + 16 + 19 + 6 + 1 + 6 + 119 + 1 + 4 + 6
+        len(tokens.SEMANTIC_TOKENS)
+        == len(set(tokens.SEMANTIC_TOKENS))
+        == 625 + 16 + 19 + 6 + 1 + 6 + 119 + 1 + 4 + 6 + 1
     )
+    assert tokens.SEMANTIC_TOKENS[-1] == tokens.HELD_TOKEN  # the newest last: older ids unchanged
     assert "<|triangular prism|>" in tokens.SEMANTIC_TOKENS and "<|24-24|>" in tokens.SEMANTIC_TOKENS
+
+
+@pytest.mark.parametrize("encoding", ["compact", "desk"])
+def test_the_object_in_the_gripper_is_marked_and_read_back(encoding):
+    scene = Scene((SceneObject("red", "cube", 10, 10, 5), SceneObject("blue", "container", 50, 50, 8)), "default", 0)
+    prompt = tokens.encode_prompt(scene, "Put the red cube into the blue container.", encoding)
+    decoded, _ = (tokens.decode_compact if encoding == "compact" else tokens.decode_desk)(prompt, "default")
+    assert decoded.objects[decoded.held] == scene.objects[0]
+    free = dataclasses.replace(scene, held=None)
+    assert tokens.HELD_TOKEN not in tokens.encode_prompt(free, "x", encoding) and "Held:" not in tokens.encode_prompt(
+        free, "x", encoding
+    )
+    if encoding == "compact":  # the mark is a line of its own, after the object's line
+        assert f"{tokens.compact_line(scene.objects[0])}\n{tokens.HELD_TOKEN}\n" in prompt
+    assert Scene.from_dict(scene.to_dict()) == scene and "held" not in free.to_dict()
+
+
+def test_a_held_mark_that_names_no_object_is_refused():
+    line = "<|cube|><|red|><|1-1|><|local-0-0|> 3"
+    with pytest.raises(ParseError, match="must follow the one object held"):
+        tokens.decode_compact(f"<scene>\n{tokens.HELD_TOKEN}\n{line}\n</scene>")
+    with pytest.raises(ParseError, match="must follow the one object held"):
+        tokens.decode_compact(f"<scene>\n{line}\n{tokens.HELD_TOKEN}\n{tokens.HELD_TOKEN}\n</scene>")
+    with pytest.raises(ParseError, match="cannot be held"):
+        tokens.decode_compact(f"<scene>\n<|container|><|red|><|1-1|><|local-0-0|> 3\n{tokens.HELD_TOKEN}\n</scene>")
+    with pytest.raises(SceneError, match="held must be an object's index"):
+        Scene((SceneObject("red", "cube", 1, 1, 1),), held=1)
 
 
 def test_bad_prompts():

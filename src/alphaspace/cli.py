@@ -423,6 +423,9 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     loop.add_argument("--slip", **rate, help="grasp slip: the held object falls before the carry")
     loop.add_argument("--nudge", **rate, help="the source moves 2-4 cm before the first step")
     loop.add_argument("--moving-target", **rate, help="the target moves 5-25 cm as the carry starts")
+    loop.add_argument(
+        "--no-path", **rate, help="no path for the carry: it does not run, and the source stays in the gripper"
+    )
     loop.add_argument("--observation-noise", **rate, help="the positions the policy is shown jittered by 1 unit")
     loop.add_argument(
         "--disturbance-seed", type=int, metavar="N", help="draw other episodes disturbed (0: the suite's draws)"
@@ -491,6 +494,7 @@ def _disturbances(args: argparse.Namespace) -> Any:
         "slip": args.slip,
         "nudge": args.nudge,
         "moving_target": args.moving_target,
+        "no_path": args.no_path,
         "noise": args.observation_noise,
     }
     if all(rate is None for rate in rates.values()):
@@ -587,7 +591,7 @@ def add_render(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--disturb",
         nargs="+",
-        choices=("slip", "nudge", "moving-target"),
+        choices=("slip", "nudge", "moving-target", "no-path"),
         help="with --plan oracle: run the episode in the closed loop with these disturbances firing, and draw "
         "every turn (a slip and the replan that recovers from it)",
     )

@@ -25,13 +25,21 @@ from alphaspace.world import (
 
 def plan(scene: Scene, task: Task) -> Plan:
     """The oracle's plan for ``task`` in ``scene``, with a reasoning that states every value it uses:
-    the plan of the task's kind (``TaskKind.plan``), whose step count must be in the kind's range."""
+    the plan of the task's kind (``TaskKind.plan``), whose step count must be in the kind's range.
+
+    Where the scene's ``held`` object is the source (a scene observed mid-episode), the plan goes on
+    from the gripper: the kind's plan without its steps up to the grasp
+    (``PlanSchema.from_grasp``), its reasoning ending ``Held: <the source's line>``. An object held
+    that is not the source is let go by the whole plan's first step, which opens the gripper."""
     task.check(scene)
     kind = get_kind(task.kind)
     made = kind.plan(scene, task)
     if len(made.actions) not in kind.steps:
         raise TaskError(f"the {kind.name} kind planned {len(made.actions)} steps, outside its range {kind.steps}")
-    return made
+    if scene.held is None or scene.held != task.source:
+        return made
+    held = f"Held: {compact_line(scene.objects[task.source])}"
+    return Plan(made.actions[kind.schema.grasp_steps :], f"{made.reasoning}\n{held}")
 
 
 def refuse(scene: Scene, request: Impossible) -> Refusal:

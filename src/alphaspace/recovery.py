@@ -8,15 +8,16 @@ the scene observed since (the objects where they are now, a toppled one with its
 recovery sample is that conversation with the oracle's answers in both assistant turns: the oracle's
 plan of the episode, run by the kinematic judge under a disturbance drawn from the sample's seed
 (``RECOVERY_DISTURBANCES``: the object slips from the grasp mid-transport, an object is nudged
-before the grasp, or the target moves once the plan is made), the feedback and the observation it
-left, and the oracle's plan from that observation (``policies.OraclePolicy.replan``). Training covers
+before the grasp, the target moves once the plan is made, or the carry finds no path and the
+object stays in the gripper), the feedback and the observation it left, and the oracle's plan from
+that observation (``policies.OraclePolicy.replan``): from the grasp on where the observation marks
+the source held (``planner.plan``, ``PlanSchema.from_grasp``). Training covers
 both answers (the chat template marks every assistant turn for the loss) and never the prompts or
 the feedback.
 
-Only the first replan is kept. An episode the disturbance leaves unharmed (the first plan succeeds),
-or one that ends with the object still between the fingers (the oracle's plan would then start
-after the grasp, a plan shorter than the kind's schema), gives no recovery sample: ``recovery_turns``
-returns None and the row stays an ordinary one.
+Only the first replan is kept. An episode the disturbance leaves unharmed (the first plan
+succeeds) gives no recovery sample: ``recovery_turns`` returns None and the row stays an ordinary
+one.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from alphaspace.tasks import Episode, Task
 from alphaspace.world import Scene
 
 # One disturbance or more fires in most episodes; each alone is enough to need a replan.
-RECOVERY_DISTURBANCES = Disturbances(slip=0.5, nudge=0.4, moving_target=0.3)
+RECOVERY_DISTURBANCES = Disturbances(slip=0.5, nudge=0.4, moving_target=0.3, no_path=0.3)
 
 
 def recovery_turns(
@@ -37,7 +38,7 @@ def recovery_turns(
 ) -> list[dict[str, Any]] | None:
     """The four messages of a recovery sample of the episode (``scene``, ``task``), its disturbances
     drawn from ``seed``: the prompt and the oracle's plan, the follow-up turn after that plan ran, and
-    the oracle's plan from the observation; None where no replan from an open gripper follows."""
+    the oracle's plan from the observation; None where no replan follows."""
     from alphaspace.evaluation.closed_loop import LoopEpisode, ask, followup_prompt
     from alphaspace.policies import OraclePolicy
 
@@ -45,7 +46,7 @@ def recovery_turns(
     loop = LoopEpisode.start(Episode(scene, task, seed=seed), "kinematic", disturbances)
     first_view = loop.view
     loop.take(ask(oracle, [loop])[0])
-    if loop.ended or loop.view.held is not None:
+    if loop.ended:
         return None
     (replan,) = ask(oracle, [loop])
     if replan.plan is None or not replan.plan.actions:

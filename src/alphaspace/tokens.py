@@ -42,7 +42,7 @@ from alphaspace.lines import (  # noqa: F401  (scene lines are part of the promp
     scene_lines,
     yaw_token,
 )
-from alphaspace.tasks.kinds import get_kind, task_kinds
+from alphaspace.tasks.kinds import get_kind, step_counts, task_kinds
 from alphaspace.tasks.language import find_point
 from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
 from alphaspace.world import (
@@ -67,7 +67,9 @@ from alphaspace.world import (
 )
 
 ENCODINGS = ("desk", "compact")
-# Version of the prompt and answer text, recorded in datasets and checkpoints. 8: the wipe's sponge
+# Version of the prompt and answer text, recorded in datasets and checkpoints. 9: an object the gripper
+# holds (a scene observed mid-episode) is marked (``HELD_TOKEN``; scenes without one read as in 8),
+# and a plan from such a scene goes on from the grasp; 8: the wipe's sponge
 # and areas, and the lines of an area's two ends (new tokens; scenes without them read as in 7);
 # 7: shape sorters and
 # the lines of their holes (new tokens; scenes without one read as in 6); 6: a turned object
@@ -79,7 +81,7 @@ ENCODINGS = ("desk", "compact")
 # names (a move's target) is in the compact prompt as cell tokens too (2: coordinates only); 2:
 # compact lines put the shape before the colour (1: colour first). A model only plans well with the
 # version it learned.
-FORMAT_VERSION = 8
+FORMAT_VERSION = 9
 
 
 def format_mismatch(recorded: object) -> str | None:
@@ -89,7 +91,7 @@ def format_mismatch(recorded: object) -> str | None:
         return None
     return (
         f"prompt format {recorded}; this version writes format {FORMAT_VERSION} "
-        "(sponges, areas and their ends, shape sorters and their holes, "
+        "(the object in the gripper marked, sponges, areas and their ends, shape sorters and their holes, "
         "yaw tokens and no fixed step count in the compact prompt, "
         "stacks 'in sequence' base first, relative references resolved in the reasoning, "
         "reasoning from the tallest object, move targets "
@@ -107,6 +109,10 @@ YAW_TOKENS = [f"<|yaw-{k}|>" for k in range(1, YAW_BINS)]
 FIXTURE_TOKENS = [f"<|{shape}|>" for shape in FIXTURES] + [f"<|{shape} hole|>" for shape in SORTABLE_SHAPES]
 WIPE_TOKENS = [f"<|{shape}|>" for shape in (*WIPE_SHAPES, AREA_END)]
 EMPTY_TOKEN = "<|empty|>"
+# The object between the closed fingers, in a scene observed mid-episode: the compact prompt writes
+# this token as a line of its own after the object's line; the desk prompt names the object after it
+# on a ``Held:`` line.
+HELD_TOKEN = "<|held|>"
 MARKUP_TOKENS = ["<desk>", "</desk>", "<scene>", "</scene>", "<think>", "</think>"]
 # The whole semantic vocabulary, in a fixed order (tokenizers add these as normal tokens; the newest
 # last, so that older tokens keep their ids).
@@ -120,6 +126,7 @@ SEMANTIC_TOKENS = [
     *YAW_TOKENS,
     *FIXTURE_TOKENS,
     *WIPE_TOKENS,
+    HELD_TOKEN,
 ]
 
 DESK_SYSTEM = (
@@ -163,7 +170,11 @@ def encode_desk(scene: Scene, instruction: str) -> str:
     for r, cells in occupied.items():
         rows[r] = "".join(cells)
     heights = json.dumps({f"<|{o.color}|><|{o.shape}|>": o.height for o in scene.objects})
-    return f"{DESK_SYSTEM}\nObject heights: {heights}\nTask: {instruction}\n<desk>\n" + "\n".join(rows) + "\n</desk>"
+    grasped = None if scene.held is None else scene.objects[scene.held]
+    held = "" if grasped is None else f"\nHeld: <|{grasped.color}|><|{grasped.shape}|>"
+    return (
+        f"{DESK_SYSTEM}\nObject heights: {heights}{held}\nTask: {instruction}\n<desk>\n" + "\n".join(rows) + "\n</desk>"
+    )
 
 
 def picked_object(scene: Scene, plan: Plan, schema: PlanSchema = PICK_AND_PLACE) -> int | None:
@@ -200,11 +211,16 @@ def target_line(instruction: str) -> str | None:
 
 def encode_compact(scene: Scene, instruction: str) -> str:
     """The compact prompt: one line per object (tallest first), the task, and for a task that names a
-    point of the table, that point as its cell tokens (so a model copies the cell like an object's)."""
+    point of the table, that point as its cell tokens (so a model copies the cell like an object's);
+    the object in the gripper (``Scene.held``) has a ``HELD_TOKEN`` line after its own."""
     lines = [
         line
         for i in compact_order(scene)
-        for line in (compact_line(scene.objects[i]), *feature_lines(scene.objects[i]))
+        for line in (
+            compact_line(scene.objects[i]),
+            *feature_lines(scene.objects[i]),
+            *((HELD_TOKEN,) if i == scene.held else ()),
+        )
     ]
     prompt = f"{COMPACT_SYSTEM}\n<scene>\n" + "\n".join(lines) + f"\n</scene>\nTask: {instruction}"
     target = target_line(instruction)
@@ -243,15 +259,21 @@ def _section(text: str, start: str, end: str) -> tuple[str, str]:
 def decode_compact(prompt: str, profile: str = "default") -> tuple[Scene, str]:
     """(scene, instruction) from a compact prompt; the objects come in the prompt's order (tallest first)."""
     body, instruction = _section(prompt, "<scene>", "</scene>")
-    objects = []
+    objects: list[SceneObject] = []
+    held = None
     for number, line in enumerate(body.strip().splitlines(), 1):
         match = _COMPACT_LINE_RE.fullmatch(line.strip())
         if match is None:
             if _HOLE_LINE_RE.fullmatch(line.strip()):
                 continue  # a sorter's hole or an area's end: its object's line says where it is
+            if line.strip() == HELD_TOKEN:
+                if held is not None or not objects:
+                    raise ParseError(f"a {HELD_TOKEN} line must follow the one object held", number, line)
+                held = len(objects) - 1
+                continue
             raise ParseError("malformed scene line", number, line)
         objects.append(_line_object(match, number))
-    return Scene(tuple(objects), profile), instruction
+    return _scene(objects, profile, held), instruction
 
 
 def decode_desk(prompt: str, profile: str = "paper") -> tuple[Scene, str]:
@@ -279,7 +301,21 @@ def decode_desk(prompt: str, profile: str = "paper") -> tuple[Scene, str]:
                 if key not in heights:
                     raise ParseError(f"no height given for {key}", number)
                 objects.append(_make_object(m[3], m[4], x, y, heights[key], number, m[5]))
-    return Scene(tuple(objects), profile), instruction
+    held = None
+    held_line = re.search(r"^Held: <\|([a-z]+)\|><\|([a-z ]+)\|>$", prompt, re.MULTILINE)
+    if held_line is not None:
+        names = [(o.color, o.shape) for o in objects]
+        if held_line.group(1, 2) not in names:
+            raise ParseError(f"the object held, {held_line.group(0)[6:]}, is not on the desk")
+        held = names.index(held_line.group(1, 2))
+    return _scene(objects, profile, held), instruction
+
+
+def _scene(objects: list[SceneObject], profile: str, held: int | None) -> Scene:
+    try:
+        return Scene(tuple(objects), profile, held)
+    except SceneError as error:
+        raise ParseError(str(error)) from None
 
 
 def _cell_to_fine(r: int, c: int, i: int, j: int, line: int) -> tuple[int, int]:
@@ -375,8 +411,9 @@ KIND_STEPS = "kinds"
 
 
 def kind_step_counts() -> frozenset[int]:
-    """The step counts the registered task kinds' plans may have (``TaskKind.steps``)."""
-    return frozenset(n for name in task_kinds() for n in get_kind(name).steps)
+    """The step counts the registered task kinds' plans may have (``tasks.kinds.step_counts``: a
+    kind's ``steps``, and its steps after the grasp)."""
+    return frozenset(n for name in task_kinds() for n in step_counts(get_kind(name)))
 
 
 def parse_answer(text: str, steps: int | range | str | None = KIND_STEPS) -> Plan:

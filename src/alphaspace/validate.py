@@ -26,7 +26,7 @@ from alphaspace import planner, tokens
 from alphaspace.dataset import SPLITS, read_info
 from alphaspace.errors import AlphaSpaceError, DatasetError
 from alphaspace.tasks import Impossible, Task, parse_instruction, profile_violations
-from alphaspace.tasks.kinds import get_kind, kind_for_target
+from alphaspace.tasks.kinds import get_kind, kind_for_target, plan_violations
 from alphaspace.tasks.language import find_point
 from alphaspace.world import Action, Plan, Scene, SceneObject, get_profile
 
@@ -166,14 +166,14 @@ def check_row(row: dict[str, Any]) -> list[tuple[str, str]]:
         problems.append(("solution-mismatch", "the answer's steps differ from the solution column"))
     if len(messages) == 4:
         problems += check_recovery(row["encoding"], scene, task, messages[2]["content"], messages[3]["content"])
-    return problems + get_kind(task.kind).violations(scene, task, plan)
+    return problems + plan_violations(scene, task, plan)
 
 
 def check_recovery(encoding: str, scene: Scene, task: Task, followup: str, answer: str) -> list[tuple[str, str]]:
     """The violations of a recovery conversation's second exchange (``alphaspace.recovery``): the
     follow-up turn is EB's feedback text, then a prompt of the same objects (each colour and shape
     as in the row's scene, wherever they are now) and the same instruction; the answer is a plan of
-    the kind for the scene it observed."""
+    the kind for the scene it observed (from the grasp on where it marks the source held)."""
     from alphaspace.evaluation.closed_loop import FEEDBACK_OPENING
 
     feedback, _, observed_prompt = followup.partition("\n\n")
@@ -193,7 +193,11 @@ def check_recovery(encoding: str, scene: Scene, task: Task, followup: str, answe
         return [("recovery-parse", str(error))]
     order = {(o.color, o.shape): k for k, o in enumerate(observed.objects)}
     objects = tuple(observed.objects[order[(o.color, o.shape)]] for o in scene.objects)  # the row's order
-    return get_kind(task.kind).violations(Scene(objects, scene.profile), task, replan)
+    held = None
+    if observed.held is not None:
+        grasped = observed.objects[observed.held]
+        held = next(k for k, o in enumerate(scene.objects) if (o.color, o.shape) == (grasped.color, grasped.shape))
+    return plan_violations(Scene(objects, scene.profile, held), task, replan)
 
 
 def _check_file(path: str) -> tuple[Report, list[tuple[str, str, int]]]:

@@ -389,10 +389,13 @@ class SceneObject:
 
 @dataclass(frozen=True)
 class Scene:
-    """The objects on the table and the name of the profile that sampled them."""
+    """The objects on the table and the name of the profile that sampled them; ``held``, the index of
+    the object between the closed fingers (a scene observed mid-episode; None: the gripper holds
+    nothing), where the object's position is the grasp point under the hand."""
 
     objects: tuple[SceneObject, ...]
     profile: str = "default"
+    held: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "objects", tuple(self.objects))
@@ -405,6 +408,11 @@ class Scene:
             if (obj.color, obj.shape) in seen:
                 raise SceneError(f"two objects are both the {obj.name}; colour + shape must be unique")
             seen.add((obj.color, obj.shape))
+        if self.held is not None:
+            if isinstance(self.held, bool) or not isinstance(self.held, int) or not 0 <= self.held < len(self.objects):
+                raise SceneError(f"held must be an object's index in [0, {len(self.objects) - 1}], got {self.held!r}")
+            if not self.objects[self.held].is_graspable:
+                raise SceneError(f"the {self.objects[self.held].name} cannot be held: it is not graspable")
 
     def find(self, color: str, shape: str) -> int:
         for index, obj in enumerate(self.objects):
@@ -413,7 +421,8 @@ class Scene:
         raise SceneError(f"the scene has no {color} {shape}")
 
     def to_dict(self) -> dict[str, Any]:
-        return {"profile": self.profile, "objects": [obj.to_dict() for obj in self.objects]}
+        data: dict[str, Any] = {"profile": self.profile, "objects": [obj.to_dict() for obj in self.objects]}
+        return data if self.held is None else data | {"held": self.held}
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), separators=(",", ":"))
@@ -431,7 +440,7 @@ class Scene:
                 raise SceneError(f"object {index} lacks {', '.join(sorted(missing))}")
             values = (item["color"], item["shape"], item["x"], item["y"], item["height"], item.get("yaw", 0))
             objects.append(SceneObject(*values))
-        return cls(tuple(objects), str(data.get("profile", "default")))
+        return cls(tuple(objects), str(data.get("profile", "default")), data.get("held"))
 
     @classmethod
     def from_json(cls, text: str) -> Scene:

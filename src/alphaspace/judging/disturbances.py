@@ -15,6 +15,10 @@ same way on any worker, by either judge, open loop or closed:
   about to let the carried object go (the target's old spot, taken as the source standing there),
   so that the robot can pick it up again. A point has no object to move and a shape sorter is
   fixed to the table, so neither moves.
+* ``no-path``: the motion planner finds no path for the first transport step (EB-Manipulation's
+  "Could not find a path.", which its planner meets now and then): the step does not run and is
+  reported ``unreachable``, so the plan ends with the source still in the closed fingers, and the
+  policy plans again from a scene that marks it held (``Scene.held``).
 * ``noise``: every scene the policy is shown in the episode (the first one and each observation)
   has its objects' positions jittered by up to ``NOISE_UNITS`` in x and y; the judge's state is not.
 
@@ -39,12 +43,22 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from alphaspace.errors import AlphaSpaceError, SceneError
-from alphaspace.judging.outcome import Observation, Outcome, StepFeedback, SteppedEpisode, plan_steps, read_step
+from alphaspace.judging.outcome import (
+    UNREACHABLE,
+    Observation,
+    Outcome,
+    StepFeedback,
+    SteppedEpisode,
+    plan_steps,
+    read_step,
+    step_values,
+)
 from alphaspace.tasks import Task
 from alphaspace.world import CLOSED, GRID_SIZE, SORTER, Plan, Scene, SceneObject, get_profile
 
-SLIP, NUDGE, MOVING_TARGET, NOISE = "slip", "nudge", "moving-target", "noise"
-KINDS = (SLIP, NUDGE, MOVING_TARGET, NOISE)
+SLIP, NUDGE, MOVING_TARGET, NO_PATH, NOISE = "slip", "nudge", "moving-target", "no-path", "noise"
+KINDS = (SLIP, NUDGE, MOVING_TARGET, NO_PATH, NOISE)
+NO_PATH_MESSAGE = "Could not find a path."
 NUDGE_DISTANCE = (4.0, 8.0)  # units (1 unit = 5 mm)
 TARGET_DISTANCE = (10.0, 50.0)
 NOISE_UNITS = 1
@@ -66,6 +80,7 @@ class Disturbances:
     moving_target: float = 0.0
     noise: float = 0.0
     salt: int = 0
+    no_path: float = 0.0
 
     def __post_init__(self) -> None:
         for name, rate in self.rates().items():
@@ -73,7 +88,13 @@ class Disturbances:
                 raise DisturbanceError(f"the {name} rate must be a number in [0, 1], got {rate!r}")
 
     def rates(self) -> dict[str, float]:
-        return {SLIP: self.slip, NUDGE: self.nudge, MOVING_TARGET: self.moving_target, NOISE: self.noise}
+        return {
+            SLIP: self.slip,
+            NUDGE: self.nudge,
+            MOVING_TARGET: self.moving_target,
+            NO_PATH: self.no_path,
+            NOISE: self.noise,
+        }
 
     @property
     def active(self) -> bool:
@@ -125,7 +146,7 @@ class Draws:
         for obj in observation.scene.objects:
             x, y = (min(max(v + rng.randint(-NOISE_UNITS, NOISE_UNITS), 0), GRID_SIZE - 1) for v in (obj.x, obj.y))
             objects.append(dataclasses.replace(obj, x=x, y=y))
-        return dataclasses.replace(observation, scene=Scene(tuple(objects), observation.scene.profile))
+        return dataclasses.replace(observation, scene=dataclasses.replace(observation.scene, objects=tuple(objects)))
 
     def first_view(self, scene: Scene) -> Scene:
         """The scene the policy plans its first plan from."""
@@ -165,6 +186,13 @@ class DisturbedEpisode:
         if NUDGE in self.pending:
             self.pending.discard(NUDGE)
             self._move(NUDGE, self.task.source, NUDGE_DISTANCE, number)
+        if NO_PATH in self.pending and self._transport(raw):  # the others wait for the next carry
+            self.pending.discard(NO_PATH)
+            self.fired.add(NO_PATH)
+            self.events.append(f"{NO_PATH}: no path for step {number}; the {self._name(self.task.source)} stayed held")
+            feedback = StepFeedback(number, step_values(raw), UNREACHABLE, NO_PATH_MESSAGE)
+            self.steps.append(feedback)
+            return feedback
         if self.pending & {SLIP, MOVING_TARGET} and self._transport(raw):
             if SLIP in self.pending:
                 self.pending.discard(SLIP)

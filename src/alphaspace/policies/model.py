@@ -133,11 +133,12 @@ class ModelPolicy:
         answer grammar grounded in the scene (its objects' lines, and the point the task names). A
         ``Task`` is decoded with its kind's plan schema (``TaskKind.schema``); an instruction alone
         with the schema of the kind whose fixture it names ("... into the shape sorter": the sort's,
-        ``tasks.kind_named_by``), else the pick and place's. A schema the grounded header cannot ground
+        ``tasks.kind_named_by``), else the pick and place's; from the grasp on where the scene marks
+        an object in the gripper (``schema_for``). A schema the grounded header cannot ground
         (``PlanSchema.grounds``) is decoded by the answer grammar of its step count."""
         if not self.constrained:
             return None
-        grammar = self.schema_grammar(schema_for(task))
+        grammar = self.schema_grammar(schema_for(task, scene))
         if not self.grounded or not grammar.schema.grounds:  # a schema the header cannot ground: its steps' count
             return grammar
         return grounded_in(grammar, scene, instruction_of(task))
@@ -279,13 +280,16 @@ def chat_prefill(tokenizer: Any) -> str:
     return tail[tail.index("<think>") :] if "<think>" in tail else ""
 
 
-def schema_for(task: Task | str) -> PlanSchema:
+def schema_for(task: Task | str, scene: Scene | None = None) -> PlanSchema:
     """The plan schema an episode is decoded with: its kind's, or for words alone the kind's whose
-    fixture they name, else the pick and place's."""
+    fixture they name, else the pick and place's; from the grasp on (``PlanSchema.from_grasp``)
+    where ``scene`` marks an object in the gripper (``Scene.held``), which the plan then carries."""
     if isinstance(task, Task):
-        return get_kind(task.kind).schema
-    named = kind_named_by(task if isinstance(task, str) else instruction_of(task))
-    return get_kind(named).schema if named is not None else PICK_AND_PLACE
+        schema = get_kind(task.kind).schema
+    else:
+        named = kind_named_by(task if isinstance(task, str) else instruction_of(task))
+        schema = get_kind(named).schema if named is not None else PICK_AND_PLACE
+    return schema.from_grasp() if scene is not None and scene.held is not None else schema
 
 
 def grounded_in(grammar: Any, scene: Scene, instruction: str) -> Any:

@@ -13,11 +13,8 @@ from alphaspace.policies.base import EpisodeLike
 from alphaspace.tasks import Impossible, Task
 from alphaspace.tasks.conditions import ROBOT, TABLE, ObjectPose
 from alphaspace.tasks.kinds import get_kind
-from alphaspace.tasks.schema import PlanSchema
 from alphaspace.world import (
-    CLOSED,
     CONTAINER_FLOOR,
-    OPEN,
     SHAPE_GEOMETRY,
     SORTER,
     Plan,
@@ -40,37 +37,18 @@ class OraclePolicy:
         """The next plan from ``observation`` for the same task, whose objects are the observed
         scene's in the same order (a relative reference is not read again: the object it named
         may have moved past its rival). Done (an empty plan) where the observation shows the task
-        achieved (``observed_achieved``); where the source is held, the kind's plan from the
-        gripper on (``after_grasp``); else its whole plan from the observed scene."""
+        achieved (``observed_achieved``); else the oracle's plan from the observed scene, which goes
+        on from the gripper where it holds the source (``planner.plan``)."""
         if isinstance(task, Impossible):
             return planner.refuse(observation.scene, task)
         task = dataclasses.replace(task, source_ref=None, target_ref=None)
         scene = observation.scene
         if observed_achieved(observation, task):
             return Plan((), f"Done: {get_kind(task.kind).achieved(scene, task)}.")
-        made = planner.plan(scene, task)
-        if observation.held != task.source:
-            return made
-        start = after_grasp(get_kind(task.kind).schema)
-        held = f"Held: the {scene.objects[task.source].name}; from step {start + 1} of the plan on"
-        return Plan(made.actions[start:], f"{made.reasoning}\n{held}")
+        return planner.plan(scene, task)
 
     def replan_batch(self, turns: Sequence[tuple[Observation, Task | Impossible]]) -> list[Plan | Refusal]:
         return [self.replan(observation, task) for observation, task in turns]
-
-
-def after_grasp(schema: PlanSchema) -> int:
-    """How many of ``schema``'s steps come up to and including the grasp: the last step at the
-    source that closes the gripper (the one before it left it open). The rest (a pick and place's
-    lift, carry, lower and release) carry on from the gripper."""
-    closing = [
-        k
-        for k, step in enumerate(schema.steps)
-        if step.at == "source" and step.gripper == CLOSED and (k == 0 or schema.steps[k - 1].gripper == OPEN)
-    ]
-    if not closing:
-        raise ValueError(f"the {schema.name} schema never closes the gripper at the source")
-    return closing[-1] + 1
 
 
 def observed_achieved(observation: Observation, task: Task) -> bool:

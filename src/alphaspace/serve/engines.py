@@ -222,7 +222,7 @@ class VLLMEngine:
         limit += with_prefill - len(self.prompt_ids(text))  # the prefill's tokens, which vLLM counts
         if not grammar:
             return text, "", limit
-        schema = schema_for(instruction)
+        schema = schema_for(instruction, scene)
         if not schema.grounds:  # as the local engine: the answer grammar of its step count
             return text, answer_lark(self.tokenizer, schema.count), limit
         lines = tokens.scene_lines(scene)

@@ -33,6 +33,7 @@ kinds' episode counts. Adding a kind is one module that registers it, plus its t
 
 from __future__ import annotations
 
+import dataclasses
 import random
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -261,3 +262,22 @@ def get_kind(name: str) -> TaskKind:
         return REGISTRY[name]
     except KeyError:
         raise TaskError(f"unknown task kind {name!r}; allowed: {', '.join(task_kinds())}") from None
+
+
+def plan_violations(scene: Scene, task: Task, plan: Any) -> list[tuple[str, str]]:
+    """The rules ``plan`` breaks for ``task`` in ``scene`` (``TaskKind.violations``). A plan from a
+    scene whose held object is the source goes on from the grasp (``PlanSchema.from_grasp``): it is
+    checked as the whole plan it completes, the kind's own steps up to the grasp and then its steps,
+    in the scene with nothing held."""
+    kind = get_kind(task.kind)
+    if scene.held is None or scene.held != task.source:
+        return kind.violations(scene, task, plan)
+    free = dataclasses.replace(scene, held=None)
+    grasp = kind.plan(free, task).actions[: kind.schema.grasp_steps]
+    return kind.violations(free, task, dataclasses.replace(plan, actions=(*grasp, *plan.actions)))
+
+
+def step_counts(kind: TaskKind) -> frozenset[int]:
+    """The step counts ``kind``'s plans may have: its ``steps``, and its steps after the grasp (a
+    plan from a scene whose held object is the source)."""
+    return frozenset((*kind.steps, *(count - kind.schema.grasp_steps for count in kind.steps)))

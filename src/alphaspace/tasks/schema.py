@@ -12,6 +12,7 @@ planner's rule checks and ``validate`` read its step count and gripper sequence
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -130,6 +131,29 @@ class PlanSchema:
         """Where steps may go, in the order the grounded header quotes them: the roles, then the
         points (``point 1``, ...)."""
         return (*self.roles, *(f"{POINT}{k}" for k in range(1, self.point_count + 1)))
+
+    @property
+    def grasp_steps(self) -> int:
+        """How many steps come up to and including the grasp: the last step at the source that
+        closes the gripper (the one before it left it open). The rest (a pick and place's lift,
+        carry, lower and release) carry on from the gripper."""
+        closing = [
+            k
+            for k, step in enumerate(self.steps)
+            if step.at == "source" and step.gripper == CLOSED and (k == 0 or self.steps[k - 1].gripper == OPEN)
+        ]
+        if not closing:
+            raise TaskError(f"the {self.name} schema never closes the gripper at the source")
+        return closing[-1] + 1
+
+    def from_grasp(self) -> PlanSchema:
+        """The schema of a plan that goes on with the source already held (a scene whose ``held`` is
+        the source): the steps after ``grasp_steps``, the same roles, value lines and yaws. A
+        schema whose last step is the grasp has nothing to go on with."""
+        rest = self.steps[self.grasp_steps :]
+        if not rest:
+            raise TaskError(f"the {self.name} schema ends with the grasp: nothing goes on from the gripper")
+        return dataclasses.replace(self, name=f"{self.name} from the grasp", steps=rest)
 
     def hand(self, k: int) -> tuple[int, int, int, int] | None:
         """Step ``k``'s (1-based) roll, pitch, yaw and gripper where the schema fixes them all (the
