@@ -15,6 +15,8 @@ from alphaspace.evaluation.closed_loop import (
     NO_PROGRESS,
     STEP_LIMIT,
     SUCCESS,
+    LoopEpisode,
+    ask,
     closed_loop_episode,
     feedback_text,
     random_action,
@@ -25,6 +27,8 @@ from alphaspace.evaluation.suites import SUITE_DISTURBANCES, load_suite
 from alphaspace.judging import KinematicEpisode
 from alphaspace.judging.disturbances import (
     MOVING_TARGET,
+    NO_PATH,
+    NO_PATH_MESSAGE,
     NOISE,
     NUDGE,
     SLIP,
@@ -37,6 +41,7 @@ from alphaspace.judging.outcome import MAX_STEPS, Observation, StepFeedback
 from alphaspace.planner import plan
 from alphaspace.policies import OraclePolicy
 from alphaspace.tasks import Episode, Task
+from alphaspace.tasks.kinds import get_kind
 from alphaspace.tasks.references import Reference
 from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema, StepSpec
 from alphaspace.tasks.sort import SORT_SCHEMA
@@ -46,6 +51,8 @@ from test_sim import PLACE, SCENE  # the simulator tests' scene: a cube, a conta
 STANDARD = load_suite("standard-900").episodes
 EPISODES = load_suite("standard-900", limit=9).episodes  # three each of place, stack and move
 ORACLE = OraclePolicy()
+SORTS = load_suite("sort-300", limit=4).episodes
+WIPES = load_suite("wipe-300", limit=4).episodes
 
 
 def test_feedback_is_eb_manipulations_text():
@@ -183,7 +190,9 @@ def _run_open(episodes, disturbances):
 SPREAD = load_suite("standard-900", limit=500).episodes  # 500 spread over place, stack and move
 
 
-@pytest.mark.parametrize(("name", "rate"), [(SLIP, 0.3), (NUDGE, 0.2), (MOVING_TARGET, 0.25), (NOISE, 0.15)])
+@pytest.mark.parametrize(
+    ("name", "rate"), [(SLIP, 0.3), (NUDGE, 0.2), (MOVING_TARGET, 0.25), (NO_PATH, 0.2), (NOISE, 0.15)]
+)
 def test_each_disturbance_fires_at_its_rate_and_is_reproducible(name, rate):
     """Over 500 seeded episodes, open loop, each disturbance alone acts in its share of them: a slip
     is a dropped step, a nudge moves the source, a moving target moves the target or finds no room
@@ -206,6 +215,10 @@ def test_each_disturbance_fires_at_its_rate_and_is_reproducible(name, rate):
             fresh.step(plan(scene, task).actions[0])
             moved = fresh.episode.observe().scene.objects[task.source] != scene.objects[task.source]
             assert moved == drawn == (NUDGE in judged.fired)
+        if name == NO_PATH:  # the carry is refused: one unreachable step, the first carry
+            refused = [step for step in outcome.steps if step.message == NO_PATH_MESSAGE]
+            assert len(refused) == drawn == (NO_PATH in judged.fired)
+            assert all(step.status == "unreachable" for step in refused)
         if name == MOVING_TARGET and drawn and episode.task.kind == "stack":
             assert MOVING_TARGET in judged.fired  # room for an object, if not always for a container
     # The same seeds draw the same again; another salt draws others.
@@ -213,6 +226,29 @@ def test_each_disturbance_fires_at_its_rate_and_is_reproducible(name, rate):
     assert [(o.to_dict(), o.notes, v) for _, v, o in again] == [(o.to_dict(), o.notes, v) for _, v, o in runs[:40]]
     salted = dataclasses.replace(disturbances, salt=1)
     assert [salted.draw(e.seed).fires for e in SPREAD] != [disturbances.draw(e.seed).fires for e in SPREAD]
+
+
+@pytest.mark.parametrize("judge", ["kinematic", "physics"])
+def test_no_path_leaves_the_source_held_and_the_oracle_goes_on_from_the_grasp(judge):
+    """The observation after a carry with no path marks the source held, the prompt says so, and the
+    replan is the kind's steps after the grasp, which finish the task."""
+    for episode in SORTS[:2] + WIPES[:2] + STANDARD[:2]:
+        record = closed_loop_episode(
+            episode.scene, episode.task, ORACLE, judge, Disturbances(no_path=1.0), seed=episode.seed
+        )
+        assert record["success"] and record["replans"] == 1, record["reason"]
+        first, second = record["turns"]
+        assert "Last action is invalid. Could not find a path." in first["feedback"]
+        schema = get_kind(episode.task.kind).schema
+        assert len(second["plan"]) == schema.count - schema.grasp_steps
+        assert second["plan"] == first["plan"][schema.grasp_steps :] or judge == "physics"
+    loop = LoopEpisode.start(STANDARD[0], "kinematic", Disturbances(no_path=1.0))
+    loop.take(ask(ORACLE, [loop])[0])
+    held = loop.view.scene
+    assert held.held == STANDARD[0].task.source
+    prompt = tokens.encode_prompt(held, STANDARD[0].task.instruction, "compact")
+    assert f"{tokens.compact_line(held.objects[held.held])}\n{tokens.HELD_TOKEN}" in prompt
+    assert tokens.decode_compact(prompt)[0].held is not None
 
 
 def test_a_higher_rate_only_adds_episodes():

@@ -78,6 +78,34 @@ def test_grounded_grammar_accepts_every_oracle_answer(grammar, tokenizer):
     assert grammar.is_final(_walk(grammar, tokenizer, tokens.encode_answer(planner.plan(scene, task))))
 
 
+def test_a_scene_with_the_source_held_is_decoded_from_the_grasp_on(tokenizer):
+    """Where the prompt marks the source in the gripper, the grammar a model decodes with
+    (``schema_for``) is the kind's steps after the grasp: it takes the oracle's continuation, for
+    every kind, and refuses the whole plan, whose first step would open the fingers."""
+    import dataclasses
+
+    from alphaspace.evaluation.suites import load_suite
+    from alphaspace.policies.model import grounded_in, schema_for
+
+    grammars = {}
+    for name in ("standard-900", "sort-300", "wipe-300"):
+        for episode in load_suite(name, limit=6).episodes:
+            task = episode.task
+            held = dataclasses.replace(episode.scene, held=task.source)
+            schema = schema_for(task, held)
+            assert schema == schema_for(task).from_grasp() and schema_for(task, episode.scene) == schema_for(task)
+            grammar = grammars.setdefault(schema, AnswerGrammar(tokenizer, reasoning_budget=4000, schema=schema))
+            grounded = grounded_in(grammar, held, task.instruction)
+            going_on = planner.plan(held, task)
+            assert len(going_on.actions) == schema.count and going_on.reasoning.endswith(
+                f"Held: {tokens.compact_line(held.objects[task.source])}"
+            )
+            state = _walk(grounded, tokenizer, tokens.encode_answer(going_on))
+            assert state is not None and grounded.is_final(state), task.instruction
+            whole = planner.plan(episode.scene, task)
+            assert not grounded.is_final(_walk(grounded, tokenizer, tokens.encode_answer(whole)) or grounded.start)
+
+
 def test_grounded_grammar_accepts_the_oracle_answers_to_natural_wordings(grammar, tokenizer):
     """Names without "the", directions after the noun, other direction words, goals and "it"."""
     from alphaspace.evaluation.suites import load_suite

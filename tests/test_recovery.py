@@ -2,6 +2,7 @@
 dataset holds of it, their checks, and the loss mask over every assistant turn."""
 
 import random
+import re
 
 import pytest
 
@@ -13,6 +14,7 @@ from alphaspace.lines import compact_line, compact_order
 from alphaspace.planner import plan
 from alphaspace.recovery import recovery_turns
 from alphaspace.tasks import sample_episode
+from alphaspace.tasks.kinds import get_kind
 from alphaspace.train.tokenizer import END_TOKEN, build_offline_tokenizer
 from alphaspace.validate import check_row
 from alphaspace.world import get_profile
@@ -35,7 +37,7 @@ def test_a_recovery_is_the_plan_the_feedback_and_observation_after_it_and_the_pl
     feedback after that plan ran under a disturbance, then the prompt of the scene as observed
     (an object nudged or dropped elsewhere shows where it is now); the answer plans from there."""
     rng = random.Random(1)
-    moved = 0
+    moved = held = 0
     for number in range(24):
         scene, task = sample_episode(rng, ("place", "stack", "move", "sort")[number % 4], get_profile("default"))
         turns = recovery_turns(scene, task, seed=100 + number, encoding="compact")
@@ -49,8 +51,14 @@ def test_a_recovery_is_the_plan_the_feedback_and_observation_after_it_and_the_pl
         assert instruction == task.instruction
         assert sorted(o.key for o in observed.objects) == sorted(o.key for o in scene.objects)
         moved += sorted(observed.objects, key=repr) != sorted(scene.objects, key=repr)
-        assert tokens.parse_reply(turns[3]["content"]).actions  # a whole plan
-    assert moved >= 3
+        replan = tokens.parse_reply(turns[3]["content"])
+        schema = get_kind(task.kind).schema
+        if observed.held is not None:  # the carry found no path: the plan goes on from the grasp
+            assert len(replan.actions) == schema.count - schema.grasp_steps
+            held += 1
+        else:
+            assert len(replan.actions) == schema.count
+    assert moved >= 3 and held >= 3
 
 
 def test_recovery_rows_come_at_their_rate_and_leave_every_other_row_as_it_was(rows):
@@ -81,6 +89,23 @@ def test_validate_checks_a_recoverys_second_exchange(rows):
     assert [kind for kind, _ in check_row(cut)] == ["recovery-parse"]  # six steps: no kind plans so
     three = row | {"Conversation": row["Conversation"][:3]}
     assert [kind for kind, _ in check_row(three)] == ["malformed-row"]
+
+
+def test_validate_checks_a_continuation_from_the_gripper_as_the_whole_plan_it_completes(rows):
+    going_on = [
+        row for row in rows if len(row["Conversation"]) == 4 and tokens.HELD_TOKEN in row["Conversation"][2]["content"]
+    ]
+    assert len(going_on) >= 3
+    for row in going_on:
+        assert check_row(row) == []
+    row = going_on[0]
+    replan = row["Conversation"][3]["content"]
+    lower = re.sub(r"(Step 1: \[[^\]]*?, )(\d+)(, 0, 60)", lambda m: f"{m[1]}{int(m[2]) - 5}{m[3]}", replan, count=1)
+    assert lower != replan
+    low = row | {"Conversation": [*row["Conversation"][:3], {"role": "assistant", "content": lower}]}
+    assert check_row(low)  # the lift from the gripper goes lower than the safe height
+    whole = row | {"Conversation": [*row["Conversation"][:3], row["Conversation"][1]]}
+    assert check_row(whole)  # the whole plan again: its first step would open the fingers
 
 
 def test_the_loss_covers_every_assistant_turn_and_no_prompt_or_feedback(rows):
