@@ -108,18 +108,14 @@ class _Pair:
         self.matcher = self.pristine.deep_copy()  # reset() keeps an error
         self.state = self.engine.start
 
-    def masks(self, every_token=False):
-        """(the tokens the export takes, those our engine takes that the export must take too: all
-        but those that write ``=`` in the reasoning after the value lines, ``decoding.lark``).
-
-        llguidance's mask leaves out a token that splits text the grammar forces against the
-        tokenizer's own merges ("a" of "allest" where "al" is a token) but takes it all the same,
-        so a token of our engine's the mask lacks is asked for; ``every_token``: every other too."""
+    def masks(self):
+        """(the tokens the export's mask takes, those our engine takes: all but those that write
+        ``=`` in the reasoning after the value lines, ``decoding.lark``). The export does not force
+        canonical tokens (``no_forcing``), so its mask itself must hold every token our engine
+        takes, a split of forced text included ("a" of "allest" where "al" is a token)."""
         bias = self.matcher.compute_logit_bias()
         exported = {t for t in self.compared if bias[t]}
         engine = {t for t in self.engine.allowed(self.state) if t in self.compared and not self._writes_a_sum(t)}
-        asked = self.compared if every_token else engine
-        exported |= {t for t in asked if t not in exported and self.matcher.validate_tokens([t])}
         return exported, engine
 
     def _writes_a_sum(self, token_id):
@@ -162,7 +158,7 @@ class _Pair:
         whether both take it whole and may end after it."""
         self.reset()
         for k, token_id in enumerate(self.tokenizer(text, add_special_tokens=False)["input_ids"]):
-            exported, engine = self.masks(every_token=k % 8 == 0)
+            exported, engine = self.masks()
             assert exported == engine, (where, k, self._words(exported ^ engine))
             if token_id not in engine:
                 return False

@@ -154,8 +154,9 @@ def test_a_kind_with_eight_steps_has_its_answer_read_and_its_grammar_laid_out_by
     scene, task = sample_episode(random.Random(5), "hover", get_profile("default"))
     plan = planner.plan(scene, task)
     answer = tokens.encode_answer(plan)
-    # Read with the step counts the registered kinds allow: seven, eight and nine while hover is one.
-    assert tokens.kind_step_counts() == {7, 8, 9}
+    # Read with the step counts the registered kinds allow: seven, eight and nine while hover is one,
+    # and each less the three up to the grasp (a plan from a scene whose held object is the source).
+    assert tokens.kind_step_counts() == {7, 8, 9, 4, 5, 6}
     assert tokens.parse_answer(answer).actions == plan.actions
     assert hover.violations(scene, task, plan) == []
     opened = Plan((*plan.actions[:7], dataclasses.replace(plan.actions[7], gripper=CLOSED)), plan.reasoning)
@@ -172,7 +173,7 @@ def test_a_kind_with_eight_steps_has_its_answer_read_and_its_grammar_laid_out_by
     step8 = answer.splitlines()[-1]
     assert _walk(own, tokenizer, answer.replace(step8, step8.replace(", 60, 90, 1]", ", 60, 90, 0]"))) is None
     unregister("hover")
-    with pytest.raises(ParseError, match="the answer has 8 steps, expected 7"):
+    with pytest.raises(ParseError, match="the answer has 8 steps, expected one of 4, 7"):
         tokens.parse_answer(answer)
 
 

@@ -43,6 +43,13 @@ tests/test_lark_export.py compares the two token by token (the tokens each allow
 prefix) on every suite's oracle answers and random walks through the other answers the engine
 allows, and answer by answer on one-fault variants and the contradictions the engine refuses.
 
+Both grammars open with ``%llguidance {"no_forcing": true}``. By default llguidance tokenizes text
+the grammar forces canonically and its mask takes only that token (``\nTallest: `` as one token),
+where our engine lets the model spell forced text with any tokens that write it; a model then went
+on from other ids under vLLM than under our engine, and its answers parted at the first forced run
+(docs/benchmarks.md, "vLLM on the CPU"). Without forcing, llguidance's mask takes every token our
+engine takes, so a served model decodes greedily to our engine's answer.
+
 llguidance reads ``<...>`` tokens as special tokens, which a Lark grammar names outside terminals:
 ``<think>``, ``<|cube|>``; a token whose name holds a space is named by its id (``<[971]>``), so the
 grammar is built for one tokenizer.
@@ -78,6 +85,8 @@ _NUMBERS = {
     "GRIPPER": r"/[01]/",
 }
 _TEXT = r"/[^<]+/"  # reasoning text between semantic tokens
+# Let the model spell forced text with any tokens, as our engine does (module docstring).
+_OPTIONS = '%llguidance {"no_forcing": true}'
 _TOKEN = r"<\|[^|]+\|>|<[a-z/]+>"
 
 
@@ -156,7 +165,7 @@ def answer_lark(tokenizer: Any, steps: int = STEP_COUNT) -> str:
         f'candidate: "\\n{CANDIDATE}" ({shapes}) ({colors}) coarse local " " HEIGHT',
         "HEIGHT: /[1-9][0-9]?/",
     ]
-    return "\n".join([start, *rules, *_common(tokenizer)]) + "\n"
+    return "\n".join([_OPTIONS, start, *rules, *_common(tokenizer)]) + "\n"
 
 
 # Further reasoning after the value lines: no tag and no sum (the module docstring says why).
@@ -183,6 +192,7 @@ def grounded_lark(
     if header is None:
         raise ValueError(f"the grounded grammar of {instruction!r} over {len(lines)} lines takes no answer")
     rules = [
+        _OPTIONS,
         f"start: {THINK_OPEN} {header}",
         *(f"{name}: {body}" for body, name in export.bodies.items()),
         f"further: (FURTHER | semantic)*\n{_semantic(tokenizer)}\nFURTHER: {_FURTHER}",
