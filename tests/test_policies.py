@@ -98,7 +98,7 @@ def test_a_scene_with_the_source_held_is_decoded_from_the_grasp_on(tokenizer):
             grounded = grounded_in(grammar, held, task.instruction)
             going_on = planner.plan(held, task)
             assert len(going_on.actions) == schema.count and going_on.reasoning.endswith(
-                f"Held: {tokens.compact_line(held.objects[task.source])}"
+                f"Held: the {held.objects[task.source].name}"
             )
             state = _walk(grounded, tokenizer, tokens.encode_answer(going_on))
             assert state is not None and grounded.is_final(state), task.instruction

@@ -189,8 +189,6 @@ def test_a_held_mark_that_names_no_object_is_refused():
         tokens.decode_compact(f"<scene>\n{tokens.HELD_TOKEN}\n{line}\n</scene>")
     with pytest.raises(ParseError, match="must follow the one object held"):
         tokens.decode_compact(f"<scene>\n{line}\n{tokens.HELD_TOKEN}\n{tokens.HELD_TOKEN}\n</scene>")
-    with pytest.raises(ParseError, match="cannot be held"):
-        tokens.decode_compact(f"<scene>\n<|container|><|red|><|1-1|><|local-0-0|> 3\n{tokens.HELD_TOKEN}\n</scene>")
     with pytest.raises(SceneError, match="held must be an object's index"):
         Scene((SceneObject("red", "cube", 1, 1, 1),), held=1)
 

@@ -29,7 +29,7 @@ def plan(scene: Scene, task: Task) -> Plan:
 
     Where the scene's ``held`` object is the source (a scene observed mid-episode), the plan goes on
     from the gripper: the kind's plan without its steps up to the grasp
-    (``PlanSchema.from_grasp``), its reasoning ending ``Held: <the source's line>``. An object held
+    (``PlanSchema.from_grasp``), its reasoning ending ``Held: the <source's name>``. An object held
     that is not the source is let go by the whole plan's first step, which opens the gripper."""
     task.check(scene)
     kind = get_kind(task.kind)
@@ -38,7 +38,7 @@ def plan(scene: Scene, task: Task) -> Plan:
         raise TaskError(f"the {kind.name} kind planned {len(made.actions)} steps, outside its range {kind.steps}")
     if scene.held is None or scene.held != task.source:
         return made
-    held = f"Held: {compact_line(scene.objects[task.source])}"
+    held = f"Held: the {scene.objects[task.source].name}"  # words: a Lark export's later reasoning is text
     return Plan(made.actions[kind.schema.grasp_steps :], f"{made.reasoning}\n{held}")
 
 

@@ -391,7 +391,8 @@ class SceneObject:
 class Scene:
     """The objects on the table and the name of the profile that sampled them; ``held``, the index of
     the object between the closed fingers (a scene observed mid-episode; None: the gripper holds
-    nothing), where the object's position is the grasp point under the hand."""
+    nothing), where the object's position is the grasp point under the hand. Any object may be held
+    (a physics grasp can close on a container's wall)."""
 
     objects: tuple[SceneObject, ...]
     profile: str = "default"
@@ -408,11 +409,10 @@ class Scene:
             if (obj.color, obj.shape) in seen:
                 raise SceneError(f"two objects are both the {obj.name}; colour + shape must be unique")
             seen.add((obj.color, obj.shape))
-        if self.held is not None:
-            if isinstance(self.held, bool) or not isinstance(self.held, int) or not 0 <= self.held < len(self.objects):
-                raise SceneError(f"held must be an object's index in [0, {len(self.objects) - 1}], got {self.held!r}")
-            if not self.objects[self.held].is_graspable:
-                raise SceneError(f"the {self.objects[self.held].name} cannot be held: it is not graspable")
+        held = self.held
+        index = isinstance(held, int) and not isinstance(held, bool)
+        if held is not None and not (index and 0 <= held < len(self.objects)):
+            raise SceneError(f"held must be an object's index in [0, {len(self.objects) - 1}], got {self.held!r}")
 
     def find(self, color: str, shape: str) -> int:
         for index, obj in enumerate(self.objects):
