@@ -15,7 +15,7 @@ import pytest
 from alphaspace import planner, tokens
 from alphaspace.decoding import AnswerGrammar
 from alphaspace.decoding.lark import answer_lark, grounded_lark
-from alphaspace.decoding.pieces import Reasoning, symbols
+from alphaspace.decoding.pieces import THINK_CLOSE, Reasoning, symbols
 from alphaspace.evaluation.suites import load_suite
 from alphaspace.policies.model import schema_for
 from alphaspace.policies.oracle import OraclePolicy
@@ -110,21 +110,23 @@ class _Pair:
 
     def masks(self):
         """(the tokens the export's mask takes, those our engine takes: all but those that write
-        ``=`` in the reasoning after the value lines, ``decoding.lark``). The export does not force
+        ``=`` or a semantic token in the reasoning after the value lines, ``decoding.lark``). The export does not force
         canonical tokens (``no_forcing``), so its mask itself must hold every token our engine
         takes, a split of forced text included ("a" of "allest" where "al" is a token)."""
         bias = self.matcher.compute_logit_bias()
         exported = {t for t in self.compared if bias[t]}
-        engine = {t for t in self.engine.allowed(self.state) if t in self.compared and not self._writes_a_sum(t)}
+        engine = {t for t in self.engine.allowed(self.state) if t in self.compared and not self._left_out(t)}
         return exported, engine
 
-    def _writes_a_sum(self, token_id):
-        """Whether ``token_id`` writes ``=`` in the reasoning after the value lines."""
+    def _left_out(self, token_id):
+        """Whether ``token_id`` writes ``=`` or a ``<`` (a semantic token) in the reasoning after the
+        value lines, which ``</think>`` closes."""
         if self.engine.is_final(self.state):
             return False
         current = self.state
         for symbol in self.engine.token_symbols[token_id] or ():
-            if symbol == "=" and isinstance(self.engine.pieces[current[0]], Reasoning):
+            further = symbol != THINK_CLOSE and ("=" in symbol or "<" in symbol)
+            if further and isinstance(self.engine.pieces[current[0]], Reasoning):
                 return True
             current = self.engine._advance_symbol(current, symbol)
         return False
@@ -281,6 +283,24 @@ def test_the_grounded_export_refuses_every_contradiction_our_engine_refuses(toke
             checked.add(rule)
     assert {"a line the copied phrase does not describe", "a sum with the wrong value"} <= checked
     assert {"a rotation the skill does not turn to", "step 7 at the source's cell"} <= checked
+
+
+def test_the_reasoning_after_the_value_lines_is_bounded_by_the_budget(tokenizer, lltokenizer):
+    """So that a model that rambles under vLLM still closes its reasoning and plans, as under our
+    engine's budget: more tokens of further reasoning than the budget are refused."""
+    episode = load_suite("eb-spatial-24").episodes[0]
+    answer = _answer(episode.scene, episode.task)
+    rambling = answer.replace("</think>", "so the plan follows. " * 4 + "</think>")
+    words = len(tokenizer("so the plan follows. " * 4, add_special_tokens=False)["input_ids"])
+    schema = schema_for(episode.task)
+    for budget, takes in ((words + 2, True), (words - 1, False)):
+        lark = grounded_lark(
+            tokenizer, *_request(episode.scene, episode.task), schema.count, schema, reasoning_budget=budget
+        )
+        assert _accepts(lltokenizer, tokenizer, lark, rambling) == takes, budget
+        assert _accepts(lltokenizer, tokenizer, lark, answer)
+    with pytest.raises(ValueError, match="reasoning_budget must be at least 1"):
+        grounded_lark(tokenizer, *_request(episode.scene, episode.task), reasoning_budget=0)
 
 
 def test_a_resolution_quotes_the_line_it_picked(tokenizer, lltokenizer):

@@ -59,6 +59,7 @@ class _Complete:
 # otherwise. Memory: (the cells the header cited, the values the reasoning computed); it stays empty
 # in a grammar that is not grounded.
 Memory = tuple[tuple[tuple[str, ...], ...], tuple[int, ...]]
+DEFAULT_REASONING_BUDGET = 384  # tokens of reasoning an answer may write (``AnswerGrammar``)
 State = tuple[int, Any, Memory]
 NO_MEMORY: Memory = ((), ())
 
@@ -75,7 +76,7 @@ class AnswerGrammar:
         self,
         tokenizer: Any,
         prefill: str = "",
-        reasoning_budget: int = 384,
+        reasoning_budget: int = DEFAULT_REASONING_BUDGET,
         steps: int | None = None,
         free_unsupported: bool = False,
         schema: PlanSchema = PICK_AND_PLACE,

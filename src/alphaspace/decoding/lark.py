@@ -27,17 +27,20 @@ takes Lark), so that a served model decodes under the same format.
 What the export guarantees: llguidance takes exactly the answers our engine (``AnswerGrammar``
 grounded in the same request) takes, less three kinds of answer none of our answers is:
 
-* further reasoning with a sum: after the value lines the engine allows free reasoning in which a
-  sum (``... = 7 + 25 + 3 = 35``) must be right, and which a step may cite where the plan has
-  another step count than the schema's; no Lark grammar checks a sum, so the export allows further
-  reasoning without ``=`` only;
+* further reasoning with a sum or a semantic token: after the value lines the engine allows free
+  reasoning in which a sum (``... = 7 + 25 + 3 = 35``) must be right, and which a step may cite
+  where the plan has another step count than the schema's; no Lark grammar checks a sum, so the
+  export allows further reasoning in plain text without ``=`` only, one lexeme, which is what lets
+  llguidance bound its length (``further[max_tokens=N]``: the engine's whole reasoning budget, as
+  the engine's own count of the header's tokens cannot be spelt in Lark);
 * a resolution of a phrase that says nothing ("the gizmo": no colour, shape or "object"), which the
   engine lets resolve by any measure over any two lines or more: that takes a rule for each set of
   lines, per measure (past llguidance's limit of 65k grammar symbols on a nine-line scene); the
   export lets it quote its line directly only;
 * nothing past the reasoning budget: the engine counts the header's tokens and past its budget
   allows only the lines that end the header soonest (``grounding.shortest_lines``); the export
-  leaves the length to the server's ``max_tokens``.
+  bounds the further reasoning alone, and leaves the header's length to the server's
+  ``max_tokens``.
 
 tests/test_lark_export.py compares the two token by token (the tokens each allows after every
 prefix) on every suite's oracle answers and random walks through the other answers the engine
@@ -63,7 +66,7 @@ import re
 from collections.abc import Sequence
 from typing import Any
 
-from alphaspace.decoding.grammar import Memory, header_memory, resolve_cited
+from alphaspace.decoding.grammar import DEFAULT_REASONING_BUDGET, Memory, header_memory, resolve_cited
 from alphaspace.decoding.grounding import HEADER_START, REFUSED, Header, HeaderContext, grounded_pieces, header_options
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN, Cited, End, Literal, Number, Quote, Reasoning
 from alphaspace.tasks.schema import PICK_AND_PLACE, PlanSchema
@@ -168,8 +171,8 @@ def answer_lark(tokenizer: Any, steps: int = STEP_COUNT) -> str:
     return "\n".join([_OPTIONS, start, *rules, *_common(tokenizer)]) + "\n"
 
 
-# Further reasoning after the value lines: no tag and no sum (the module docstring says why).
-_FURTHER = r"/[^<=]+/"
+# Further reasoning after the value lines: plain text, no sum, one lexeme (the module docstring says why).
+_FURTHER = r"/[^<=]*/"
 
 
 def grounded_lark(
@@ -180,11 +183,15 @@ def grounded_lark(
     steps: int = STEP_COUNT,
     schema: PlanSchema = PICK_AND_PLACE,
     free_unsupported: bool = False,
+    reasoning_budget: int = DEFAULT_REASONING_BUDGET,
 ) -> str:
     """The grounded grammar of one request in Lark: what ``AnswerGrammar(tokenizer, steps=steps,
-    free_unsupported=..., schema=schema).grounded(lines, point, instruction)`` takes, spelled out
-    (module docstring). ``lines``: the scene's compact lines (``tokens.scene_lines``); ``point``: the
-    named point's line (``tokens.named_point_line``)."""
+    free_unsupported=..., schema=schema, reasoning_budget=...).grounded(lines, point, instruction)``
+    takes, spelled out (module docstring). ``lines``: the scene's compact lines
+    (``tokens.scene_lines``); ``point``: the named point's line (``tokens.named_point_line``);
+    ``reasoning_budget`` bounds the reasoning after the value lines, in tokens."""
+    if reasoning_budget < 1:
+        raise ValueError(f"reasoning_budget must be at least 1 token, got {reasoning_budget}")
     if not schema.grounds:
         raise ValueError(f"the {schema.name} plan schema cannot be grounded (``PlanSchema.grounds``)")
     export = _GroundedExport(tokenizer, grounded_pieces(lines, point, steps, instruction, free_unsupported, schema))
@@ -195,7 +202,7 @@ def grounded_lark(
         _OPTIONS,
         f"start: {THINK_OPEN} {header}",
         *(f"{name}: {body}" for body, name in export.bodies.items()),
-        f"further: (FURTHER | semantic)*\n{_semantic(tokenizer)}\nFURTHER: {_FURTHER}",
+        f"further[max_tokens={reasoning_budget}]: {_FURTHER}",
         *(f"{name}: {pattern}" for name, pattern in export.numbers.items()),
     ]
     return "\n".join(rules) + "\n"

@@ -209,7 +209,7 @@ class VLLMEngine:
         token limit: ``max_tokens``, at most ``max_new_tokens`` and the context left after the prompt,
         counted after the prefill as ``LocalEngine`` counts it (the model writes the prefill here)."""
         from alphaspace.decoding.lark import answer_lark, grounded_lark
-        from alphaspace.policies.model import render_prompt, schema_for
+        from alphaspace.policies.model import render_prompt, schema_for, steps_reserve
 
         text = prompt if rendered else render_prompt(self.tokenizer, prompt)
         if self.prefill and text.endswith(self.prefill):
@@ -227,7 +227,9 @@ class VLLMEngine:
             return text, answer_lark(self.tokenizer, schema.count), limit
         lines = tokens.scene_lines(scene)
         point = tokens.named_point_line(instruction)
-        return text, grounded_lark(self.tokenizer, lines, point, instruction, schema.count, schema), limit
+        budget = max(1, self.max_new_tokens - steps_reserve(True, schema.count, schema))  # the local engine's
+        lark = grounded_lark(self.tokenizer, lines, point, instruction, schema.count, schema, reasoning_budget=budget)
+        return text, lark, limit
 
     async def complete(
         self,
