@@ -22,6 +22,7 @@ from fastapi.responses import JSONResponse
 from alphaspace import tokens
 from alphaspace.errors import EngineError, RequestError
 from alphaspace.policies import ChatAPIPolicy, ModelPolicy
+from alphaspace.policies.model import steps_reserve
 from alphaspace.serve import ServeSettings, create_app
 from alphaspace.serve.engines import LocalEngine, VLLMEngine
 from test_serve import Threaded as Served
@@ -135,7 +136,8 @@ def test_the_engine_sends_the_prompt_the_lark_grammar_and_a_limit_the_context_ho
             assert body["max_tokens"] == CONTEXT - len(ids)
             read, instruction, _ = read_prompt(prompt)  # the scene as the server reads it from the prompt
             lines, point = tokens.scene_lines(read), tokens.named_point_line(instruction)
-            lark = grounded_lark(policy.tokenizer, lines, point, instruction)
+            budget = MAX_NEW_TOKENS - steps_reserve()  # the local engine's reasoning budget
+            lark = grounded_lark(policy.tokenizer, lines, point, instruction, reasoning_budget=budget)
             assert body["structured_outputs"] == {"grammar": lark}
         scene, task = batch[0]
         front.post("/v1/plan", {"scene": scene.to_dict(), "instruction": task.instruction, "max_tokens": 9})
