@@ -158,7 +158,7 @@ def test_an_older_prompt_format_is_refused(dataset, trained, tmp_path):
     # A format-5 checkpoint also lacks the yaw tokens: the format is what its error names.
     bare = tiny_checkpoint(tmp_path / "format-5", with_semantic_tokens=False)
     (bare / "alphaspace.json").write_text(json.dumps({**metadata, "format_version": 5}))
-    with pytest.raises(CheckpointError, match="trained on prompt format 5; this version writes format 8"):
+    with pytest.raises(CheckpointError, match="trained on prompt format 5; this version writes format 9"):
         ModelPolicy(bare)
 
 
@@ -166,7 +166,7 @@ def test_checkpoint_without_the_semantic_tokens_is_refused(dataset, tmp_path):
     from alphaspace.train.sft import train
 
     checkpoint = tiny_checkpoint(tmp_path / "bare", with_semantic_tokens=False)
-    with pytest.raises(CheckpointError, match="lacks 803 of the 803 semantic tokens"):
+    with pytest.raises(CheckpointError, match="lacks 804 of the 804 semantic tokens"):
         train(_config(dataset, tmp_path / "run", f"model={checkpoint}", "add_semantic_tokens=false"))
 
 
