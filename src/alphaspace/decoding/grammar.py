@@ -61,6 +61,7 @@ class _Complete:
 Memory = tuple[tuple[tuple[str, ...], ...], tuple[int, ...]]
 DEFAULT_REASONING_BUDGET = 384  # tokens of reasoning an answer may write (``AnswerGrammar``)
 State = tuple[int, Any, Memory]
+TrieNode = tuple[dict[str, Any], list[int]]
 NO_MEMORY: Memory = ((), ())
 
 
@@ -98,19 +99,26 @@ class AnswerGrammar:
             text = tokenizer.decode([token_id], skip_special_tokens=False, clean_up_tokenization_spaces=False)
             self.token_symbols.append(symbols(text) if text else None)
         self.vocab_size = size
-        self.by_first: dict[str, list[int]] = {}
         reasoning_ids = []
         self.close_ids = []
         for token_id, syms in enumerate(self.token_symbols):
             if not syms:
                 continue
-            self.by_first.setdefault(syms[0], []).append(token_id)
             # The reasoning is free text with semantic tokens; a '<' outside one could spell a tag.
             if syms == (THINK_CLOSE,):
                 self.close_ids.append(token_id)
             elif not any(s in (THINK_OPEN, THINK_CLOSE, "<") for s in syms):
                 reasoning_ids.append(token_id)
         self.reasoning_ids = sorted(reasoning_ids + self.close_ids)
+        # The vocabulary as a trie of symbols (node: (children by symbol, the tokens that end there)), so
+        # that ``allowed`` steps the grammar once per prefix its candidate tokens share.
+        self.token_trie: TrieNode = ({}, [])
+        for token_id, syms in enumerate(self.token_symbols):
+            node = self.token_trie
+            for symbol in syms or ():
+                node = node[0].setdefault(symbol, ({}, []))
+            if syms:
+                node[1].append(token_id)
         # Whether every token that holds a digit holds none of the steps' punctuation (see _key).
         punctuation = {s for piece in self.pieces[3:] if isinstance(piece, Literal) for s in piece.symbols}
         punctuation -= {str(d) for d in range(10)}
@@ -477,17 +485,66 @@ class AnswerGrammar:
         if isinstance(piece, End):
             allowed = sorted(self.eos_ids)
         else:
-            candidates = {t for s in self._first_symbols(state) for t in self.by_first.get(s, [])}
-            allowed = []
-            for token_id in sorted(candidates):
-                result = self._advance_token(state, token_id)
-                if result is not None:
-                    allowed.append(token_id)
-                    next_cache[(next_key, token_id)] = result[:2] if kind == "stripped" else result
+            reached: dict[int, State] = {}
+            roots = self.token_trie[0]
+            for symbol in set(self._first_symbols(state)):
+                if symbol in roots:
+                    self._walk(state, symbol, roots[symbol], reached)
+            allowed = sorted(reached)
+            for token_id in allowed:
+                result = reached[token_id]
+                next_cache[(next_key, token_id)] = result[:2] if kind == "stripped" else result
             if self.can_end(state):
                 allowed = sorted({*allowed, *self.eos_ids})
         allowed_cache[key] = allowed
         return allowed
+
+    def _walk(self, state: State, symbol: str, node: TrieNode, reached: dict[int, State]) -> None:
+        """Step ``state`` by ``symbol`` and on down the token trie from ``node`` (the symbol's): every
+        token that ends on the way gets the state it leads to in ``reached``, as ``_advance_token``
+        would give it."""
+        if isinstance(self.pieces[state[0]], End):
+            return
+        after = self._advance_symbol(state, symbol)
+        if after is None:
+            return
+        for token_id in node[1]:
+            reached[token_id] = after
+        children = node[0]
+        if not children:
+            return
+        following = self._next_symbols(after)
+        if following is None:
+            for next_symbol, child in children.items():
+                self._walk(after, next_symbol, child, reached)
+            return
+        for next_symbol in following:
+            child = children.get(next_symbol)
+            if child is not None:
+                self._walk(after, next_symbol, child, reached)
+
+    def _next_symbols(self, state: State) -> Any:
+        """The only symbols ``_advance_symbol`` may take in ``state``, where the piece says them
+        outright (a literal, a choice, the header's line, a quote with no option complete yet); None
+        where any symbol must be tried."""
+        index, progress, memory = state
+        piece = self._resolve(self.pieces[index], memory)
+        if isinstance(piece, Literal):
+            return (piece.symbols[progress],)
+        if isinstance(piece, Choice):
+            return piece.options
+        if isinstance(piece, Header):
+            return self._header_next(piece, *progress)
+        if isinstance(piece, Quote):
+            prefix = progress or ()
+            size = len(prefix)
+            options = [piece.options[k] for k in self._quote_options(piece, prefix)]
+            if any(len(option) == size for option in options):
+                return None  # the quote may end here and the next piece take the symbol
+            return {option[size] for option in options}
+        if isinstance(piece, End):
+            return ()
+        return None
 
     def _value_ids(self, rest: str) -> list[int]:
         """Reasoning tokens that go on with a value's remaining characters ``rest`` (``""``: any
