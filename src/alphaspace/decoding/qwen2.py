@@ -96,10 +96,12 @@ class Qwen2Decoder:
         caches: list[Any],
         every: bool = False,
         select: Any = None,
+        live: Any = None,
     ) -> Any:
         """Logits of the last column (``every``: of all columns; ``select``: of the (row, column) pairs
         listed, as one (N, vocabulary) tensor) for ``ids`` (B, T) written at cache columns
-        ``column``..``column+T``."""
+        ``column``..``column+T``. ``live``: the rows (indices into B) the caches hold, in order, when
+        they hold fewer; the other rows attend to nothing and their outputs are meaningless."""
         import torch
         import torch.nn.functional as F
 
@@ -120,6 +122,8 @@ class Qwen2Decoder:
                 itself = torch.zeros(width, end, dtype=torch.bool)
                 itself[:, column:end] = torch.eye(width, dtype=torch.bool)
                 mask = (mask & key_valid[:, None, None, :end]) | itself
+        if live is not None and mask is not None:
+            mask = mask[live]
         for (norm_in, qkv_weight, qkv_bias, out_weight, norm_post, gate_up, down), (keys, values) in zip(
             self.layers, caches, strict=True
         ):
@@ -129,11 +133,16 @@ class Qwen2Decoder:
             qkv = qkv.transpose(1, 2)
             qk = _rope(qkv[:, :rotated], cos, sin)
             q, k = qk[:, : self.heads], qk[:, self.heads :]
+            v = qkv[:, rotated:]
+            if live is not None:  # attention is per row: the rows the caches dropped need none
+                q, k, v = q[live], k[live], v[live]
             keys[:, :, column:end] = k
-            values[:, :, column:end] = qkv[:, rotated:]
+            values[:, :, column:end] = v
             attended = F.scaled_dot_product_attention(
                 q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
             )
+            if live is not None:
+                attended = attended.new_zeros(batch, *attended.shape[1:]).index_copy_(0, live, attended)
             x = x + F.linear(attended.transpose(1, 2).reshape(batch, width, q_size), out_weight)
             hidden = F.rms_norm(x, (x.shape[-1],), norm_post, self.eps)
             gate, up = F.linear(hidden, gate_up).chunk(2, dim=-1)
@@ -177,7 +186,10 @@ class Qwen2Decoder:
         tokens the grammar forces after it and (when greedy) the drafted tokens that followed the
         latest occurrence of its last few; each row keeps what equals its own greedy choice. The
         rows share cache columns: a column a row leaves empty (a shorter run, a rejected draft) is
-        masked out of its keys, and each row counts its own positions."""
+        masked out of its keys, and each row counts its own positions. Once a quarter of the rows the
+        caches hold are done, the caches drop them: attention, the cost that grows with the answer,
+        is then computed for the live rows alone (the other layers keep every row, so that their
+        arithmetic keeps its shapes)."""
         import torch
 
         batch = len(prompts)
@@ -206,6 +218,8 @@ class Qwen2Decoder:
         outputs: list[list[int]] = [[] for _ in range(batch)]
         done = [False] * batch
         states: list[Any] = [g.start if g is not None else None for g in grammars]
+        held = list(range(batch))  # the rows the caches hold, in order
+        live = None  # ``held`` as a tensor, once the caches dropped rows
         with torch.inference_mode():
             last = self._forward(ids, positions, 0, key_valid, caches)
             logits = [last[row] for row in range(batch)]
@@ -237,12 +251,19 @@ class Qwen2Decoder:
                 width = max(len(feed) for feed in feeds)
                 if width == 0:
                     break
+                finished = sum(done[row] for row in held)
+                if finished and 4 * finished >= len(held):
+                    kept = [k for k, row in enumerate(held) if not done[row]]
+                    rows = torch.tensor(kept, dtype=torch.long)
+                    caches = [(k.index_select(0, rows), v.index_select(0, rows)) for k, v in caches]
+                    held = [held[k] for k in kept]
+                    live = torch.tensor(held, dtype=torch.long)
                 if column + width > capacity:  # a long answer: more cache columns
                     grow = max(width, capacity // 2)
                     caches = [
                         (
-                            torch.cat([k, k.new_zeros(batch, self.kv_heads, grow, self.head_dim)], dim=2),
-                            torch.cat([v, v.new_zeros(batch, self.kv_heads, grow, self.head_dim)], dim=2),
+                            torch.cat([k, k.new_zeros(len(held), self.kv_heads, grow, self.head_dim)], dim=2),
+                            torch.cat([v, v.new_zeros(len(held), self.kv_heads, grow, self.head_dim)], dim=2),
                         )
                         for k, v in caches
                     ]
@@ -262,7 +283,7 @@ class Qwen2Decoder:
                 if not select:
                     break
                 chosen = self._forward(
-                    step, positions, column, key_valid, caches, select=torch.tensor(select, dtype=torch.long)
+                    step, positions, column, key_valid, caches, select=torch.tensor(select, dtype=torch.long), live=live
                 )
                 offset = 0
                 for row, feed in enumerate(feeds):
