@@ -206,8 +206,9 @@ class Qwen2Decoder:
             key_valid[row, pad:longest] = True
         caches = [
             (
-                torch.zeros(batch, self.kv_heads, capacity, self.head_dim, dtype=self.embed.dtype),
-                torch.zeros(batch, self.kv_heads, capacity, self.head_dim, dtype=self.embed.dtype),
+                # Every column is written (prefill, then each step's width) before attention reads it.
+                torch.empty(batch, self.kv_heads, capacity, self.head_dim, dtype=self.embed.dtype),
+                torch.empty(batch, self.kv_heads, capacity, self.head_dim, dtype=self.embed.dtype),
             )
             for _ in self.layers
         ]
@@ -255,15 +256,15 @@ class Qwen2Decoder:
                 if finished and 4 * finished >= len(held):
                     kept = [k for k, row in enumerate(held) if not done[row]]
                     rows = torch.tensor(kept, dtype=torch.long)
-                    caches = [(k.index_select(0, rows), v.index_select(0, rows)) for k, v in caches]
+                    caches = [(_rows_until(k, rows, column), _rows_until(v, rows, column)) for k, v in caches]
                     held = [held[k] for k in kept]
                     live = torch.tensor(held, dtype=torch.long)
                 if column + width > capacity:  # a long answer: more cache columns
                     grow = max(width, capacity // 2)
                     caches = [
                         (
-                            torch.cat([k, k.new_zeros(len(held), self.kv_heads, grow, self.head_dim)], dim=2),
-                            torch.cat([v, v.new_zeros(len(held), self.kv_heads, grow, self.head_dim)], dim=2),
+                            torch.cat([k, k.new_empty(len(held), self.kv_heads, grow, self.head_dim)], dim=2),
+                            torch.cat([v, v.new_empty(len(held), self.kv_heads, grow, self.head_dim)], dim=2),
                         )
                         for k, v in caches
                     ]
@@ -495,6 +496,14 @@ class Drafts:
             if start is not None:
                 return list(self.reference[start + size : start + size + length])
         return []
+
+
+def _rows_until(cache: Any, rows: Any, column: int) -> Any:
+    """``cache``'s ``rows``, their columns before ``column`` copied (the later ones are written before
+    they are read)."""
+    kept = cache.new_empty(len(rows), *cache.shape[1:])
+    kept[:, :, :column] = cache[rows, :, :column]
+    return kept
 
 
 def _rope(x: Any, cos: Any, sin: Any) -> Any:
