@@ -25,6 +25,10 @@ class Qwen2Decoder:
         self.lookahead = lookahead  # speculated tokens per step at batch 1 (0: none)
         self._reference: list[int] = []  # example answers' tokens, a second source of drafts
         self._reference_index: dict[tuple[int, ...], int] = {}
+        # A batch's caches drop the rows that are done (``_generate_batch``), on one thread only: there
+        # attention computes each row and head alone, whatever the batch; on several, how it splits
+        # the work (and so its sums) depends on how many rows there are.
+        self.drop_done = True
         self.accepted = 0  # speculated tokens kept, over this decoder's life
         self.forwards = 0  # forward passes, over this decoder's life
 
@@ -186,10 +190,10 @@ class Qwen2Decoder:
         tokens the grammar forces after it and (when greedy) the drafted tokens that followed the
         latest occurrence of its last few; each row keeps what equals its own greedy choice. The
         rows share cache columns: a column a row leaves empty (a shorter run, a rejected draft) is
-        masked out of its keys, and each row counts its own positions. Once a quarter of the rows the
-        caches hold are done, the caches drop them: attention, the cost that grows with the answer,
-        is then computed for the live rows alone (the other layers keep every row, so that their
-        arithmetic keeps its shapes)."""
+        masked out of its keys, and each row counts its own positions. On one torch thread, once a
+        quarter of the rows the caches hold are done, the caches drop them: attention, the cost that
+        grows with the answer, is then computed for the live rows alone, bit for bit as in the whole
+        batch (the other layers keep every row, so that their arithmetic keeps its shapes)."""
         import torch
 
         batch = len(prompts)
@@ -220,6 +224,7 @@ class Qwen2Decoder:
         done = [False] * batch
         states: list[Any] = [g.start if g is not None else None for g in grammars]
         held = list(range(batch))  # the rows the caches hold, in order
+        drop = self.drop_done and torch.get_num_threads() == 1
         live = None  # ``held`` as a tensor, once the caches dropped rows
         with torch.inference_mode():
             last = self._forward(ids, positions, 0, key_valid, caches)
@@ -253,7 +258,7 @@ class Qwen2Decoder:
                 if width == 0:
                     break
                 finished = sum(done[row] for row in held)
-                if finished and 4 * finished >= len(held):
+                if drop and finished and 4 * finished >= len(held):
                     kept = [k for k, row in enumerate(held) if not done[row]]
                     rows = torch.tensor(kept, dtype=torch.long)
                     caches = [(_rows_until(k, rows, column), _rows_until(v, rows, column)) for k, v in caches]
