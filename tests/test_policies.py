@@ -524,3 +524,21 @@ def test_a_budget_too_small_for_the_steps_is_refused_when_decoding_is_constraine
     with pytest.raises(ValueError, match=r"max_new_tokens must exceed the \d+ tokens 7 steps may need"):
         ModelPolicy(checkpoint, max_new_tokens=50)
     assert ModelPolicy(checkpoint, constrained=False, max_new_tokens=50).grammar_for(None, "x") is None
+
+
+def test_tokens_no_encoding_yields_are_never_allowed(tokenizer):
+    """A byte-level token spelt outside the byte alphabet (the offline vocabulary's bare " " beside
+    "Ġ") decodes to text that no encoding gives and that llguidance reads as no text: no grammar
+    takes it, so a served model under vLLM and our decoder choose among the same tokens."""
+    from alphaspace.decoding.grammar import unspelt_ids
+
+    unspelt = unspelt_ids(tokenizer)
+    bare = [t for t in range(len(tokenizer)) if tokenizer.convert_ids_to_tokens(t) == " "]
+    assert bare and set(bare) <= unspelt
+    assert not unspelt & set(tokenizer.added_tokens_decoder)
+    text = "".join(tokens.compact_line(o) for o in episodes(3, seed=2)[0][0].objects) + " Release Z = 3 + 1"
+    assert not unspelt & set(tokenizer(text, add_special_tokens=False)["input_ids"])  # never an encoding's
+    grammar = AnswerGrammar(tokenizer, reasoning_budget=50)
+    assert all(grammar.token_symbols[t] is None for t in unspelt)
+    state = grammar.advance(grammar.start, tokenizer.convert_tokens_to_ids("<think>"))
+    assert not unspelt & set(grammar.allowed(state))

@@ -89,7 +89,7 @@ class AnswerGrammar:
         self.prefill = prefill
         self.reasoning_budget = reasoning_budget
         self.eos_ids = eos_ids(tokenizer)
-        special = set(tokenizer.all_special_ids)
+        special = set(tokenizer.all_special_ids) | unspelt_ids(tokenizer)
         size = len(tokenizer)
         self.token_symbols: list[tuple[str, ...] | None] = []
         for token_id in range(size):
@@ -594,6 +594,23 @@ def resolve_cited(piece: Cited, memory: Memory, schema: PlanSchema) -> Any:
         high = piece.fallback.high if isinstance(piece.fallback, Number) else MAX_Z  # a Z, or a yaw
         options = tuple(tuple(str(v)) for v in dict.fromkeys(values) if 0 <= v <= high)
     return Quote(options) if options or piece.fallback is None else piece.fallback
+
+
+def unspelt_ids(tokenizer: Any) -> set[int]:
+    """The tokens of a byte-level BPE vocabulary (its decoder ``ByteLevel``) whose strings hold a
+    character outside the byte alphabet (a bare space beside "Ġ", " prism" learnt across an added
+    token): they decode to text that no encoding yields, and llguidance reads them as no text at
+    all, so neither grammar may take them (none for any other vocabulary; added tokens are spelt as
+    they are)."""
+    backend = getattr(tokenizer, "backend_tokenizer", None)
+    if backend is None or type(backend.decoder).__name__ != "ByteLevel":
+        return set()
+    from tokenizers import pre_tokenizers
+
+    alphabet = set(pre_tokenizers.ByteLevel.alphabet())
+    added = set(tokenizer.added_tokens_decoder)
+    strings = tokenizer.convert_ids_to_tokens(list(range(len(tokenizer))))
+    return {k for k, string in enumerate(strings) if k not in added and string and not set(string) <= alphabet}
 
 
 def eos_ids(tokenizer: Any) -> set[int]:
