@@ -131,7 +131,7 @@ def test_the_oracle_replans_by_identity_when_a_reference_no_longer_holds():
     task = Task("place", 0, 2, instruction="Put the left cube into the container", source_ref=left)
     task.check(scene)
     swapped = Scene((SceneObject("red", "cube", 30, 80, 6), *scene.objects[1:]))  # the red cube moved right
-    again = ORACLE.replan(Observation(swapped, None, ()), task)
+    again = ORACLE.replan(Observation(swapped, ()), task)
     assert (again.actions[0].x, again.actions[0].y) == (30, 80)
 
 

@@ -146,7 +146,7 @@ class LoopEpisode:
         scene, task = episode.scene, episode.task
         draws = disturbances.draw(episode.seed) if disturbances is not None and disturbances.active else None
         first = draws.first_view(scene) if draws is not None else scene
-        view = Observation(first, None, ())
+        view = Observation(first, ())
         if isinstance(task, Impossible):
             return cls(episode, None, draws, view, max_steps)
         judged = make_episode(scene, task, judge)
@@ -442,7 +442,7 @@ def render_closed_loop(
     judged = DisturbedEpisode(
         PhysicsEpisode(scene, task, visual=True, on_frame=capture, frame_period=1.0 / fps), scene, task, draws
     )
-    loop = LoopEpisode(Episode(scene, task, seed=seed), judged, draws, Observation(draws.first_view(scene), None, ()))
+    loop = LoopEpisode(Episode(scene, task, seed=seed), judged, draws, Observation(draws.first_view(scene), ()))
     while not loop.ended:
         loop.take(ask(policy, [loop])[0])
     for view in views:

@@ -150,7 +150,7 @@ class Draws:
 
     def first_view(self, scene: Scene) -> Scene:
         """The scene the policy plans its first plan from."""
-        return self.view(Observation(scene, None, ()), 0).scene
+        return self.view(Observation(scene, ()), 0).scene
 
 
 def _rng(*key: Any) -> random.Random:

@@ -355,7 +355,7 @@ class KinematicWorld:
             if not body.upright:
                 toppled.append(index)
         held = self.held if self.held is not None and self.bodies[self.held].bottom > 0 else None
-        return Observation(Scene(tuple(objects), self.scene.profile, held), held, tuple(toppled))
+        return Observation(Scene(tuple(objects), self.scene.profile, held), tuple(toppled))
 
 
 def _solid_parts(body: _Body) -> list[Box | None]:

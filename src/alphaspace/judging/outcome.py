@@ -147,13 +147,16 @@ class Observation:
     degrees is at yaw 15 bins, and a prism or a star so brought back stands at the grasp point of the
     equivalent pose); its centre, so moved, to the nearest fine cell (halves up), clamped to the
     grid; its height as built, but for a toppled object its vertical extent now (rounded, halves up,
-    within ``MIN_HEIGHT`` and ``MAX_HEIGHT``). ``held`` is the index of the object between the
-    fingers and off the table (None when there is none); ``toppled`` the indices of the objects that
-    no longer stand upright, in order."""
+    within ``MIN_HEIGHT`` and ``MAX_HEIGHT``). The scene's ``held`` is the index of the object
+    between the fingers and off the table (None when there is none); ``toppled`` the indices of the
+    objects that no longer stand upright, in order."""
 
     scene: Scene
-    held: int | None
     toppled: tuple[int, ...]
+
+    @property
+    def held(self) -> int | None:
+        return self.scene.held
 
 
 def _nearest(value: float) -> int:

@@ -299,7 +299,7 @@ class Simulation:
         held = self._between_fingers()
         if held is not None and TABLE in self._touching(held):
             held = None
-        return Observation(Scene(tuple(objects), self.scene.profile, held), held, tuple(toppled))
+        return Observation(Scene(tuple(objects), self.scene.profile, held), tuple(toppled))
 
     def _vertical_extent(self, index: int) -> float:
         """Metres from the lowest to the highest point of object ``index``'s geoms (boxes, cylinders
