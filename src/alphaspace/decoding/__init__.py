@@ -30,7 +30,7 @@ from alphaspace.decoding.grammar import AnswerGrammar, State
 from alphaspace.decoding.grounding import HEADER_OVERRUN, Header, HeaderContext, grounded_pieces, read_phrase
 from alphaspace.decoding.pieces import THINK_CLOSE, THINK_OPEN, answer_pieces, symbols
 from alphaspace.decoding.processor import GrammarLogitsProcessor
-from alphaspace.decoding.qwen2 import Qwen2Decoder, Sampler, draft_lookup
+from alphaspace.decoding.qwen2 import Qwen2Decoder, RunningBatch, Sampler, draft_lookup
 
 __all__ = [
     "HEADER_OVERRUN",
@@ -41,6 +41,7 @@ __all__ = [
     "Header",
     "HeaderContext",
     "Qwen2Decoder",
+    "RunningBatch",
     "Sampler",
     "State",
     "answer_pieces",

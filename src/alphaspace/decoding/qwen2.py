@@ -71,6 +71,9 @@ class Qwen2Decoder:
         self.max_positions = 0
         self.cos = self.sin = torch.empty(0)
 
+    def _drafts(self) -> Drafts:
+        return Drafts(self._reference, self._reference_index)
+
     @property
     def reference(self) -> list[int]:
         return self._reference
@@ -110,11 +113,6 @@ class Qwen2Decoder:
         import torch.nn.functional as F
 
         batch, width = ids.shape
-        self.forwards += 1
-        x = F.embedding(ids, self.embed)
-        cos = self.cos[positions].unsqueeze(1)
-        sin = self.sin[positions].unsqueeze(1)
-        q_size, rotated = self.heads * self.head_dim, self.heads + self.kv_heads
         end = column + width
         if width == 1 and key_valid is None:
             mask = None
@@ -128,6 +126,60 @@ class Qwen2Decoder:
                 mask = (mask & key_valid[:, None, None, :end]) | itself
         if live is not None and mask is not None:
             mask = mask[live]
+
+        def attend(q: Any, k: Any, v: Any, keys: Any, values: Any) -> Any:
+            if live is not None:  # attention is per row: the rows the caches dropped need none
+                q, k, v = q[live], k[live], v[live]
+            keys[:, :, column:end] = k
+            values[:, :, column:end] = v
+            attended = F.scaled_dot_product_attention(
+                q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
+            )
+            if live is not None:
+                attended = attended.new_zeros(batch, *attended.shape[1:]).index_copy_(0, live, attended)
+            return attended
+
+        x = self._layers(ids, positions, caches, attend)
+        last = x[select[:, 0], select[:, 1]] if select is not None else x if every else x[:, -1]
+        return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
+
+    def _forward_rows(self, ids: Any, lengths: Any, caches: list[Any], select: Any) -> Any:
+        """Logits of the (row, column) pairs ``select`` for ``ids`` (B, T) where each row has cache
+        columns of its own: row b's tokens are written at its columns ``lengths[b]``..``lengths[b]+T``
+        and attend to its columns before them and causally to each other. Its columns past those
+        ``lengths[b] + k`` that a real token filled are never read (a padding or a rejected draft is
+        written over before the row reaches it). ``caches``: B rows each."""
+        import torch
+        import torch.nn.functional as F
+
+        batch, width = ids.shape
+        at = lengths[:, None] + torch.arange(width)  # (B, T): each token's position and cache column
+        end = int(at.max()) + 1
+        mask = (torch.arange(end) <= at[:, :, None]).unsqueeze(1)  # (B, 1, T, end)
+        rows, columns = torch.arange(batch).repeat_interleave(width), at.reshape(-1)
+
+        def attend(q: Any, k: Any, v: Any, keys: Any, values: Any) -> Any:
+            keys[rows, :, columns] = k.transpose(1, 2).reshape(batch * width, self.kv_heads, self.head_dim)
+            values[rows, :, columns] = v.transpose(1, 2).reshape(batch * width, self.kv_heads, self.head_dim)
+            return F.scaled_dot_product_attention(
+                q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
+            )
+
+        x = self._layers(ids, at.clamp(max=self.max_positions - 1), caches, attend)
+        last = x[select[:, 0], select[:, 1]]
+        return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
+
+    def _layers(self, ids: Any, positions: Any, caches: list[Any], attend: Any) -> Any:
+        """The hidden states after every layer; ``attend(q, k, v, keys, values)`` writes a layer's new
+        keys and values into its cache and gives the attention's output, (B, heads, T, head_dim)."""
+        import torch.nn.functional as F
+
+        batch, width = ids.shape
+        self.forwards += 1
+        x = F.embedding(ids, self.embed)
+        cos = self.cos[positions].unsqueeze(1)
+        sin = self.sin[positions].unsqueeze(1)
+        q_size, rotated = self.heads * self.head_dim, self.heads + self.kv_heads
         for (norm_in, qkv_weight, qkv_bias, out_weight, norm_post, gate_up, down), (keys, values) in zip(
             self.layers, caches, strict=True
         ):
@@ -138,21 +190,12 @@ class Qwen2Decoder:
             qk = _rope(qkv[:, :rotated], cos, sin)
             q, k = qk[:, : self.heads], qk[:, self.heads :]
             v = qkv[:, rotated:]
-            if live is not None:  # attention is per row: the rows the caches dropped need none
-                q, k, v = q[live], k[live], v[live]
-            keys[:, :, column:end] = k
-            values[:, :, column:end] = v
-            attended = F.scaled_dot_product_attention(
-                q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
-            )
-            if live is not None:
-                attended = attended.new_zeros(batch, *attended.shape[1:]).index_copy_(0, live, attended)
+            attended = attend(q, k, v, keys, values)
             x = x + F.linear(attended.transpose(1, 2).reshape(batch, width, q_size), out_weight)
             hidden = F.rms_norm(x, (x.shape[-1],), norm_post, self.eps)
             gate, up = F.linear(hidden, gate_up).chunk(2, dim=-1)
             x = x + F.linear(F.silu(gate) * up, down)
-        last = x[select[:, 0], select[:, 1]] if select is not None else x if every else x[:, -1]
-        return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
+        return x
 
     def generate(
         self,
@@ -216,50 +259,24 @@ class Qwen2Decoder:
             )
             for _ in self.layers
         ]
-        lengths = [len(p) for p in prompts]  # each row's next position
-        drafts = [Drafts(self._reference, self._reference_index) for _ in prompts]
-        for row, prompt in enumerate(prompts):
-            drafts[row].extend(prompt)
-        outputs: list[list[int]] = [[] for _ in range(batch)]
-        done = [False] * batch
-        states: list[Any] = [g.start if g is not None else None for g in grammars]
+        answers = [_Row(p, limit, g, sampler, self._drafts()) for p, limit, g, sampler in zip(
+            prompts, limits, grammars, samplers, strict=True)]  # fmt: skip
         held = list(range(batch))  # the rows the caches hold, in order
         drop = self.drop_done and torch.get_num_threads() == 1
         live = None  # ``held`` as a tensor, once the caches dropped rows
         with torch.inference_mode():
             last = self._forward(ids, positions, 0, key_valid, caches)
-            logits = [last[row] for row in range(batch)]
+            for row, answer in enumerate(answers):
+                answer.logits = last[row]
             column = longest
             while True:
-                feeds: list[list[int]] = []
-                runs: list[int] = []
-                for row in range(batch):
-                    if done[row]:
-                        feeds.append([])
-                        runs.append(0)
-                        continue
-                    run = self._choose(logits[row], states, row, grammars[row], True, samplers[row])
-                    run = run[: limits[row] - len(outputs[row])]
-                    for position, token in enumerate(run):
-                        if token in eos_ids:
-                            run = run[:position]
-                            done[row] = True
-                            break
-                    outputs[row].extend(run)
-                    drafts[row].extend(run)
-                    if len(outputs[row]) >= limits[row]:
-                        done[row] = True
-                    draft = []
-                    if not done[row] and samplers[row] is None and self.lookahead:
-                        draft = drafts[row].lookup(self.lookahead)
-                    feeds.append(run + draft if not done[row] else [])
-                    runs.append(len(run))
+                feeds = [answer.propose(eos_ids, self.lookahead) if not answer.done else [] for answer in answers]
                 width = max(len(feed) for feed in feeds)
                 if width == 0:
                     break
-                finished = sum(done[row] for row in held)
+                finished = sum(answers[row].done for row in held)
                 if drop and finished and 4 * finished >= len(held):
-                    kept = [k for k, row in enumerate(held) if not done[row]]
+                    kept = [k for k, row in enumerate(held) if not answers[row].done]
                     rows = torch.tensor(kept, dtype=torch.long)
                     caches = [(_rows_until(k, rows, column), _rows_until(v, rows, column)) for k, v in caches]
                     held = [held[k] for k in kept]
@@ -281,11 +298,11 @@ class Qwen2Decoder:
                 for row, feed in enumerate(feeds):
                     if feed:
                         step[row, : len(feed)] = torch.tensor(feed, dtype=torch.long)
-                        positions[row] = torch.arange(lengths[row], lengths[row] + width).clamp(
+                        positions[row] = torch.arange(answers[row].length, answers[row].length + width).clamp(
                             max=self.max_positions - 1
                         )
                         key_valid[row, column : column + len(feed)] = True
-                        select += [(row, runs[row] - 1 + k) for k in range(len(feed) - runs[row] + 1)]
+                        select += answers[row].selected(row, len(feed))
                 if not select:
                     break
                 chosen = self._forward(
@@ -295,24 +312,12 @@ class Qwen2Decoder:
                 for row, feed in enumerate(feeds):
                     if not feed:
                         continue
-                    run, draft = feed[: runs[row]], feed[runs[row] :]
-                    kept = 0
-                    for token in draft:  # keep the drafted tokens while they are the greedy choice
-                        expected = self._greedy(chosen[offset + kept], states[row], grammars[row])
-                        if expected != token or expected in eos_ids or len(outputs[row]) >= limits[row]:
-                            break
-                        if grammars[row] is not None:
-                            states[row] = grammars[row].advance(states[row], token)
-                        outputs[row].append(token)
-                        drafts[row].extend([token])
-                        kept += 1
-                        self.accepted += 1
-                    key_valid[row, column + len(run) + kept : column + len(feed)] = False  # rejected drafts
-                    lengths[row] += len(run) + kept
-                    logits[row] = chosen[offset + kept]
-                    offset += len(draft) + 1
+                    kept = answers[row].settle(feed, chosen, offset, eos_ids)
+                    self.accepted += kept
+                    key_valid[row, column + answers[row].run + kept : column + len(feed)] = False  # rejected drafts
+                    offset += len(feed) - answers[row].run + 1
                 column += width
-        return outputs
+        return [answer.outputs for answer in answers]
 
     def _generate_one(
         self, prompt: list[int], max_new_tokens: int, eos_ids: set[int], grammar: AnswerGrammar | None
@@ -345,6 +350,8 @@ class Qwen2Decoder:
                 for position, token in enumerate(run):
                     if token in eos_ids:
                         return (output + run[:position])[:max_new_tokens]
+                if len(output) + len(run) >= max_new_tokens:  # a forced run can reach past the cache
+                    return (output + run)[:max_new_tokens]
                 drafts.extend(run)
                 draft = drafts.lookup(self.lookahead)
                 feed = run + draft
@@ -414,6 +421,211 @@ class Qwen2Decoder:
                 run.extend(sorted(grammar.eos_ids)[:1])
         states[row] = state
         return run
+
+
+class RunningBatch:
+    """Iteration-level batching over a ``Qwen2Decoder``: answers join between steps (``add``) and
+    each leaves at the step it ends (``step`` hands it back), as vLLM's scheduler does, so a request
+    that arrives while others decode waits for one step, not for the batch.
+
+    Each answer has a cache row of its own (the rows are kept together at the front, a leaving
+    answer's place taken by the last one) and its own cache columns, from 0: its prompt, then what it
+    decoded. A step feeds every answer its chosen token, the run the grammar forces after it and its
+    draft (``_Row.propose``); each writes them at its own columns and attends to its own columns only
+    (``Qwen2Decoder._forward_rows``), so answers of any lengths and start times share a forward pass
+    with no padding columns between them. The rows grow per answer rather than by pages: a row holds
+    a whole answer (its prompt plus its token limit), so the cache is rows by that length, grown
+    (doubled in rows, half as long again in columns) when an answer needs more and reused as answers
+    come and go; paging, which packs answers of unknown length without waste, pays for itself in
+    memory where answers are long, while ours are a few hundred tokens.
+
+    The arithmetic is the batch's own (its row count, its columns), so an answer can differ from
+    the same prompt decoded alone where two tokens' logits tie to float rounding."""
+
+    def __init__(self, decoder: Qwen2Decoder, eos_ids: set[int], pad_id: int) -> None:
+        self.decoder, self.eos_ids, self.pad_id = decoder, set(eos_ids), pad_id
+        self.rows: list[_Row] = []  # in cache order
+        self.keys: list[Any] = []  # the answers' (key/value) cache rows: (keys, values) per layer
+        self.capacity = 0  # columns per row
+        self.slots = 0  # rows allocated
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    @property
+    def requests(self) -> list[Any]:
+        """What each answer decoding was added with (``add``'s ``request``), in cache order."""
+        return [row.request for row in self.rows]
+
+    def add(
+        self,
+        prompts: Sequence[Sequence[int]],
+        limits: Sequence[int],
+        grammars: Sequence[AnswerGrammar | None],
+        samplers: Sequence[Sampler | None],
+        requests: Sequence[Any],
+    ) -> None:
+        """Prefill new answers (one forward pass for all of them); each decodes from the next step
+        and is handed back with its ``request``."""
+        import torch
+
+        if not prompts:
+            return
+        decoder, first = self.decoder, len(self.rows)
+        longest = max(len(p) for p in prompts)
+        reach = max(len(p) + limit for p, limit in zip(prompts, limits, strict=True))
+        self._reserve(first + len(prompts), reach + 2 * (decoder.lookahead + 1) + 16)
+        decoder._rotary(reach + decoder.lookahead + 2)
+        ids = torch.full((len(prompts), longest), self.pad_id, dtype=torch.long)
+        for k, prompt in enumerate(prompts):
+            ids[k, : len(prompt)] = torch.tensor(list(prompt), dtype=torch.long)
+        select = torch.tensor([(k, len(p) - 1) for k, p in enumerate(prompts)], dtype=torch.long)
+        caches = [(k[first : first + len(prompts)], v[first : first + len(prompts)]) for k, v in self.keys]
+        with torch.inference_mode():
+            last = decoder._forward_rows(ids, torch.zeros(len(prompts), dtype=torch.long), caches, select)
+        for k, (prompt, limit, grammar, sampler, request) in enumerate(
+            zip(prompts, limits, grammars, samplers, requests, strict=True)
+        ):
+            row = _Row(prompt, limit, grammar, sampler, decoder._drafts())
+            row.logits, row.request = last[k], request
+            self.rows.append(row)
+
+    def step(self) -> list[tuple[Any, list[int]]]:
+        """One forward pass for every answer still decoding; the (request, generated ids) of each
+        answer that ended (an end token, its limit) in this step, which leaves the batch."""
+        import torch
+
+        decoder = self.decoder
+        feeds = [row.propose(self.eos_ids, decoder.lookahead) for row in self.rows]
+        ended = [row for row, feed in zip(self.rows, feeds, strict=True) if not feed]
+        if ended:
+            feeds = self._leave([k for k, feed in enumerate(feeds) if not feed], feeds)
+        if self.rows:
+            width = max(len(feed) for feed in feeds)
+            self._reserve(len(self.rows), max(row.length for row in self.rows) + width)
+            ids = torch.full((len(self.rows), width), self.pad_id, dtype=torch.long)
+            select = []
+            for k, (row, feed) in enumerate(zip(self.rows, feeds, strict=True)):
+                ids[k, : len(feed)] = torch.tensor(feed, dtype=torch.long)
+                select += row.selected(k, len(feed))
+            lengths = torch.tensor([row.length for row in self.rows], dtype=torch.long)
+            caches = [(k[: len(self.rows)], v[: len(self.rows)]) for k, v in self.keys]
+            with torch.inference_mode():
+                chosen = decoder._forward_rows(ids, lengths, caches, torch.tensor(select, dtype=torch.long))
+            offset = 0
+            for row, feed in zip(self.rows, feeds, strict=True):
+                decoder.accepted += row.settle(feed, chosen, offset, self.eos_ids)
+                offset += len(feed) - row.run + 1
+        return [(row.request, row.outputs) for row in ended]
+
+    def drop(self, leaving: Sequence[Any]) -> None:
+        """Take the answers added with these ``requests`` out of the batch (a client gone away)."""
+        gone = [k for k, row in enumerate(self.rows) if any(row.request is r for r in leaving)]
+        self._leave(gone, [[] for _ in self.rows])
+
+    def clear(self) -> None:
+        self.rows = []
+
+    def _leave(self, gone: list[int], feeds: list[list[int]]) -> list[list[int]]:
+        """Remove the rows ``gone``; the last rows move into their places (their written columns
+        copied). The feeds of the rows that stay, in their new order."""
+        gone_set = set(gone)
+        staying = [k for k in range(len(self.rows)) if k not in gone_set]
+        order = list(range(len(staying)))  # new place -> old index
+        holes = [k for k in gone if k < len(staying)]
+        movers = [k for k in staying if k >= len(staying)]
+        for hole, mover in zip(holes, movers, strict=True):
+            columns = self.rows[mover].length
+            for keys, values in self.keys:
+                keys[hole, :, :columns] = keys[mover, :, :columns]
+                values[hole, :, :columns] = values[mover, :, :columns]
+            order[hole] = mover
+        self.rows = [self.rows[k] for k in order]
+        return [feeds[k] for k in order]
+
+    def _reserve(self, rows: int, columns: int) -> None:
+        """At least ``rows`` cache rows of at least ``columns`` columns, keeping what is written."""
+        import torch
+
+        if rows <= self.slots and columns <= self.capacity:
+            return
+        decoder = self.decoder
+        slots = max(rows, min(2 * self.slots, rows + 64)) if rows > self.slots else self.slots
+        capacity = max(columns, self.capacity + self.capacity // 2) if columns > self.capacity else self.capacity
+        shape = (slots, decoder.kv_heads, capacity, decoder.head_dim)
+        keys = []
+        for layer in range(len(decoder.layers)):
+            # zeros, not empty: attention reads a row's columns past its own, masked, and a masked
+            # column's weight is 0 only if its key and value are finite (0 * NaN is NaN).
+            pair = (torch.zeros(shape, dtype=decoder.embed.dtype), torch.zeros(shape, dtype=decoder.embed.dtype))
+            if self.keys and self.rows:
+                used = max(row.length for row in self.rows)
+                for new, old in zip(pair, self.keys[layer], strict=True):
+                    new[: len(self.rows), :, :used] = old[: len(self.rows), :, :used]
+            keys.append(pair)
+        self.keys, self.slots, self.capacity = keys, slots, capacity
+
+
+class _Row:
+    """One answer being decoded in a batch: its grammar state, its tokens so far, its drafts, its
+    next position (``length``, the tokens its cache holds) and the logits its next token is chosen
+    from."""
+
+    def __init__(
+        self, prompt: Sequence[int], limit: int, grammar: AnswerGrammar | None, sampler: Sampler | None, drafts: Drafts
+    ) -> None:
+        self.limit, self.grammar, self.sampler, self.drafts = limit, grammar, sampler, drafts
+        drafts.extend(prompt)
+        self.states: list[Any] = [grammar.start if grammar is not None else None]
+        self.outputs: list[int] = []
+        self.length = len(prompt)
+        self.logits: Any = None
+        self.run = 0  # the chosen (not drafted) tokens of the latest feed
+        self.request: Any = None  # what a ``RunningBatch`` hands back with the answer
+        self.done = False
+
+    def propose(self, eos_ids: set[int], lookahead: int) -> list[int]:
+        """The tokens to feed next: the one chosen from ``logits`` and the run the grammar forces
+        after it, then (when greedy) a draft of up to ``lookahead``; empty once the answer ends (an
+        end token, its limit)."""
+        run = Qwen2Decoder._choose(self.logits, self.states, 0, self.grammar, True, self.sampler)
+        run = run[: self.limit - len(self.outputs)]
+        for position, token in enumerate(run):
+            if token in eos_ids:
+                run = run[:position]
+                self.done = True
+                break
+        self.outputs.extend(run)
+        self.drafts.extend(run)
+        if len(self.outputs) >= self.limit:
+            self.done = True
+        self.run = len(run)
+        if self.done:
+            return []
+        draft = self.drafts.lookup(lookahead) if self.sampler is None and lookahead else []
+        return run + draft
+
+    def selected(self, row: int, width: int) -> list[tuple[int, int]]:
+        """The (row, column) pairs of a feed of ``width`` whose logits ``settle`` reads: the last
+        chosen token's and each draft token's."""
+        return [(row, self.run - 1 + k) for k in range(width - self.run + 1)]
+
+    def settle(self, feed: list[int], chosen: Any, offset: int, eos_ids: set[int]) -> int:
+        """Keep the drafted tokens of ``feed`` while each is the greedy choice (``chosen[offset:]``:
+        this row's selected logits); the number kept. The next token's logits follow the last kept."""
+        kept = 0
+        for token in feed[self.run :]:
+            expected = Qwen2Decoder._greedy(chosen[offset + kept], self.states[0], self.grammar)
+            if expected != token or expected in eos_ids or len(self.outputs) >= self.limit:
+                break
+            if self.grammar is not None:
+                self.states[0] = self.grammar.advance(self.states[0], token)
+            self.outputs.append(token)
+            self.drafts.extend([token])
+            kept += 1
+        self.length += self.run + kept
+        self.logits = chosen[offset + kept]
+        return kept
 
 
 class Sampler:
