@@ -1,6 +1,8 @@
 """Iteration-level batching (``decoding.RunningBatch``): answers join a batch between steps, leave it
 at the step they end, and each is the answer its prompt gets decoded alone."""
 
+import time
+
 import pytest
 import torch
 
@@ -131,3 +133,45 @@ def test_rows_with_their_own_columns_give_the_logits_of_a_lone_forward_pass(poli
             every = decoder._forward(sequence, torch.arange(sequence.shape[1])[None], 0, None, caches, every=True)[0]
             torch.testing.assert_close(got[offset : offset + len(feed)], every[len(prompt) :], atol=1e-5, rtol=1e-5)
             offset += len(feed)
+
+
+def test_the_server_batcher_starts_a_late_request_at_the_next_step_and_answers_it_first(policy):
+    from alphaspace.serve.batcher import Batcher, Job
+
+    prompts, grammars = requests(policy, 3, seed=16)
+    batcher = Batcher(policy, max_batch=8, max_wait_ms=0)
+    try:
+        long = batcher.submit(Job(prompts[0], grammars[0], 600))
+        while sum(batcher.sizes.values()) < 3:  # the long answer is decoding
+            time.sleep(0.01)
+        short = batcher.submit(Job(prompts[1], grammars[1], 12))
+        assert len(short.result(timeout=120)) == 12
+        assert not long.done()  # the short answer did not wait for the long one, nor the long one end
+        assert batcher.sizes[2] > 0  # they were decoded side by side
+        assert long.result(timeout=300) == alone(policy, prompts[0], grammars[0], 600)
+        assert short.result() == alone(policy, prompts[1], grammars[1], 12)
+        assert batcher.pending == 0
+    finally:
+        batcher.close()
+
+
+def test_a_request_whose_client_went_away_leaves_the_batch_and_the_rest_go_on(policy):
+    from concurrent.futures import CancelledError
+
+    from alphaspace.serve.batcher import Batcher, Job
+
+    prompts, grammars = requests(policy, 2, seed=17)
+    batcher = Batcher(policy, max_batch=8, max_wait_ms=0)
+    try:
+        gone, kept = Job(prompts[0], grammars[0], 600), Job(prompts[1], grammars[1], 300)
+        batcher.submit(gone)
+        batcher.submit(kept)
+        while sum(batcher.sizes.values()) < 3:
+            time.sleep(0.01)
+        gone.abandon()
+        with pytest.raises(CancelledError):
+            gone.future.result(timeout=120)
+        assert kept.future.result(timeout=300) == alone(policy, prompts[1], grammars[1], 300)
+        assert batcher.pending == 0
+    finally:
+        batcher.close()

@@ -24,7 +24,8 @@ class Completion:
 
 
 class LocalEngine:
-    """A ``ModelPolicy`` behind the batcher: prompt checks, per-request grammars, batched decoding."""
+    """A ``ModelPolicy`` behind the batcher: prompt checks, per-request grammars, decoding batched
+    per step (``serve.batcher``)."""
 
     def __init__(self, policy: Any, max_batch: int = 32, max_wait_ms: float = 50.0, max_queue: int = 256) -> None:
         self.policy = policy
@@ -77,7 +78,7 @@ class LocalEngine:
         try:
             ids = await asyncio.wrap_future(future)
         except asyncio.CancelledError:  # the client went away: do not decode for nobody
-            future.cancel()
+            job.abandon()
             raise
         finish = "length" if len(ids) >= job.limit else "stop"
         text = self.policy.decode(ids)  # the prefill, then what was generated
