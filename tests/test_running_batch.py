@@ -111,15 +111,10 @@ def test_rows_with_their_own_columns_give_the_logits_of_a_lone_forward_pass(poli
     decoder._rotary(1024)
     running = RunningBatch(decoder, policy.eos_ids, policy.pad_id)
     running.add(prompts, [50] * 3, [None] * 3, [None] * 3, [0, 1, 2])
-    width = max(len(f) for f in feeds)
-    ids = torch.full((3, width), policy.pad_id)
-    select = []
-    for k, feed in enumerate(feeds):
-        ids[k, : len(feed)] = torch.tensor(feed)
-        select += [(k, j) for j in range(len(feed))]
-    lengths = torch.tensor([len(p) for p in prompts])
+    select = torch.arange(sum(len(f) for f in feeds))
+    lengths = [len(p) for p in prompts]
     with torch.inference_mode():
-        got = decoder._forward_rows(ids, lengths, [(k[:3], v[:3]) for k, v in running.keys], torch.tensor(select))
+        got = decoder._forward_rows(feeds, lengths, [(k[:3], v[:3]) for k, v in running.keys], select)
         offset = 0
         for prompt, feed in zip(prompts, feeds, strict=True):
             sequence = torch.tensor([prompt + feed])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from typing import Any
 
@@ -143,30 +144,40 @@ class Qwen2Decoder:
         last = x[select[:, 0], select[:, 1]] if select is not None else x if every else x[:, -1]
         return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
 
-    def _forward_rows(self, ids: Any, lengths: Any, caches: list[Any], select: Any) -> Any:
-        """Logits of the (row, column) pairs ``select`` for ``ids`` (B, T) where each row has cache
-        columns of its own: row b's tokens are written at its columns ``lengths[b]``..``lengths[b]+T``
-        and attend to its columns before them and causally to each other. Its columns past those
-        ``lengths[b] + k`` that a real token filled are never read (a padding or a rejected draft is
-        written over before the row reaches it). ``caches``: B rows each."""
+    def _forward_rows(self, feeds: list[list[int]], lengths: Sequence[int], caches: list[Any], select: Any) -> Any:
+        """Logits at ``select``, indices into the ``feeds``' tokens laid end to end, where each row
+        (feed) has cache columns of its own: row b's tokens are written at its columns
+        ``lengths[b]``.. and attend to its columns before them and causally to each other. Its
+        columns past those a real token filled are never read (a rejected draft is written over
+        before the row reaches it). The tokens go through the layers packed, with no padding; only
+        attention lays the queries out row by row. ``caches``: one row per feed."""
         import torch
         import torch.nn.functional as F
 
-        batch, width = ids.shape
-        at = lengths[:, None] + torch.arange(width)  # (B, T): each token's position and cache column
-        end = int(at.max()) + 1
+        batch = len(feeds)
+        sizes = torch.tensor([len(feed) for feed in feeds], dtype=torch.long)
+        width = int(sizes.max())
+        rows = torch.arange(batch).repeat_interleave(sizes)  # each token's row
+        offsets = torch.arange(int(sizes.sum())) - (torch.cumsum(sizes, 0) - sizes)[rows]  # its place in the feed
+        starts = torch.tensor(list(lengths), dtype=torch.long)
+        columns = starts[rows] + offsets  # its position and cache column
+        end = int(columns.max()) + 1
+        at = starts[:, None] + torch.arange(width)  # (B, T): the row's query places; those past a feed are padding
         mask = (torch.arange(end) <= at[:, :, None]).unsqueeze(1)  # (B, 1, T, end)
-        rows, columns = torch.arange(batch).repeat_interleave(width), at.reshape(-1)
+        ids = torch.tensor([token for feed in feeds for token in feed], dtype=torch.long).unsqueeze(0)
 
         def attend(q: Any, k: Any, v: Any, keys: Any, values: Any) -> Any:
-            keys[rows, :, columns] = k.transpose(1, 2).reshape(batch * width, self.kv_heads, self.head_dim)
-            values[rows, :, columns] = v.transpose(1, 2).reshape(batch * width, self.kv_heads, self.head_dim)
-            return F.scaled_dot_product_attention(
-                q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
+            keys[rows, :, columns] = k[0].transpose(0, 1)
+            values[rows, :, columns] = v[0].transpose(0, 1)
+            laid = q.new_zeros(batch, self.heads, width, self.head_dim)
+            laid[rows, :, offsets] = q[0].transpose(0, 1)
+            attended = F.scaled_dot_product_attention(
+                laid, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
             )
+            return attended[rows, :, offsets].transpose(0, 1).unsqueeze(0)
 
-        x = self._layers(ids, at.clamp(max=self.max_positions - 1), caches, attend)
-        last = x[select[:, 0], select[:, 1]]
+        x = self._layers(ids, columns.clamp(max=self.max_positions - 1).unsqueeze(0), caches, attend)
+        last = x[0, select]
         return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
 
     def _layers(self, ids: Any, positions: Any, caches: list[Any], attend: Any) -> Any:
@@ -442,8 +453,13 @@ class RunningBatch:
     The arithmetic is the batch's own (its row count, its columns), so an answer can differ from
     the same prompt decoded alone where two tokens' logits tie to float rounding."""
 
-    def __init__(self, decoder: Qwen2Decoder, eos_ids: set[int], pad_id: int) -> None:
+    def __init__(self, decoder: Qwen2Decoder, eos_ids: set[int], pad_id: int, draft_tokens: int = 128) -> None:
         self.decoder, self.eos_ids, self.pad_id = decoder, set(eos_ids), pad_id
+        # Drafted tokens a step feeds at most, shared by the answers (each up to the decoder's
+        # lookahead): a lone answer's pass costs its dispatch whatever its width, while at 32
+        # answers every token costs arithmetic (in process, 32 answers decode 1.3x faster drafting
+        # 4 tokens each than 8).
+        self.draft_tokens = draft_tokens
         self.rows: list[_Row] = []  # in cache order
         self.keys: list[Any] = []  # the answers' (key/value) cache rows: (keys, values) per layer
         self.capacity = 0  # columns per row
@@ -472,17 +488,14 @@ class RunningBatch:
         if not prompts:
             return
         decoder, first = self.decoder, len(self.rows)
-        longest = max(len(p) for p in prompts)
         reach = max(len(p) + limit for p, limit in zip(prompts, limits, strict=True))
         self._reserve(first + len(prompts), reach + 2 * (decoder.lookahead + 1) + 16)
         decoder._rotary(reach + decoder.lookahead + 2)
-        ids = torch.full((len(prompts), longest), self.pad_id, dtype=torch.long)
-        for k, prompt in enumerate(prompts):
-            ids[k, : len(prompt)] = torch.tensor(list(prompt), dtype=torch.long)
-        select = torch.tensor([(k, len(p) - 1) for k, p in enumerate(prompts)], dtype=torch.long)
+        feeds = [list(prompt) for prompt in prompts]
+        select = torch.tensor(list(itertools.accumulate(len(p) for p in feeds)), dtype=torch.long) - 1
         caches = [(k[first : first + len(prompts)], v[first : first + len(prompts)]) for k, v in self.keys]
         with torch.inference_mode():
-            last = decoder._forward_rows(ids, torch.zeros(len(prompts), dtype=torch.long), caches, select)
+            last = decoder._forward_rows(feeds, [0] * len(feeds), caches, select)
         for k, (prompt, limit, grammar, sampler, request) in enumerate(
             zip(prompts, limits, grammars, samplers, requests, strict=True)
         ):
@@ -496,22 +509,22 @@ class RunningBatch:
         import torch
 
         decoder = self.decoder
-        feeds = [row.propose(self.eos_ids, decoder.lookahead) for row in self.rows]
+        lookahead = min(decoder.lookahead, max(1, self.draft_tokens // max(1, len(self.rows))))
+        feeds = [row.propose(self.eos_ids, lookahead) for row in self.rows]
         ended = [row for row, feed in zip(self.rows, feeds, strict=True) if not feed]
         if ended:
             feeds = self._leave([k for k, feed in enumerate(feeds) if not feed], feeds)
         if self.rows:
             width = max(len(feed) for feed in feeds)
             self._reserve(len(self.rows), max(row.length for row in self.rows) + width)
-            ids = torch.full((len(self.rows), width), self.pad_id, dtype=torch.long)
-            select = []
-            for k, (row, feed) in enumerate(zip(self.rows, feeds, strict=True)):
-                ids[k, : len(feed)] = torch.tensor(feed, dtype=torch.long)
-                select += row.selected(k, len(feed))
-            lengths = torch.tensor([row.length for row in self.rows], dtype=torch.long)
+            select, start = [], 0
+            for row, feed in zip(self.rows, feeds, strict=True):
+                select += [start + column for _, column in row.selected(0, len(feed))]
+                start += len(feed)
+            lengths = [row.length for row in self.rows]
             caches = [(k[: len(self.rows)], v[: len(self.rows)]) for k, v in self.keys]
             with torch.inference_mode():
-                chosen = decoder._forward_rows(ids, lengths, caches, torch.tensor(select, dtype=torch.long))
+                chosen = decoder._forward_rows(feeds, lengths, caches, torch.tensor(select, dtype=torch.long))
             offset = 0
             for row, feed in zip(self.rows, feeds, strict=True):
                 decoder.accepted += row.settle(feed, chosen, offset, self.eos_ids)
