@@ -167,6 +167,12 @@ class Qwen2Decoder:
         ids = torch.tensor([token for feed in feeds for token in feed], dtype=torch.long).unsqueeze(0)
 
         def attend(q: Any, k: Any, v: Any, keys: Any, values: Any) -> Any:
+            if batch == 1:  # the packed tokens are the row's: no scatter, no gather
+                keys[:, :, int(starts[0]) : end] = k
+                values[:, :, int(starts[0]) : end] = v
+                return F.scaled_dot_product_attention(
+                    q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
+                )
             keys[rows, :, columns] = k[0].transpose(0, 1)
             values[rows, :, columns] = v[0].transpose(0, 1)
             laid = q.new_zeros(batch, self.heads, width, self.head_dim)
