@@ -516,7 +516,7 @@ def add_serve(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--model-name", help="the model id clients ask for (default: the checkpoint's folder name)")
     parser.add_argument("--max-batch", type=int, default=32, help="requests decoded together at most")
     parser.add_argument(
-        "--max-wait-ms", type=float, default=50.0, help="how long a batch waits at most for requests on their way"
+        "--max-wait-ms", type=float, default=50.0, help="how long a first request waits at most for others on their way"
     )
     parser.add_argument("--max-queue", type=int, default=256, help="requests waiting or decoding at most (then 503)")
     parser.add_argument("--max-new-tokens", type=int, default=1536, help="the answer's token limit")

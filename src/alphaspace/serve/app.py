@@ -20,8 +20,8 @@ Endpoints (``create_app``):
 * ``POST /robot/task`` and ``GET /health``: the published server's shapes.
 * ``GET /v1/models``.
 
-Each request gets its own grammar (grounded in its scene, as ``ModelPolicy`` decodes) and is batched
-with whatever arrives with it (``serve.batcher``). Bad requests get a 4xx and a message that says what
+Each request gets its own grammar (grounded in its scene, as ``ModelPolicy`` decodes) and joins the
+answers decoding at the next step (``serve.batcher``). Bad requests get a 4xx and a message that says what
 is wrong, in OpenAI's error shape under ``/v1`` and as ``{"error": str}`` under ``/robot``; an
 overloaded server answers 503; nothing a client sends stops the server.
 """
@@ -54,7 +54,7 @@ MAX_STOP_SEQUENCES = 4
 class ServeSettings:
     model_name: str = "alphaspace"
     max_batch: int = 32  # requests decoded together at most
-    max_wait_ms: float = 50.0  # how long a batch waits at most for requests on their way
+    max_wait_ms: float = 50.0  # how long a first request waits at most for others on their way
     max_queue: int = 256  # requests waiting or decoding at most; more get a 503
     api_key: str | None = None  # when set, every request but /health needs it (Bearer)
     max_body_bytes: int = 1 << 20
