@@ -310,8 +310,7 @@ def compare(args: argparse.Namespace, encoding: str, episodes: list[Any]) -> dic
     measured (and vLLM behind the proxy) runs at a time, but for ``--vllm-base``'s own server."""
     suites = [(s.split(":")[0], s.split(":")[1] if ":" in s else "physics") for s in args.success]
     found: dict[str, Any] = {}
-    vllm, vllm_base = None, args.vllm_base
-    log = Path(tempfile.mkdtemp(prefix="bench-serve-")) / "vllm.log"
+    vllm, vllm_base, log = None, args.vllm_base, None
     timings: dict[str, float] = {}
     try:
         for setup in args.setups:
@@ -319,6 +318,7 @@ def compare(args: argparse.Namespace, encoding: str, episodes: list[Any]) -> dic
             print(f"\n== {SETUPS[setup]} ==", flush=True)
             if setup in ("proxy", "vllm") and vllm_base is None:
                 port = free_port()
+                log = Path(tempfile.mkdtemp(prefix="bench-serve-")) / "vllm.log"
                 print(f"starting vLLM on port {port} from {args.vllm_venv} (log: {log})", flush=True)
                 vllm = start_vllm(args.checkpoint, port, args.vllm_venv, log)
                 vllm_base = f"http://127.0.0.1:{port}/v1"
@@ -328,7 +328,7 @@ def compare(args: argparse.Namespace, encoding: str, episodes: list[Any]) -> dic
     finally:
         if vllm is not None:
             stop_vllm(vllm)
-    return {"setups": found, "timings": timings, "vllm_log": str(log) if vllm is not None else None}
+    return {"setups": found, "timings": timings, "vllm_log": str(log) if log else None}
 
 
 def measure(
