@@ -155,32 +155,40 @@ class Qwen2Decoder:
         import torch.nn.functional as F
 
         batch = len(feeds)
-        sizes = torch.tensor([len(feed) for feed in feeds], dtype=torch.long)
-        width = int(sizes.max())
-        rows = torch.arange(batch).repeat_interleave(sizes)  # each token's row
-        offsets = torch.arange(int(sizes.sum())) - (torch.cumsum(sizes, 0) - sizes)[rows]  # its place in the feed
-        starts = torch.tensor(list(lengths), dtype=torch.long)
-        columns = starts[rows] + offsets  # its position and cache column
-        end = int(columns.max()) + 1
-        at = starts[:, None] + torch.arange(width)  # (B, T): the row's query places; those past a feed are padding
-        mask = (torch.arange(end) <= at[:, :, None]).unsqueeze(1)  # (B, 1, T, end)
         ids = torch.tensor([token for feed in feeds for token in feed], dtype=torch.long).unsqueeze(0)
+        if batch == 1:  # the packed tokens are the row's: a slice of columns, no scatter, no gather
+            start, width = int(lengths[0]), len(feeds[0])
+            end = start + width
+            columns = torch.arange(start, end)
+            mask = None if width == 1 else torch.ones(width, end, dtype=torch.bool).tril(start)[None, None]
 
-        def attend(q: Any, k: Any, v: Any, keys: Any, values: Any) -> Any:
-            if batch == 1:  # the packed tokens are the row's: no scatter, no gather
-                keys[:, :, int(starts[0]) : end] = k
-                values[:, :, int(starts[0]) : end] = v
+            def attend(q: Any, k: Any, v: Any, keys: Any, values: Any) -> Any:
+                keys[:, :, start:end] = k
+                values[:, :, start:end] = v
                 return F.scaled_dot_product_attention(
                     q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
                 )
-            keys[rows, :, columns] = k[0].transpose(0, 1)
-            values[rows, :, columns] = v[0].transpose(0, 1)
-            laid = q.new_zeros(batch, self.heads, width, self.head_dim)
-            laid[rows, :, offsets] = q[0].transpose(0, 1)
-            attended = F.scaled_dot_product_attention(
-                laid, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
-            )
-            return attended[rows, :, offsets].transpose(0, 1).unsqueeze(0)
+
+        else:
+            sizes = torch.tensor([len(feed) for feed in feeds], dtype=torch.long)
+            width = int(sizes.max())
+            rows = torch.arange(batch).repeat_interleave(sizes)  # each token's row
+            offsets = torch.arange(int(sizes.sum())) - (torch.cumsum(sizes, 0) - sizes)[rows]  # its place in its feed
+            starts = torch.tensor(list(lengths), dtype=torch.long)
+            columns = starts[rows] + offsets  # its position and cache column
+            end = int(columns.max()) + 1
+            at = starts[:, None] + torch.arange(width)  # (B, T): each row's query places; past its feed, padding
+            mask = (torch.arange(end) <= at[:, :, None]).unsqueeze(1)  # (B, 1, T, end)
+
+            def attend(q: Any, k: Any, v: Any, keys: Any, values: Any) -> Any:
+                keys[rows, :, columns] = k[0].transpose(0, 1)
+                values[rows, :, columns] = v[0].transpose(0, 1)
+                laid = q.new_zeros(batch, self.heads, width, self.head_dim)
+                laid[rows, :, offsets] = q[0].transpose(0, 1)
+                attended = F.scaled_dot_product_attention(
+                    laid, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
+                )
+                return attended[rows, :, offsets].transpose(0, 1).unsqueeze(0)
 
         x = self._layers(ids, columns.clamp(max=self.max_positions - 1).unsqueeze(0), caches, attend)
         last = x[0, select]
