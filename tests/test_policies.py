@@ -285,9 +285,9 @@ def test_fast_decoder_logits_match_transformers(checkpoint):
     ]
     with torch.inference_mode():
         expected = model(input_ids=ids).logits
-        got = decoder._forward(ids[:, :12], torch.arange(12).expand(2, 12), 0, None, caches)
+        got = decoder._forward(ids[:, :12], torch.arange(12).expand(2, 12), 0, caches)
         assert torch.allclose(got, expected[:, 11], atol=1e-4)
-        got = decoder._forward(ids[:, 12:], torch.arange(12, 17).expand(2, 5), 12, None, caches)
+        got = decoder._forward(ids[:, 12:], torch.arange(12, 17).expand(2, 5), 12, caches)
         assert torch.allclose(got, expected[:, 16], atol=1e-4)
 
 

@@ -125,7 +125,7 @@ def test_rows_with_their_own_columns_give_the_logits_of_a_lone_forward_pass(poli
                 )
                 for _ in decoder.layers
             ]
-            every = decoder._forward(sequence, torch.arange(sequence.shape[1])[None], 0, None, caches, every=True)[0]
+            every = decoder._forward(sequence, torch.arange(sequence.shape[1])[None], 0, caches, every=True)[0]
             torch.testing.assert_close(got[offset : offset + len(feed)], every[len(prompt) :], atol=1e-5, rtol=1e-5)
             offset += len(feed)
 

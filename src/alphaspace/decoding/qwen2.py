@@ -15,7 +15,7 @@ class Qwen2Decoder:
 
     Same weights and same arithmetic as ``Qwen2ForCausalLM`` (tests check the logits), without the
     per-step overhead of ``generate``; with a grammar, runs of forced tokens go through the model in
-    one forward pass at batch size 1.
+    one forward pass, and drafted tokens are checked in the same pass.
     """
 
     SUPPORTED = ("qwen2",)
@@ -23,13 +23,9 @@ class Qwen2Decoder:
     def __init__(self, model: Any, lookahead: int = 8) -> None:
         import torch
 
-        self.lookahead = lookahead  # speculated tokens per step at batch 1 (0: none)
+        self.lookahead = lookahead  # speculated tokens per step and answer at most (0: none)
         self._reference: list[int] = []  # example answers' tokens, a second source of drafts
         self._reference_index: dict[tuple[int, ...], int] = {}
-        # A batch's caches drop the rows that are done (``_generate_batch``), on one thread only: there
-        # attention computes each row and head alone, whatever the batch; on several, how it splits
-        # the work (and so its sums) depends on how many rows there are.
-        self.drop_done = True
         self.accepted = 0  # speculated tokens kept, over this decoder's life
         self.forwards = 0  # forward passes, over this decoder's life
 
@@ -95,53 +91,26 @@ class Qwen2Decoder:
         self.cos, self.sin = angles.cos().to(self.embed.dtype), angles.sin().to(self.embed.dtype)
         self.max_positions = length
 
-    def _forward(
-        self,
-        ids: Any,
-        positions: Any,
-        column: int,
-        key_valid: Any,
-        caches: list[Any],
-        every: bool = False,
-        select: Any = None,
-        live: Any = None,
-    ) -> Any:
-        """Logits of the last column (``every``: of all columns; ``select``: of the (row, column) pairs
-        listed, as one (N, vocabulary) tensor) for ``ids`` (B, T) written at cache columns
-        ``column``..``column+T``. ``live``: the rows (indices into B) the caches hold, in order, when
-        they hold fewer; the other rows attend to nothing and their outputs are meaningless."""
+    def _forward(self, ids: Any, positions: Any, column: int, caches: list[Any], every: bool = False) -> Any:
+        """Logits of the last column (``every``: of all columns) for ``ids`` (B, T), rows side by side
+        (the same positions' columns), written at cache columns ``column``..``column+T`` and attending
+        causally to the columns before them."""
         import torch
         import torch.nn.functional as F
 
-        batch, width = ids.shape
+        width = ids.shape[1]
         end = column + width
-        if width == 1 and key_valid is None:
-            mask = None
-        else:
-            causal = torch.ones(width, end, dtype=torch.bool).tril(column)
-            mask = causal.unsqueeze(0).unsqueeze(0)
-            if key_valid is not None:
-                # A padding column attends to itself, so that no row is fully masked (NaN).
-                itself = torch.zeros(width, end, dtype=torch.bool)
-                itself[:, column:end] = torch.eye(width, dtype=torch.bool)
-                mask = (mask & key_valid[:, None, None, :end]) | itself
-        if live is not None and mask is not None:
-            mask = mask[live]
+        mask = None if width == 1 else torch.ones(width, end, dtype=torch.bool).tril(column)[None, None]
 
         def attend(q: Any, k: Any, v: Any, keys: Any, values: Any) -> Any:
-            if live is not None:  # attention is per row: the rows the caches dropped need none
-                q, k, v = q[live], k[live], v[live]
             keys[:, :, column:end] = k
             values[:, :, column:end] = v
-            attended = F.scaled_dot_product_attention(
+            return F.scaled_dot_product_attention(
                 q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
             )
-            if live is not None:
-                attended = attended.new_zeros(batch, *attended.shape[1:]).index_copy_(0, live, attended)
-            return attended
 
         x = self._layers(ids, positions, caches, attend)
-        last = x[select[:, 0], select[:, 1]] if select is not None else x if every else x[:, -1]
+        last = x if every else x[:, -1]
         return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
 
     def _forward_rows(self, feeds: list[list[int]], lengths: Sequence[int], caches: list[Any], select: Any) -> Any:
@@ -231,10 +200,12 @@ class Qwen2Decoder:
         grammar: AnswerGrammar | Sequence[AnswerGrammar] | None = None,
         sampling: Sequence[Sampler | None] | None = None,
     ) -> list[list[int]]:
-        """Continuations of ``prompts`` (token ids, left-padded together), at most ``max_new_tokens``
-        each (one for all, or one per prompt), ending at an end token (not included). ``grammar``: one
+        """Continuations of ``prompts`` (token ids), at most ``max_new_tokens`` each (one for all, or
+        one per prompt), ending at an end token (not included). ``grammar``: one
         for every prompt, one per prompt, or None (unconstrained). ``sampling``: per prompt, a
-        ``Sampler`` (temperature and seed) or None for greedy; without it every row is greedy."""
+        ``Sampler`` (temperature and seed) or None for greedy; without it every row is greedy. One
+        greedy prompt decodes alone, with speculation (``_generate_one``); several decode together,
+        each with cache columns of its own, leaving as they end (``RunningBatch``)."""
 
         grammars = per_row(grammar, len(prompts))
         limits = [max_new_tokens] * len(prompts) if isinstance(max_new_tokens, int) else list(max_new_tokens)
@@ -243,106 +214,13 @@ class Qwen2Decoder:
             raise ValueError(f"{len(limits)} limits and {len(samplers)} samplers for {len(prompts)} prompts")
         if len(prompts) == 1 and self.lookahead and samplers[0] is None:
             return [self._generate_one(list(prompts[0]), limits[0], eos_ids, grammars[0])]
-        return self._generate_batch([list(p) for p in prompts], limits, eos_ids, pad_id, grammars, samplers)
-
-    def _generate_batch(
-        self,
-        prompts: list[list[int]],
-        limits: list[int],
-        eos_ids: set[int],
-        pad_id: int,
-        grammars: list[AnswerGrammar | None],
-        samplers: list[Sampler | None],
-    ) -> list[list[int]]:
-        """A batch with ragged steps: each row feeds, in one forward pass, its next token, the run of
-        tokens the grammar forces after it and (when greedy) the drafted tokens that followed the
-        latest occurrence of its last few; each row keeps what equals its own greedy choice. The
-        rows share cache columns: a column a row leaves empty (a shorter run, a rejected draft) is
-        masked out of its keys, and each row counts its own positions. On one torch thread, once a
-        quarter of the rows the caches hold are done, the caches drop them: attention, the cost that
-        grows with the answer, is then computed for the live rows alone, bit for bit as in the whole
-        batch (the other layers keep every row, so that their arithmetic keeps its shapes)."""
-        import torch
-
-        batch = len(prompts)
-        longest = max(len(p) for p in prompts)
-        capacity = longest + max(limits) + 2 * (self.lookahead + 1) + 16
-        self._rotary(longest + max(limits) + self.lookahead + 2)
-        key_valid = torch.zeros(batch, capacity, dtype=torch.bool)
-        ids = torch.full((batch, longest), pad_id, dtype=torch.long)
-        positions = torch.zeros(batch, longest, dtype=torch.long)
-        for row, prompt in enumerate(prompts):
-            pad = longest - len(prompt)
-            ids[row, pad:] = torch.tensor(prompt, dtype=torch.long)
-            positions[row, pad:] = torch.arange(len(prompt))
-            key_valid[row, pad:longest] = True
-        caches = [
-            (
-                # Every column is written (prefill, then each step's width) before attention reads it.
-                torch.empty(batch, self.kv_heads, capacity, self.head_dim, dtype=self.embed.dtype),
-                torch.empty(batch, self.kv_heads, capacity, self.head_dim, dtype=self.embed.dtype),
-            )
-            for _ in self.layers
-        ]
-        answers = [_Row(p, limit, g, sampler, self._drafts()) for p, limit, g, sampler in zip(
-            prompts, limits, grammars, samplers, strict=True)]  # fmt: skip
-        held = list(range(batch))  # the rows the caches hold, in order
-        drop = self.drop_done and torch.get_num_threads() == 1
-        live = None  # ``held`` as a tensor, once the caches dropped rows
-        with torch.inference_mode():
-            last = self._forward(ids, positions, 0, key_valid, caches)
-            for row, answer in enumerate(answers):
-                answer.logits = last[row]
-            column = longest
-            while True:
-                feeds = [answer.propose(eos_ids, self.lookahead) if not answer.done else [] for answer in answers]
-                width = max(len(feed) for feed in feeds)
-                if width == 0:
-                    break
-                finished = sum(answers[row].done for row in held)
-                if drop and finished and 4 * finished >= len(held):
-                    kept = [k for k, row in enumerate(held) if not answers[row].done]
-                    rows = torch.tensor(kept, dtype=torch.long)
-                    caches = [(_rows_until(k, rows, column), _rows_until(v, rows, column)) for k, v in caches]
-                    held = [held[k] for k in kept]
-                    live = torch.tensor(held, dtype=torch.long)
-                if column + width > capacity:  # a long answer: more cache columns
-                    grow = max(width, capacity // 2)
-                    caches = [
-                        (
-                            torch.cat([k, k.new_empty(len(held), self.kv_heads, grow, self.head_dim)], dim=2),
-                            torch.cat([v, v.new_empty(len(held), self.kv_heads, grow, self.head_dim)], dim=2),
-                        )
-                        for k, v in caches
-                    ]
-                    key_valid = torch.cat([key_valid, key_valid.new_zeros(batch, grow)], dim=1)
-                    capacity += grow
-                step = torch.full((batch, width), pad_id, dtype=torch.long)
-                positions = torch.zeros(batch, width, dtype=torch.long)
-                select = []
-                for row, feed in enumerate(feeds):
-                    if feed:
-                        step[row, : len(feed)] = torch.tensor(feed, dtype=torch.long)
-                        positions[row] = torch.arange(answers[row].length, answers[row].length + width).clamp(
-                            max=self.max_positions - 1
-                        )
-                        key_valid[row, column : column + len(feed)] = True
-                        select += answers[row].selected(row, len(feed))
-                if not select:
-                    break
-                chosen = self._forward(
-                    step, positions, column, key_valid, caches, select=torch.tensor(select, dtype=torch.long), live=live
-                )
-                offset = 0
-                for row, feed in enumerate(feeds):
-                    if not feed:
-                        continue
-                    kept = answers[row].settle(feed, chosen, offset, eos_ids)
-                    self.accepted += kept
-                    key_valid[row, column + answers[row].run + kept : column + len(feed)] = False  # rejected drafts
-                    offset += len(feed) - answers[row].run + 1
-                column += width
-        return [answer.outputs for answer in answers]
+        running = RunningBatch(self, eos_ids, pad_id)
+        running.add([list(p) for p in prompts], limits, grammars, samplers, list(range(len(prompts))))
+        outputs: list[list[int]] = [[] for _ in prompts]
+        while len(running):
+            for row, ids in running.step():
+                outputs[row] = ids
+        return outputs
 
     def _generate_one(
         self, prompt: list[int], max_new_tokens: int, eos_ids: set[int], grammar: AnswerGrammar | None
@@ -368,7 +246,7 @@ class Qwen2Decoder:
         states = [grammar.start] if grammar is not None else []
         with torch.inference_mode():
             ids = torch.tensor([sequence], dtype=torch.long)
-            logits = self._forward(ids, torch.arange(len(sequence)).unsqueeze(0), 0, None, caches)[0]
+            logits = self._forward(ids, torch.arange(len(sequence)).unsqueeze(0), 0, caches)[0]
             column = len(sequence)
             while len(output) < max_new_tokens:
                 run = self._choose(logits, states, 0, grammar, True)
@@ -382,7 +260,7 @@ class Qwen2Decoder:
                 feed = run + draft
                 width = len(feed)
                 positions = torch.arange(column, column + width).unsqueeze(0)
-                every = self._forward(torch.tensor([feed], dtype=torch.long), positions, column, None, caches, True)[0]
+                every = self._forward(torch.tensor([feed], dtype=torch.long), positions, column, caches, True)[0]
                 sequence += run
                 output += run
                 column += len(run)
@@ -740,14 +618,6 @@ class Drafts:
             if start is not None:
                 return list(self.reference[start + size : start + size + length])
         return []
-
-
-def _rows_until(cache: Any, rows: Any, column: int) -> Any:
-    """``cache``'s ``rows``, their columns before ``column`` copied (the later ones are written before
-    they are read)."""
-    kept = cache.new_empty(len(rows), *cache.shape[1:])
-    kept[:, :, :column] = cache[rows, :, :column]
-    return kept
 
 
 def _rope(x: Any, cos: Any, sin: Any) -> Any:
