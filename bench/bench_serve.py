@@ -67,17 +67,25 @@ def free_port() -> int:
 def start_server(checkpoint: str, port: int, max_batch: int, extra: list[str]) -> subprocess.Popen:
     command = [sys.executable, "-m", "alphaspace.cli", "serve", "--checkpoint", checkpoint, "--port", str(port)]
     server = subprocess.Popen([*command, "--max-batch", str(max_batch), *extra])
-    deadline = time.monotonic() + 180
-    while time.monotonic() < deadline:
+    if healthy(port, server, 180, 0.5):
+        return server
+    server.kill()
+    raise SystemExit("the server exited or did not come up in 180 s")
+
+
+def healthy(port: int, server: subprocess.Popen, seconds: float, pause: float) -> bool:
+    """Whether ``GET /health`` on ``port`` answers 200 within ``seconds``; False at once if ``server``
+    exits first."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and server.poll() is None:
         try:
             connection = http.client.HTTPConnection("127.0.0.1", port, timeout=2)
             connection.request("GET", "/health")
             if connection.getresponse().status == 200:
-                return server
+                return True
         except OSError:
-            time.sleep(0.5)
-    server.kill()
-    raise SystemExit("the server did not come up in 180 s")
+            time.sleep(pause)
+    return False
 
 
 def start_vllm(checkpoint: str, port: int, venv: Path, log: Path, seconds: float = 600) -> subprocess.Popen:
@@ -91,17 +99,10 @@ def start_vllm(checkpoint: str, port: int, venv: Path, log: Path, seconds: float
             stderr=subprocess.STDOUT,
             start_new_session=True,
         )
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        if server.poll() is not None:
-            raise SystemExit(f"vLLM exited with {server.returncode} while starting; its log: {log}")
-        try:
-            connection = http.client.HTTPConnection("127.0.0.1", port, timeout=2)
-            connection.request("GET", "/health")
-            if connection.getresponse().status == 200:
-                return server
-        except OSError:
-            time.sleep(2)
+    if healthy(port, server, seconds, 2):
+        return server
+    if server.poll() is not None:
+        raise SystemExit(f"vLLM exited with {server.returncode} while starting; its log: {log}")
     stop_vllm(server)
     raise SystemExit(f"vLLM did not come up in {seconds:.0f} s; its log: {log}")
 

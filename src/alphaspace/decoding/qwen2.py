@@ -95,10 +95,18 @@ class Qwen2Decoder:
         """Logits of the last column (``every``: of all columns) for ``ids`` (B, T), rows side by side
         (the same positions' columns), written at cache columns ``column``..``column+T`` and attending
         causally to the columns before them."""
+        import torch.nn.functional as F
+
+        x = self._layers(ids, positions, caches, self._attend_columns(column, ids.shape[1]))
+        last = x if every else x[:, -1]
+        return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
+
+    def _attend_columns(self, column: int, width: int) -> Any:
+        """Attention for rows side by side whose ``width`` new tokens go to cache columns
+        ``column``.. and attend causally to the columns before them (``_layers``' ``attend``)."""
         import torch
         import torch.nn.functional as F
 
-        width = ids.shape[1]
         end = column + width
         mask = None if width == 1 else torch.ones(width, end, dtype=torch.bool).tril(column)[None, None]
 
@@ -109,9 +117,7 @@ class Qwen2Decoder:
                 q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
             )
 
-        x = self._layers(ids, positions, caches, attend)
-        last = x if every else x[:, -1]
-        return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
+        return attend
 
     def _forward_rows(self, feeds: list[list[int]], lengths: Sequence[int], caches: list[Any], select: Any) -> Any:
         """Logits at ``select``, indices into the ``feeds``' tokens laid end to end, where each row
@@ -126,18 +132,9 @@ class Qwen2Decoder:
         batch = len(feeds)
         ids = torch.tensor([token for feed in feeds for token in feed], dtype=torch.long).unsqueeze(0)
         if batch == 1:  # the packed tokens are the row's: a slice of columns, no scatter, no gather
-            start, width = int(lengths[0]), len(feeds[0])
-            end = start + width
-            columns = torch.arange(start, end)
-            mask = None if width == 1 else torch.ones(width, end, dtype=torch.bool).tril(start)[None, None]
-
-            def attend(q: Any, k: Any, v: Any, keys: Any, values: Any) -> Any:
-                keys[:, :, start:end] = k
-                values[:, :, start:end] = v
-                return F.scaled_dot_product_attention(
-                    q, keys[:, :, :end], values[:, :, :end], attn_mask=mask, enable_gqa=self.kv_heads != self.heads
-                )
-
+            start = int(lengths[0])
+            columns = torch.arange(start, start + len(feeds[0]))
+            attend = self._attend_columns(start, len(feeds[0]))
         else:
             sizes = torch.tensor([len(feed) for feed in feeds], dtype=torch.long)
             width = int(sizes.max())
