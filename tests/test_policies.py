@@ -273,6 +273,7 @@ def test_grounded_header_completes_past_the_budget_then_the_reasoning_closes(tok
 
 
 def test_fast_decoder_logits_match_transformers(checkpoint):
+    """Two rows of different lengths, each in its own cache columns, fed in two steps."""
     from transformers import AutoModelForCausalLM
 
     model = AutoModelForCausalLM.from_pretrained(checkpoint).eval()
@@ -284,11 +285,15 @@ def test_fast_decoder_logits_match_transformers(checkpoint):
         for _ in decoder.layers
     ]
     with torch.inference_mode():
-        expected = model(input_ids=ids).logits
-        got = decoder._forward(ids[:, :12], torch.arange(12).expand(2, 12), 0, caches)
-        assert torch.allclose(got, expected[:, 11], atol=1e-4)
-        got = decoder._forward(ids[:, 12:], torch.arange(12, 17).expand(2, 5), 12, caches)
-        assert torch.allclose(got, expected[:, 16], atol=1e-4)
+        expected = [model(input_ids=ids[:1]).logits[0], model(input_ids=ids[1:, :9]).logits[0]]
+        first = [ids[0, :12].tolist(), ids[1, :4].tolist()]
+        got = decoder._forward_rows(first, [0, 0], caches, torch.tensor([11, 12 + 3]))
+        assert torch.allclose(got[0], expected[0][11], atol=1e-4)
+        assert torch.allclose(got[1], expected[1][3], atol=1e-4)
+        then = [ids[0, 12:].tolist(), ids[1, 4:9].tolist()]  # 5 tokens each, every position's logits
+        got = decoder._forward_rows(then, [12, 4], caches, torch.arange(10))
+        assert torch.allclose(got[:5], expected[0][12:], atol=1e-4)
+        assert torch.allclose(got[5:], expected[1][4:9], atol=1e-4)
 
 
 @pytest.mark.parametrize(("constrained", "grounded"), [(True, True), (True, False), (False, False)])

@@ -103,7 +103,7 @@ def test_the_cache_grows_for_a_longer_answer_and_keeps_what_is_written(policy):
 
 
 def test_rows_with_their_own_columns_give_the_logits_of_a_lone_forward_pass(policy):
-    """``_forward_rows`` against the plain forward pass of each row alone, prompt then a feed."""
+    """``_forward_rows`` against the Hugging Face model on each row alone, prompt then a feed."""
     decoder = policy.decoder
     prompts, _ = requests(policy, 3, seed=15)
     generator = torch.Generator().manual_seed(0)
@@ -117,15 +117,7 @@ def test_rows_with_their_own_columns_give_the_logits_of_a_lone_forward_pass(poli
         got = decoder._forward_rows(feeds, lengths, [(k[:3], v[:3]) for k, v in running.keys], select)
         offset = 0
         for prompt, feed in zip(prompts, feeds, strict=True):
-            sequence = torch.tensor([prompt + feed])
-            caches = [
-                (
-                    torch.zeros(1, decoder.kv_heads, 1024, decoder.head_dim),
-                    torch.zeros(1, decoder.kv_heads, 1024, decoder.head_dim),
-                )
-                for _ in decoder.layers
-            ]
-            every = decoder._forward(sequence, torch.arange(sequence.shape[1])[None], 0, caches, every=True)[0]
+            every = policy.model(input_ids=torch.tensor([prompt + feed])).logits[0]
             torch.testing.assert_close(got[offset : offset + len(feed)], every[len(prompt) :], atol=1e-5, rtol=1e-5)
             offset += len(feed)
 

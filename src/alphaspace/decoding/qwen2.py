@@ -91,19 +91,9 @@ class Qwen2Decoder:
         self.cos, self.sin = angles.cos().to(self.embed.dtype), angles.sin().to(self.embed.dtype)
         self.max_positions = length
 
-    def _forward(self, ids: Any, positions: Any, column: int, caches: list[Any], every: bool = False) -> Any:
-        """Logits of the last column (``every``: of all columns) for ``ids`` (B, T), rows side by side
-        (the same positions' columns), written at cache columns ``column``..``column+T`` and attending
-        causally to the columns before them."""
-        import torch.nn.functional as F
-
-        x = self._layers(ids, positions, caches, self._attend_columns(column, ids.shape[1]))
-        last = x if every else x[:, -1]
-        return F.linear(F.rms_norm(last, (last.shape[-1],), self.norm, self.eps), self.head)
-
     def _attend_columns(self, column: int, width: int) -> Any:
-        """Attention for rows side by side whose ``width`` new tokens go to cache columns
-        ``column``.. and attend causally to the columns before them (``_layers``' ``attend``)."""
+        """Attention for one row whose ``width`` new tokens go to cache columns ``column``.. and
+        attend causally to the columns before them (``_layers``' ``attend``)."""
         import torch
         import torch.nn.functional as F
 
@@ -200,17 +190,15 @@ class Qwen2Decoder:
         """Continuations of ``prompts`` (token ids), at most ``max_new_tokens`` each (one for all, or
         one per prompt), ending at an end token (not included). ``grammar``: one
         for every prompt, one per prompt, or None (unconstrained). ``sampling``: per prompt, a
-        ``Sampler`` (temperature and seed) or None for greedy; without it every row is greedy. One
-        greedy prompt decodes alone, with speculation (``_generate_one``); several decode together,
-        each with cache columns of its own, leaving as they end (``RunningBatch``)."""
+        ``Sampler`` (temperature and seed) or None for greedy; without it every row is greedy. The
+        prompts decode together, each with cache columns of its own, leaving as they end
+        (``RunningBatch``); a lone prompt takes a batch of one."""
 
         grammars = per_row(grammar, len(prompts))
         limits = [max_new_tokens] * len(prompts) if isinstance(max_new_tokens, int) else list(max_new_tokens)
         samplers = list(sampling) if sampling is not None else [None] * len(prompts)
         if len(limits) != len(prompts) or len(samplers) != len(prompts):
             raise ValueError(f"{len(limits)} limits and {len(samplers)} samplers for {len(prompts)} prompts")
-        if len(prompts) == 1 and self.lookahead and samplers[0] is None:
-            return [self._generate_one(list(prompts[0]), limits[0], eos_ids, grammars[0])]
         running = RunningBatch(self, eos_ids, pad_id)
         running.add([list(p) for p in prompts], limits, grammars, samplers, list(range(len(prompts))))
         outputs: list[list[int]] = [[] for _ in prompts]
@@ -218,64 +206,6 @@ class Qwen2Decoder:
             for row, ids in running.step():
                 outputs[row] = ids
         return outputs
-
-    def _generate_one(
-        self, prompt: list[int], max_new_tokens: int, eos_ids: set[int], grammar: AnswerGrammar | None
-    ) -> list[int]:
-        """Batch 1 with prompt-lookup speculation: the tokens that followed the latest earlier
-        occurrence of the last few tokens are proposed, checked in one forward pass, and kept while
-        they equal the greedy (constrained) choice. The output is the plain greedy one; the answer
-        repeats itself (cells, heights, the orientation) so most steps take several tokens."""
-        import torch
-
-        total = len(prompt) + max_new_tokens + self.lookahead + 2
-        self._rotary(total)
-        caches = [
-            (
-                torch.zeros(1, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
-                torch.zeros(1, self.kv_heads, total, self.head_dim, dtype=self.embed.dtype),
-            )
-            for _ in self.layers
-        ]
-        sequence, output = list(prompt), []
-        drafts = Drafts(self._reference, self._reference_index)
-        drafts.extend(sequence)
-        states = [grammar.start] if grammar is not None else []
-        with torch.inference_mode():
-            ids = torch.tensor([sequence], dtype=torch.long)
-            logits = self._forward(ids, torch.arange(len(sequence)).unsqueeze(0), 0, caches)[0]
-            column = len(sequence)
-            while len(output) < max_new_tokens:
-                run = self._choose(logits, states, 0, grammar, True)
-                for position, token in enumerate(run):
-                    if token in eos_ids:
-                        return (output + run[:position])[:max_new_tokens]
-                if len(output) + len(run) >= max_new_tokens:  # a forced run can reach past the cache
-                    return (output + run)[:max_new_tokens]
-                drafts.extend(run)
-                draft = drafts.lookup(self.lookahead)
-                feed = run + draft
-                width = len(feed)
-                positions = torch.arange(column, column + width).unsqueeze(0)
-                every = self._forward(torch.tensor([feed], dtype=torch.long), positions, column, caches, True)[0]
-                sequence += run
-                output += run
-                column += len(run)
-                index = len(run) - 1
-                for token in draft:
-                    expected = self._greedy(every[index], states[0] if states else None, grammar)
-                    if expected != token or expected in eos_ids or len(output) >= max_new_tokens:
-                        break
-                    if grammar is not None:
-                        states[0] = grammar.advance(states[0], token)
-                    sequence.append(token)
-                    drafts.extend([token])
-                    output.append(token)
-                    column += 1
-                    index += 1
-                    self.accepted += 1
-                logits = every[index]
-        return output[:max_new_tokens]
 
     @staticmethod
     def _greedy(logits: Any, state: State | None, grammar: AnswerGrammar | None) -> int:
@@ -297,30 +227,23 @@ class Qwen2Decoder:
 
     @staticmethod
     def _choose(
-        logits: Any,
-        states: list[State],
-        row: int,
-        grammar: AnswerGrammar | None,
-        fast_forward: bool,
-        sampler: Sampler | None = None,
-    ) -> list[int]:
-        """The next token of ``row`` (within the grammar) and, at batch 1, the forced run after it."""
-        if grammar is None:
-            return [Qwen2Decoder._pick(logits, None, None, sampler)]
-        token = Qwen2Decoder._pick(logits, states[row], grammar, sampler)
-        run = [token]
-        state = grammar.advance(states[row], token) if not grammar.is_final(states[row]) else states[row]
-        if fast_forward:
-            while not grammar.is_final(state):
-                forced = grammar.allowed(state)
-                if len(forced) != 1:
-                    break
-                run.append(forced[0])
-                state = grammar.advance(state, forced[0])
-            if grammar.is_final(state):
-                run.extend(sorted(grammar.eos_ids)[:1])
-        states[row] = state
-        return run
+        logits: Any, state: State | None, grammar: AnswerGrammar | None, sampler: Sampler | None
+    ) -> tuple[list[int], State | None]:
+        """The next token (within the grammar) and the run of tokens the grammar forces after it
+        (an end token once the answer is complete), with the state they lead to."""
+        if grammar is None or state is None:
+            return [Qwen2Decoder._pick(logits, None, None, sampler)], state
+        run = [Qwen2Decoder._pick(logits, state, grammar, sampler)]
+        state = grammar.advance(state, run[0]) if not grammar.is_final(state) else state
+        while not grammar.is_final(state):
+            forced = grammar.allowed(state)
+            if len(forced) != 1:
+                break
+            run.append(forced[0])
+            state = grammar.advance(state, forced[0])
+        if grammar.is_final(state):
+            run.extend(sorted(grammar.eos_ids)[:1])
+        return run, state
 
 
 class RunningBatch:
@@ -478,7 +401,7 @@ class _Row:
     ) -> None:
         self.limit, self.grammar, self.sampler, self.drafts = limit, grammar, sampler, drafts
         drafts.extend(prompt)
-        self.states: list[Any] = [grammar.start if grammar is not None else None]
+        self.state: State | None = grammar.start if grammar is not None else None
         self.outputs: list[int] = []
         self.length = len(prompt)
         self.logits: Any = None
@@ -490,7 +413,7 @@ class _Row:
         """The tokens to feed next: the one chosen from ``logits`` and the run the grammar forces
         after it, then (when greedy) a draft of up to ``lookahead``; empty once the answer ends (an
         end token, its limit)."""
-        run = Qwen2Decoder._choose(self.logits, self.states, 0, self.grammar, True, self.sampler)
+        run, self.state = Qwen2Decoder._choose(self.logits, self.state, self.grammar, self.sampler)
         run = run[: self.limit - len(self.outputs)]
         for position, token in enumerate(run):
             if token in eos_ids:
@@ -517,11 +440,11 @@ class _Row:
         this row's selected logits); the number kept. The next token's logits follow the last kept."""
         kept = 0
         for token in feed[self.run :]:
-            expected = Qwen2Decoder._greedy(chosen[offset + kept], self.states[0], self.grammar)
+            expected = Qwen2Decoder._greedy(chosen[offset + kept], self.state, self.grammar)
             if expected != token or expected in eos_ids or len(self.outputs) >= self.limit:
                 break
             if self.grammar is not None:
-                self.states[0] = self.grammar.advance(self.states[0], token)
+                self.state = self.grammar.advance(self.state, token)
             self.outputs.append(token)
             self.drafts.extend([token])
             kept += 1
